@@ -1,0 +1,41 @@
+# gaitsim: `make run` and `make test` are all a user types on a fresh machine; both set up first.
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+# Re-install (and so re-compile) when the build definition or any compiled source changes.
+BUILD_INPUTS := pyproject.toml gaitsim/_kernels.pyx $(wildcard gaitsim/include/*.h) \
+                $(wildcard generated/*/*.c) $(wildcard generated/*/*.h)
+STAMP  := $(VENV)/.installed
+
+.PHONY: setup generate check-generated test run bench clean
+
+setup: $(STAMP)
+
+$(STAMP): $(BUILD_INPUTS)
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet "setuptools>=77" "Cython>=3.0.11" wheel
+	$(PY) -m pip install --quiet --no-build-isolation -e ".[generate,test,bench]"
+	@touch $(STAMP)
+
+# Regenerate the committed C from modelgen/specs, then rebuild the extensions.
+generate: setup
+	$(PY) -m modelgen
+	$(MAKE) setup
+
+# Regenerate into a temporary folder and byte-compare with generated/ (CI fails on any difference).
+check-generated: setup
+	$(PY) -m modelgen --check
+
+test: setup check-generated
+	$(PY) -m pytest
+
+# The main job on its built-in default (for now: a passive flight of the gait model).
+run: setup
+	$(VENV)/bin/gaitsim passive --out out/passive
+
+bench: setup
+	$(VENV)/bin/gaitsim bench kernels
+
+clean:
+	rm -rf build out *.egg-info gaitsim/*.so

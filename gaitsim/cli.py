@@ -1,0 +1,96 @@
+"""The gaitsim command line: `gaitsim passive`, `gaitsim bench kernels`, `gaitsim mjcf`, `gaitsim parameters`."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+
+def _passive(args) -> int:
+    from .passive import run
+
+    run(args.out, duration=args.duration)
+    return 0
+
+
+def _bench(args) -> int:
+    from .bench import bench_kernels, format_kernels
+
+    if args.what == "kernels":
+        if not args.json:
+            print("gaitsim bench kernels: timing the C kernels, then deriving, emitting and compiling "
+                  "ours and PyDy's (about 15 s)...", file=sys.stderr)
+        result = bench_kernels(with_generation=not args.no_generation, symbolic_solve_s=args.symbolic_solve)
+        print(json.dumps(result, indent=2) if args.json else format_kernels(result))
+    return 0
+
+
+def _mjcf(args) -> int:
+    from .mjcf import to_mjcf
+    from .model import load_model
+
+    model = load_model(args.model)
+    params = model.load_parameters(args.params) if args.params else model.default_parameters()
+    text = to_mjcf(model, params)
+    if args.out:
+        with open(args.out, "w") as f:
+            f.write(text)
+        print(f"wrote {args.out}")
+    else:
+        print(text)
+    return 0
+
+
+def _parameters(args) -> int:
+    from .model import load_model
+
+    model = load_model(args.model)
+    params = model.load_parameters(args.params) if args.params else model.default_parameters(args.mass, args.height)
+    print(f"# {model.name} parameters: {params.source}")
+    for name, unit, value in zip(params.names, params.units, params.values):
+        print(f"{name:<22} {value:>12.6g}  {unit}")
+    return 0
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="gaitsim", description="Predictive forward-dynamic gait simulation.")
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("passive", help="passive flight of the gait model (the default job until walking exists)")
+    p.add_argument("--out", default="out/passive", help="output folder (default: out/passive)")
+    p.add_argument("--duration", type=float, default=2.0, help="longest flight, s (ends at first touch)")
+    p.set_defaults(func=_passive)
+
+    p = sub.add_parser("bench", help="benchmarks with their peers measured in the same run")
+    p.add_argument("what", choices=["kernels"])
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p.add_argument("--no-generation", action="store_true", help="kernel timings only (no sympy or PyDy needed)")
+    p.add_argument("--symbolic-solve", type=float, default=0.0, metavar="SECONDS",
+                   help="also try a fully symbolic M^-1 f with sympy for at most SECONDS (default: skip)")
+    p.set_defaults(func=_bench)
+
+    p = sub.add_parser("mjcf", help="write the model as MuJoCo MJCF (same parameters)")
+    p.add_argument("--model", default="gait2d")
+    p.add_argument("--params", help="parameter file (TOML)")
+    p.add_argument("--out", help="output file (default: stdout)")
+    p.set_defaults(func=_mjcf)
+
+    p = sub.add_parser("parameters", help="print a model's parameters with units")
+    p.add_argument("--model", default="gait2d")
+    p.add_argument("--params", help="parameter file (TOML)")
+    p.add_argument("--mass", type=float, help="body mass, kg (default 75)")
+    p.add_argument("--height", type=float, help="height, m (default 1.8)")
+    p.set_defaults(func=_parameters)
+
+    args = ap.parse_args(argv)
+    from .parameters import ParameterFileError
+
+    try:
+        return args.func(args)
+    except (ParameterFileError, FileNotFoundError) as exc:
+        print(f"gaitsim: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,129 @@
+"""A passive (unactuated) flight of the gait model: the `make run` job until walking exists.
+
+No contact laws yet (they come with the contact-physics issue), so the model is launched into the
+air and flails under gravity. The flight is a physics check anyone can read off the figure: total
+energy is constant and the whole-body centre of mass follows the parabola of a thrown point.
+The reference integrator here is scipy's DOP853 (non-stiff, high order, adequate without contact).
+"""
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from .model import Model, load_model
+
+# A mid-stride pose (right leg forward, left knee bent), thrown forward and up. Ours, documented.
+DEFAULT_LAUNCH = dict(hip_x=0.0, hip_y=1.05, trunk_pitch=-0.05, hip_r=0.35, knee_r=-0.15, ankle_r=0.1,
+                      hip_l=-0.25, knee_l=-0.6, ankle_l=-0.2, hip_x_rate=1.3, hip_y_rate=1.8,
+                      trunk_pitch_rate=0.2, hip_r_rate=-1.5, knee_r_rate=-1.0, hip_l_rate=1.2,
+                      knee_l_rate=1.5, ankle_l_rate=1.0)
+
+
+def lowest_sphere_clearance(model: Model, x, params) -> float:
+    """Height of the lowest point of any contact sphere above the floor (m); < 0 = penetrating."""
+    kin = model.contact_kinematics(x, params)
+    radii = np.array([params[f"{c}_radius"] for c in model.contact_names])
+    return float(np.min(kin[:, 1] - radii))
+
+
+def simulate_unconstrained(model: Model, x0, duration: float, params, inputs=None, rtol=1e-10,
+                           atol=1e-12, n_out=201, stop_at_touchdown=False):
+    """Integrate with constant inputs (no contact laws) and return (t, states (n, nx), stats).
+
+    With stop_at_touchdown, the flight ends when a contact sphere first reaches the floor.
+    """
+    inputs = model.inputs() if inputs is None else np.asarray(inputs, dtype=float)
+    p = np.asarray(params, dtype=float)
+    t_eval = np.linspace(0.0, duration, n_out)
+    start = time.perf_counter()
+    events = None
+    if stop_at_touchdown:
+        def touchdown(t, x):
+            return lowest_sphere_clearance(model, x, params)
+        touchdown.terminal, touchdown.direction = True, -1
+        events = [touchdown]
+    sol = solve_ivp(lambda t, x: model.rhs(t, x, inputs, p), (0.0, duration), np.asarray(x0, float),
+                    method="DOP853", rtol=rtol, atol=atol, t_eval=t_eval, events=events)
+    wall = time.perf_counter() - start
+    if sol.status == 1:  # touchdown: keep the exact event state as the last sample
+        return (np.append(sol.t, sol.t_events[0]), np.vstack([sol.y.T, sol.y_events[0]]),
+                {"rhs_evaluations": int(sol.nfev), "wall_s": wall, "touchdown_s": float(sol.t_events[0][0])})
+    if sol.status != 0:
+        raise RuntimeError(f"passive simulation failed at t = {sol.t[-1]:.4g} s: {sol.message}")
+    return sol.t, sol.y.T, {"rhs_evaluations": int(sol.nfev), "wall_s": wall}
+
+
+def run(out_dir: str | Path = "out/passive", duration: float = 2.0, quiet: bool = False) -> dict:
+    """Simulate the default launch, write trajectory.npz, summary.json and passive_flight.png."""
+    from .plots import draw_stick_figure, use_agg
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    model = load_model("gait2d")
+    params = model.default_parameters()
+    x0 = model.state(**DEFAULT_LAUNCH)
+    t, xs, stats = simulate_unconstrained(model, x0, duration, params, n_out=401, stop_at_touchdown=True)
+    duration = float(t[-1])
+
+    energy = np.array([model.energy(x, params) for x in xs])
+    total = energy.sum(axis=1)
+    com = np.array([model.points(x, params)[model.index("point", "com")] for x in xs])
+    g = params["g"]
+    # The COM of a free body under gravity alone: x linear, y a parabola. Its initial velocity is
+    # J_com u, taken by a central difference of the COM position along u (exact to O(h^2)).
+    h, i_com = 1e-6, model.index("point", "com")
+    dq = np.concatenate([x0[model.nq:], np.zeros(model.nq)]) * h
+    com_v0 = (model.points(x0 + dq, params)[i_com] - model.points(x0 - dq, params)[i_com]) / (2 * h)
+    parabola = com[0] + np.outer(t, com_v0) + np.outer(0.5 * t**2, [0.0, -g])
+    summary = {
+        "job": "passive flight (no contact laws yet)",
+        "model": model.name,
+        "duration_s": duration,
+        "ended_by": "first touch of a contact sphere" if "touchdown_s" in stats else "end time",
+        "rhs_evaluations": stats["rhs_evaluations"],
+        "wall_s": round(stats["wall_s"], 4),
+        "energy_J_initial": float(total[0]),
+        "energy_relative_drift_max": float(np.max(np.abs(total - total[0])) / abs(total[0])),
+        "com_parabola_deviation_max_m": float(np.max(np.abs(com - parabola))),
+        "com_apex_height_m": float(com[:, 1].max()),
+    }
+    np.savez(out / "trajectory.npz", t=t, states=xs, state_names=np.array(model.state_names),
+             energy=energy, com=com)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+
+    plt = use_agg()
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.6), gridspec_kw={"width_ratios": [1.6, 1, 1]})
+    ax = axes[0]
+    for k in np.linspace(0, len(t) - 1, 9).astype(int):
+        draw_stick_figure(ax, model, xs[k], params, alpha=0.25 + 0.75 * k / (len(t) - 1))
+    ax.plot(com[:, 0], com[:, 1], "k:", lw=1, label="whole-body COM")
+    ax.plot(parabola[:, 0], parabola[:, 1], "g--", lw=0.8, label="free-fall parabola")
+    ax.axhline(0, color="0.5", lw=0.8)
+    ax.set_aspect("equal")
+    ax.set(xlabel="x (m)", ylabel="y (m)", title=f"passive flight to first touch, {duration:.3f} s (right red, left blue)")
+    ax.legend(loc="lower right", fontsize=8)
+    ax = axes[1]
+    for name in ("hip_r", "knee_r", "ankle_r", "hip_l", "knee_l", "ankle_l", "trunk_pitch"):
+        ax.plot(t, np.degrees(xs[:, model.index("state", name)]), label=name)
+    ax.set(xlabel="time (s)", ylabel="angle (deg)", title="joint angles (unactuated)")
+    ax.legend(fontsize=7, ncol=2)
+    ax = axes[2]
+    ax.plot(t, energy[:, 0], label="kinetic")
+    ax.plot(t, energy[:, 1], label="potential")
+    ax.plot(t, total, "k", label=f"total (drift {summary['energy_relative_drift_max']:.1e})")
+    ax.set(xlabel="time (s)", ylabel="energy (J)", title="energy is conserved")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "passive_flight.png", dpi=110)
+    plt.close(fig)
+    if not quiet:
+        print(f"passive flight of {model.name} to first touch: {duration:.3f} s in {stats['wall_s'] * 1e3:.0f} ms "
+              f"({stats['rhs_evaluations']} right-hand sides)")
+        print(f"  energy drift (relative, max): {summary['energy_relative_drift_max']:.2e}")
+        print(f"  COM deviation from the free-fall parabola: {summary['com_parabola_deviation_max_m']:.2e} m")
+        print(f"  wrote {out / 'trajectory.npz'}, {out / 'summary.json'}, {out / 'passive_flight.png'}")
+    return summary

@@ -1,0 +1,230 @@
+"""Equations of motion of a planar segment tree with sympy.physics.mechanics (Kane's method).
+
+Everything that the kernels compute is derived here as sympy expressions in *plain* symbols named
+as the generated C names them: coordinates (``hip_x``), speeds (``hip_x_rate``), parameters
+(``m_thigh_r``) and inputs (``tau_hip_r``, ``heel_r_fx``). Parameters stay symbols: the C never
+bakes a number in, so fitting and optimizing never regenerate code.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import sympy as sm
+import sympy.physics.mechanics as me
+
+from .spec import ModelSpec
+
+
+@dataclass(frozen=True)
+class Quantity:
+    """A named run-time quantity of the model: a state, parameter, input or output entry."""
+    name: str
+    unit: str
+    description: str
+
+
+@dataclass
+class Derivation:
+    spec: ModelSpec
+    coordinates: list[sm.Symbol]
+    speeds: list[sm.Symbol]
+    states: list[Quantity]
+    parameters: list[Quantity]
+    parameter_defaults: list[tuple[str, float, str]]  # (name, multiplier, of) -> value = multiplier * of
+    inputs: list[Quantity]
+    mass_matrix: sm.Matrix  # M(q, p), NQ x NQ, symmetric positive definite
+    forcing: sm.Matrix  # f(q, u, inputs, p): M u' = f
+    contact_names: list[str]
+    contact_position: sm.Matrix  # NC x 2: sphere centres in the ground frame
+    contact_velocity: sm.Matrix  # NC x 2
+    contact_angle: sm.Matrix  # NC: absolute angle of the segment carrying the contact
+    contact_rate: sm.Matrix  # NC: its angular velocity
+    contact_jacobian: sm.Matrix  # (NC*3) x NQ: rows x, y, rotation per contact; v = J u
+    energy: sm.Matrix  # kinetic, potential (gravity; zero at y = 0)
+    point_names: list[str]
+    points: sm.Matrix  # NPOINTS x 2, functions of q and p only
+
+    def symbol(self, name: str) -> sm.Symbol:
+        return sm.Symbol(name, real=True)
+
+
+def _sym(name: str) -> sm.Symbol:
+    return sm.Symbol(name, real=True)
+
+
+def derive(spec: ModelSpec) -> Derivation:
+    t = me.dynamicsymbols._t
+    coord_names = list(spec.coordinates)
+    q_t = [sm.Function(n, real=True)(t) for n in coord_names]
+    u_t = [sm.Function(n + "_rate", real=True)(t) for n in coord_names]
+    qi = dict(zip(coord_names, q_t))
+    ui = dict(zip(coord_names, u_t))
+
+    g = _sym("g")
+    parameters = [Quantity("g", "m/s^2", "gravitational acceleration")]
+    defaults: list[tuple[str, float, str]] = [("g", spec.gravity_m_s2, "1")]
+    inputs: list[Quantity] = []
+
+    N = me.ReferenceFrame("N")
+    ground = me.Point("ground")
+    ground.set_vel(N, 0)
+
+    frames: dict[str, me.ReferenceFrame] = {}
+    origins: dict[str, me.Point] = {}
+    lengths: dict[str, sm.Symbol] = {}
+    bodies = []
+    loads = []
+    potential = sm.S.Zero
+    points: list[tuple[str, me.Point]] = []
+    contacts: list[tuple[str, me.Point, me.ReferenceFrame]] = []
+    mass_total = sm.S.Zero
+    com_sum = 0 * N.x
+
+    for seg in spec.segments:
+        s = seg.name
+        m, l, inertia = _sym(f"m_{s}"), _sym(f"l_{s}"), _sym(f"I_{s}")
+        cx, cy = _sym(f"com_x_{s}"), _sym(f"com_y_{s}")
+        lengths[s] = l
+        parameters += [
+            Quantity(m.name, "kg", f"mass of {s}"),
+            Quantity(l.name, "m", f"length of {s}"),
+            Quantity(inertia.name, "kg m^2", f"moment of inertia of {s} about its COM"),
+            Quantity(cx.name, "m", f"COM of {s}, x in its frame"),
+            Quantity(cy.name, "m", f"COM of {s}, y in its frame"),
+        ]
+        defaults += [
+            (m.name, seg.mass_fraction, "body_mass"),
+            (l.name, seg.length_fraction, "height"),
+            (inertia.name, seg.mass_fraction * (seg.gyration_fraction * seg.length_fraction) ** 2,
+             "body_mass*height^2"),
+            (cx.name, seg.com[0] * seg.length_fraction, "height"),
+            (cy.name, seg.com[1] * seg.length_fraction, "height"),
+        ]
+        if seg.is_base:
+            x, y, pitch = (qi[c] for c in seg.coordinates)
+            ux, uy, upitch = (ui[c] for c in seg.coordinates)
+            frame = N.orientnew(f"{s}_frame", "Axis", (pitch, N.z))
+            frame.set_ang_vel(N, upitch * N.z)
+            origin = ground.locatenew(f"{s}_origin", x * N.x + y * N.y)
+            origin.set_vel(N, ux * N.x + uy * N.y)
+            points.append(("hip", origin))
+            top = origin.locatenew("shoulder", l * frame.y)
+            top.v2pt_theory(origin, N, frame)
+            points.append(("shoulder", top))
+        else:
+            (c,) = seg.coordinates
+            parent_frame, parent_origin = frames[seg.parent], origins[seg.parent]
+            frame = parent_frame.orientnew(f"{s}_frame", "Axis", (qi[c], N.z))
+            frame.set_ang_vel(parent_frame, ui[c] * N.z)
+            offset = 0 if seg.attach == "origin" else -lengths[seg.parent] * parent_frame.y
+            origin = parent_origin.locatenew(f"{s}_origin", offset)
+            origin.v2pt_theory(parent_origin, N, parent_frame)
+            if seg.attach == "distal":
+                points.append((c, origin))  # the joint centre, named after its angle
+            if c in spec.joint_torques:
+                tau = _sym(f"tau_{c}")
+                inputs.append(Quantity(tau.name, "N m", f"{c} joint torque on {s} (+ccw), reaction on {seg.parent}"))
+                loads += [(frame, tau * N.z), (parent_frame, -tau * N.z)]
+        frames[s], origins[s] = frame, origin
+        com = origin.locatenew(f"{s}_com", cx * frame.x + cy * frame.y)
+        com.v2pt_theory(origin, N, frame)
+        bodies.append(me.RigidBody(s, com, frame, m, (me.inertia(frame, 0, 0, inertia), com)))
+        loads.append((com, -m * g * N.y))
+        potential += m * g * com.pos_from(ground).dot(N.y)
+        mass_total += m
+        com_sum += m * com.pos_from(ground)
+
+        for con in seg.contacts:
+            px, py, radius = _sym(f"{con.name}_x"), _sym(f"{con.name}_y"), _sym(f"{con.name}_radius")
+            parameters += [
+                Quantity(px.name, "m", f"{con.name} sphere centre, x in the {s} frame"),
+                Quantity(py.name, "m", f"{con.name} sphere centre, y in the {s} frame"),
+                Quantity(radius.name, "m", f"{con.name} sphere radius (used by the contact laws)"),
+            ]
+            defaults += [
+                (px.name, con.position[0] * seg.length_fraction, "height"),
+                (py.name, con.position[1] * seg.length_fraction, "height"),
+                (radius.name, con.radius * seg.length_fraction, "height"),
+            ]
+            centre = origin.locatenew(con.name, px * frame.x + py * frame.y)
+            centre.v2pt_theory(origin, N, frame)
+            points.append((con.name, centre))
+            contacts.append((con.name, centre, frame))
+            fx, fy, mz = _sym(f"{con.name}_fx"), _sym(f"{con.name}_fy"), _sym(f"{con.name}_mz")
+            inputs += [
+                Quantity(fx.name, "N", f"ground force on {con.name}, x, applied at the sphere centre"),
+                Quantity(fy.name, "N", f"ground force on {con.name}, y, applied at the sphere centre"),
+                Quantity(mz.name, "N m", f"ground moment on {s} from {con.name} (+ccw)"),
+            ]
+            loads += [(centre, fx * N.x + fy * N.y), (frame, mz * N.z)]
+
+    kane = me.KanesMethod(N, q_ind=q_t, u_ind=u_t,
+                          kd_eqs=[q.diff(t) - u for q, u in zip(q_t, u_t)])
+    kane.kanes_equations(bodies, loads)
+
+    plain = {f: _sym(n) for f, n in zip(q_t, coord_names)}
+    plain.update({f: _sym(n + "_rate") for f, n in zip(u_t, coord_names)})
+
+    def to_plain(expr):
+        return sm.sympify(expr).xreplace(plain)
+
+    mass_matrix = kane.mass_matrix.xreplace(plain)
+    forcing = kane.forcing.xreplace(plain)
+
+    kinetic = sum(b.kinetic_energy(N) for b in bodies)
+    com_body = com_sum / mass_total
+    points.append(("com", None))
+
+    pos, vel, ang, rate, jac = [], [], [], [], []
+    speeds_t = list(u_t)
+    for name, centre, frame in contacts:
+        r = centre.pos_from(ground)
+        v = centre.vel(N)
+        pos.append([to_plain(r.dot(N.x)), to_plain(r.dot(N.y))])
+        vel.append([to_plain(v.dot(N.x)), to_plain(v.dot(N.y))])
+        w = frame.ang_vel_in(N).dot(N.z)
+        ang.append(to_plain(sum(qi[c] for c in _chain(spec, frame_owner(spec, frames, frame)))))
+        rate.append(to_plain(w))
+        for comp in (v.dot(N.x), v.dot(N.y), w):
+            jac.append([to_plain(sm.expand(comp).coeff(u)) for u in speeds_t])
+
+    point_xy = []
+    for name, p in points:
+        r = com_body if p is None else p.pos_from(ground)
+        point_xy.append([to_plain(r.dot(N.x)), to_plain(r.dot(N.y))])
+
+    states = ([Quantity(n, "m" if i < 2 else "rad", f"{n} coordinate") for i, n in enumerate(coord_names)]
+              + [Quantity(n + "_rate", "m/s" if i < 2 else "rad/s", f"time derivative of {n}")
+                 for i, n in enumerate(coord_names)])
+    return Derivation(
+        spec=spec,
+        coordinates=[_sym(n) for n in coord_names],
+        speeds=[_sym(n + "_rate") for n in coord_names],
+        states=states,
+        parameters=parameters,
+        parameter_defaults=defaults,
+        inputs=inputs,
+        mass_matrix=mass_matrix,
+        forcing=forcing,
+        contact_names=[c[0] for c in contacts],
+        contact_position=sm.Matrix(pos),
+        contact_velocity=sm.Matrix(vel),
+        contact_angle=sm.Matrix(ang),
+        contact_rate=sm.Matrix(rate),
+        contact_jacobian=sm.Matrix(jac),
+        energy=sm.Matrix([to_plain(kinetic), to_plain(potential)]),
+        point_names=[n for n, _ in points],
+        points=sm.Matrix(point_xy),
+    )
+
+
+def frame_owner(spec: ModelSpec, frames: dict, frame) -> str:
+    return next(name for name, f in frames.items() if f is frame)
+
+
+def _chain(spec: ModelSpec, segment: str) -> list[str]:
+    """Rotational coordinates from the base to `segment`: their sum is its absolute angle."""
+    seg = spec.segment(segment)
+    if seg.is_base:
+        return [seg.coordinates[2]]
+    return _chain(spec, seg.parent) + [seg.coordinates[0]]
