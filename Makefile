@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
 # Re-install (and so re-compile) when the build definition or any compiled source changes.
-BUILD_INPUTS := pyproject.toml gaitsim/_kernels.pyx $(wildcard gaitsim/include/*.h) \
+BUILD_INPUTS := pyproject.toml $(wildcard gaitsim/*.pyx gaitsim/include/*.h gaitsim/src/*.c) \
                 $(wildcard generated/*/*.c) $(wildcard generated/*/*.h)
 STAMP  := $(VENV)/.installed
 

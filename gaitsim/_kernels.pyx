@@ -42,13 +42,13 @@ cdef class Kernel:
     cdef readonly object metadata, name, state_names, input_names, param_names, contact_names, point_names
     cdef readonly int nq, nx, ninput, nparam, ncontact, npoint, nkin
     cdef tuple _layouts
-    cdef object _capsule  # keeps the table's module alive as long as this face
+    cdef readonly object capsule  # the model table (keeps its module alive as long as this face)
 
     def __cinit__(self, capsule):
         if not PyCapsule_IsValid(capsule, "gaitsim.gs_model"):
             raise TypeError("Kernel() takes the `model` capsule of a compiled gaitsim model")
         self.m = <const gs_model *> PyCapsule_GetPointer(capsule, "gaitsim.gs_model")
-        self._capsule = capsule
+        self.capsule = capsule
         if self.m.abi != GS_MODEL_ABI:
             raise ImportError(f"compiled model {self.m.name.decode()} has model ABI {self.m.abi}, gaitsim "
                               f"expects {GS_MODEL_ABI}: rebuild with `make setup`")
@@ -82,9 +82,9 @@ cdef class Kernel:
         """x' = f(t, x, inputs, params) as a new array of nx floats."""
         xa, ia, pa = self._vector(X, x), self._vector(INPUTS, inputs), self._vector(PARAMS, params)
         out = np.empty(self.nx)
-        cdef double[::1] xv_ = xa
-        cdef double[::1] iv_ = ia
-        cdef double[::1] pv_ = pa
+        cdef const double[::1] xv_ = xa
+        cdef const double[::1] iv_ = ia
+        cdef const double[::1] pv_ = pa
         cdef double[::1] ov_ = out
         cdef int status
         with nogil:
@@ -99,9 +99,9 @@ cdef class Kernel:
         xa, ia, pa = self._vector(X, x), self._vector(INPUTS, inputs), self._vector(PARAMS, params)
         mass = np.empty((self.nq, self.nq))
         forcing = np.empty(self.nq)
-        cdef double[::1] xv_ = xa
-        cdef double[::1] iv_ = ia
-        cdef double[::1] pv_ = pa
+        cdef const double[::1] xv_ = xa
+        cdef const double[::1] iv_ = ia
+        cdef const double[::1] pv_ = pa
         cdef double[::1] mv_ = mass.reshape(-1)
         cdef double[::1] fv_ = forcing
         with nogil:
@@ -111,8 +111,8 @@ cdef class Kernel:
     cdef object _of_state(self, int which, x, params, shape):
         xa, pa = self._vector(X, x), self._vector(PARAMS, params)
         out = np.empty(shape)  # reshape(-1) below is a view of it, not a copy
-        cdef double[::1] xv_ = xa
-        cdef double[::1] pv_ = pa
+        cdef const double[::1] xv_ = xa
+        cdef const double[::1] pv_ = pa
         cdef double[::1] ov_ = out.reshape(-1)
         with nogil:
             if which == 0:
@@ -145,9 +145,9 @@ cdef class Kernel:
         """Mean wall time (s) of one C right-hand side, timed in a C loop (no Python per call)."""
         xa, ia, pa = np.array(self._vector(X, x)), self._vector(INPUTS, inputs), self._vector(PARAMS, params)
         out = np.zeros(self.nx)
-        cdef double[::1] xv_ = xa
-        cdef double[::1] iv_ = ia
-        cdef double[::1] pv_ = pa
+        cdef double[::1] xv_ = xa  # a copy: the timing loop perturbs it
+        cdef const double[::1] iv_ = ia
+        cdef const double[::1] pv_ = pa
         cdef double[::1] ov_ = out
         cdef timespec start, stop
         cdef long i

@@ -1,4 +1,4 @@
-"""The gaitsim command line: `gaitsim passive`, `gaitsim bench kernels`, `gaitsim mjcf`, `gaitsim parameters`."""
+"""The gaitsim command line: passive, convergence, bench (kernels, drop), mjcf, parameters."""
 from __future__ import annotations
 
 import argparse
@@ -68,6 +68,15 @@ def main(argv=None) -> int:
     p.add_argument("--symbolic-solve", type=float, default=0.0, metavar="SECONDS",
                    help="also try a fully symbolic M^-1 f with sympy for at most SECONDS (default: skip)")
     p.set_defaults(func=_bench)
+
+    p = sub.add_parser("convergence", help="the seed's Table 1: drop test at 1e-5, 1e-7, 1e-9 for every backend")
+    p.add_argument("--contact", nargs="+", default=["impact", "volumetric"], choices=["impact", "volumetric"])
+    p.add_argument("--backends", nargs="+", default=["gaitsim", "cvode", "scipy-bdf", "scipy-lsoda"],
+                   choices=["gaitsim", "gaitsim-rodas3", "cvode", "scipy-bdf", "scipy-lsoda", "scipy-radau"])
+    p.add_argument("--duration", type=float, default=10.0, help="simulated seconds (default 10, as the seed)")
+    p.add_argument("--out", default="out/convergence", help="output folder for the JSON and the figure")
+    p.add_argument("--json", action="store_true", help="print JSON instead of Markdown")
+    p.set_defaults(func=lambda a: __import__("gaitsim.convergence", fromlist=["x"]).main_convergence(a))
 
     p = sub.add_parser("mjcf", help="write the model as MuJoCo MJCF (same parameters)")
     p.add_argument("--model", default="gait2d")

@@ -21,3 +21,22 @@ def random_states(model, n, seed):
     q = rng.uniform(-1, 1, (n, model.nq)) * q_scale
     u = rng.normal(0.0, 2.0, (n, model.nq))
     return np.hstack([q, u])
+
+
+@pytest.fixture(scope="session")
+def sled(tmp_path_factory):
+    """A synthetic 1 kg sled with two contact spheres, generated and compiled on demand."""
+    pytest.importorskip("sympy", reason="building the test sled needs the [generate] extra")
+    from pathlib import Path
+
+    from gaitsim._kernels import Kernel
+    from gaitsim.model import Model
+    from modelgen.build import compile_model, import_extension
+    from modelgen.derive import derive
+    from modelgen.emit import emit
+    from modelgen.spec import load_spec
+
+    tmp = tmp_path_factory.mktemp("sled")
+    emit(derive(load_spec(Path(__file__).parent / "specs" / "sled.toml")), tmp, spec_rel="tests/specs/sled.toml")
+    path, _ = compile_model(tmp / "sled", tmp / "build")
+    return Model(Kernel(import_extension(path).model))

@@ -1,0 +1,267 @@
+# cython: language_level=3, boundscheck=False, wraparound=False
+"""Python face of the contact-augmented system and the C integrator (src/contact.c, src/integrator.c).
+
+A System owns copies of everything the C reads (parameters, inputs, contact settings), so nothing
+it points to can be freed or changed under it. One integrate() call runs entirely in C.
+"""
+import numpy as np
+
+from cpython.pycapsule cimport PyCapsule_GetPointer, PyCapsule_IsValid
+from libc.string cimport memset
+
+cdef extern from "gaitsim_model.h" nogil:
+    ctypedef struct gs_model:
+        int abi
+        const char *name
+        int nq, nx, ninput, nparam, ncontact, npoint, nkin
+
+cdef extern from "gaitsim_contact.h" nogil:
+    int GS_MAX_CONTACTS, GS_MAX_INPUTS, GS_MAX_Q, GS_NCONTACT_OUT
+    ctypedef struct gs_bristle:
+        double mu_s, mu_d, v_stribeck, sigma0, sigma1, sigma2, beta, tau_release
+    ctypedef struct gs_cap:
+        double volume, centroid_depth, area, second_moment
+    ctypedef struct gs_contact:
+        int normal, friction
+        double radius, k, e, c_max, d_max, k_v, a, mu_s, mu_d, v_s, v_d
+        gs_bristle bristle
+        int z_index, input_fx
+    ctypedef struct gs_system:
+        const gs_model *model
+        const double *params
+        const double *inputs
+        int ncontact
+        gs_contact contact[16]
+        int nz
+        int joint_input[64]
+        double joint_stiffness, joint_damping
+        double joint_rest[64]
+    double gs_step(double x, double x0, double h0, double x1, double h1)
+    double gs_impact_force(double d, double ddot, double k, double e, double c_max, double d_max)
+    double gs_coulomb_mu(double v, double mu_s, double mu_d, double v_s, double v_d)
+    gs_cap gs_sphere_cap(double R, double d)
+    double gs_bristle_zdot(const gs_bristle *b, double z, double v)
+    double gs_bristle_mu(const gs_bristle *b, double z, double v, double zdot)
+    int gs_system_rhs(const gs_system *s, double t, const double *y, double *ydot)
+    void gs_system_contact_outputs(const gs_system *s, const double *y, double *out)
+    void gs_system_clearance(const gs_system *s, const double *y, double *g)
+
+cdef extern from "gaitsim_integrator.h" nogil:
+    ctypedef int (*gs_rhs_fn)(void *ctx, double t, const double *y, double *ydot) noexcept nogil
+    ctypedef void (*gs_event_fn)(void *ctx, double t, const double *y, double *g) noexcept nogil
+    ctypedef struct gs_options:
+        int method
+        double rtol, atol, h_init, h_max, h_event
+        long max_steps
+        double max_wall_s
+        int jacobian_max_age, restart_on_events
+    ctypedef struct gs_stats:
+        long steps, rejected, rhs_evals, jacobians, factorizations, events
+        int status
+        double t_reached
+        int nout_filled
+        char message[256]
+    int gs_integrate(int n, gs_rhs_fn f, void *ctx, gs_event_fn events, int nevents, double t0,
+                     const double *y0, int nout, const double *t_out, double *y_out, const gs_options *opt,
+                     gs_stats *stats, int max_events, double *event_t, int *event_index, int *event_dir)
+
+NORMAL_LAWS = {"impact": 0, "volumetric": 1}
+FRICTION_LAWS = {"none": 0, "coulomb": 1, "bristle": 2}
+METHODS = {"ros34pw2": 0, "rodas3": 1}
+STATUS = {0: "success", 1: "step size underflow", 2: "right-hand side failure", 3: "non-finite state",
+          4: "step limit", 5: "wall-time limit", 6: "singular iteration matrix", 7: "bad input"}
+CONTACT_OUTPUTS = ("penetration", "penetration_rate", "normal_force", "tangential_force", "fx", "fy", "mz", "slip")
+
+
+# Scalar laws, for tests against numpy (the C the system uses, unchanged).
+def step(double x, double x0, double h0, double x1, double h1):
+    return gs_step(x, x0, h0, x1, h1)
+
+
+def impact_force(double d, double ddot, double k, double e, double c_max, double d_max):
+    return gs_impact_force(d, ddot, k, e, c_max, d_max)
+
+
+def coulomb_mu(double v, double mu_s, double mu_d, double v_s, double v_d):
+    return gs_coulomb_mu(v, mu_s, mu_d, v_s, v_d)
+
+
+def sphere_cap(double radius, double depth):
+    cdef gs_cap c = gs_sphere_cap(radius, depth)
+    return {"volume": c.volume, "centroid_depth": c.centroid_depth, "area": c.area,
+            "second_moment": c.second_moment}
+
+
+cdef gs_bristle _bristle(dict p):
+    cdef gs_bristle b
+    b.mu_s, b.mu_d, b.v_stribeck = p["mu_s"], p["mu_d"], p["v_stribeck"]
+    b.sigma0, b.sigma1, b.sigma2 = p["sigma0"], p["sigma1"], p["sigma2"]
+    b.beta, b.tau_release = p["beta"], p["tau_release"]
+    return b
+
+
+def bristle_zdot(dict p, double z, double v):
+    cdef gs_bristle b = _bristle(p)
+    return gs_bristle_zdot(&b, z, v)
+
+
+def bristle_mu(dict p, double z, double v, double zdot):
+    cdef gs_bristle b = _bristle(p)
+    return gs_bristle_mu(&b, z, v, zdot)
+
+
+cdef int _rhs(void *ctx, double t, const double *y, double *ydot) noexcept nogil:
+    return gs_system_rhs(<const gs_system *> ctx, t, y, ydot)
+
+
+cdef void _clearance(void *ctx, double t, const double *y, double *g) noexcept nogil:
+    gs_system_clearance(<const gs_system *> ctx, y, g)
+
+
+cdef class System:
+    """Model + contact laws + passive joints; state y = [model state x, bristle deflections z]."""
+    cdef gs_system s
+    cdef object _capsule, _params, _inputs
+    cdef readonly int ny, nx, nz, ncontact
+
+    def __cinit__(self, capsule, params, inputs, list contacts, joint_input, double joint_stiffness=0.0,
+                  double joint_damping=0.0, joint_rest=None):
+        if not PyCapsule_IsValid(capsule, "gaitsim.gs_model"):
+            raise TypeError("System() takes the `model` capsule of a compiled gaitsim model")
+        memset(&self.s, 0, sizeof(gs_system))
+        cdef const gs_model *m = <const gs_model *> PyCapsule_GetPointer(capsule, "gaitsim.gs_model")
+        self._capsule = capsule
+        if m.ncontact != len(contacts) or m.ncontact > GS_MAX_CONTACTS or m.nkin != 6:
+            raise ValueError(f"{m.name.decode()}: {m.ncontact} contacts need {m.ncontact} contact settings, "
+                             f"got {len(contacts)}")
+        if m.ninput > GS_MAX_INPUTS or m.nq > GS_MAX_Q:
+            raise ValueError(f"{m.name.decode()} is larger than the system supports")
+        self._params = np.array(params, dtype=np.float64, order="C")
+        self._inputs = np.array(inputs, dtype=np.float64, order="C")
+        if self._params.shape != (m.nparam,) or self._inputs.shape != (m.ninput,):
+            raise ValueError(f"params must have {m.nparam} and inputs {m.ninput} entries")
+        cdef double[::1] pv = self._params
+        cdef double[::1] iv = self._inputs
+        self.s.model = m
+        self.s.params = &pv[0]
+        self.s.inputs = &iv[0]
+        self.s.ncontact = m.ncontact
+        nz = 0
+        for i, c in enumerate(contacts):
+            self.s.contact[i].normal = NORMAL_LAWS[c["normal"]]
+            self.s.contact[i].friction = FRICTION_LAWS[c["friction"]]
+            self.s.contact[i].radius = c["radius"]
+            self.s.contact[i].input_fx = c["input_fx"]
+            for key in ("k", "e", "c_max", "d_max", "k_v", "a", "mu_s", "mu_d", "v_s", "v_d"):
+                if key in c:
+                    _set_field(&self.s.contact[i], key, c[key])
+            if c["friction"] == "bristle":
+                self.s.contact[i].bristle = _bristle(c["bristle"])
+                self.s.contact[i].z_index = nz
+                nz += 1
+            else:
+                self.s.contact[i].z_index = -1
+        self.s.nz = nz
+        ji = np.asarray(joint_input, dtype=int)
+        rest = np.zeros(m.nq) if joint_rest is None else np.asarray(joint_rest, dtype=float)
+        for i in range(m.nq):
+            self.s.joint_input[i] = ji[i]
+            self.s.joint_rest[i] = rest[i]
+        self.s.joint_stiffness = joint_stiffness
+        self.s.joint_damping = joint_damping
+        self.nx, self.nz, self.ny, self.ncontact = m.nx, nz, m.nx + nz, m.ncontact
+
+    cdef object _y(self, y):
+        arr = np.ascontiguousarray(y, dtype=np.float64)
+        if arr.shape != (self.ny,):
+            raise ValueError(f"system state must have {self.ny} entries (model state, then {self.nz} bristle "
+                             f"deflections); got shape {arr.shape}")
+        return arr
+
+    def rhs(self, double t, y):
+        """y' as a new array; ArithmeticError if the model's mass matrix is not positive definite."""
+        ya = self._y(y)
+        out = np.empty(self.ny)
+        cdef const double[::1] yv = ya
+        cdef double[::1] ov = out
+        cdef int status
+        with nogil:
+            status = gs_system_rhs(&self.s, t, &yv[0], &ov[0])
+        if status:
+            raise ArithmeticError(f"mass matrix not positive definite (pivot {status})")
+        return out
+
+    def contact_outputs(self, Y):
+        """(n, ncontact, 8) for states Y (n, ny): penetration, its rate, normal and tangential
+        force, fx, fy, mz (about the sphere centre) and slip velocity."""
+        Ya = np.ascontiguousarray(np.atleast_2d(Y), dtype=np.float64)
+        if Ya.ndim != 2 or Ya.shape[1] != self.ny:
+            raise ValueError(f"states must have {self.ny} columns; got shape {Ya.shape}")
+        out = np.empty((Ya.shape[0], self.ncontact, GS_NCONTACT_OUT))
+        cdef const double[:, ::1] yv = Ya
+        cdef double[:, :, ::1] ov = out
+        cdef Py_ssize_t i
+        with nogil:
+            for i in range(yv.shape[0]):
+                gs_system_contact_outputs(&self.s, &yv[i, 0], &ov[i, 0, 0])
+        return out
+
+    def clearance(self, y):
+        """Per contact, the height of the sphere's lowest point above the floor (m)."""
+        ya = self._y(y)
+        out = np.empty(self.ncontact)
+        cdef const double[::1] yv = ya
+        cdef double[::1] ov = out
+        gs_system_clearance(&self.s, &yv[0], &ov[0])
+        return out
+
+    def integrate(self, double t0, y0, t_out, str method="ros34pw2", double rtol=1e-6, double atol=1e-6,
+                  double h_init=0.0, double h_max=0.0, double h_event=0.0, long max_steps=0,
+                  double max_wall_s=0.0, int jacobian_max_age=20, bint events=True, int max_events=4096):
+        """Integrate in C; returns (y_out (nout, ny), stats dict, events (times, contact, direction))."""
+        ya = self._y(y0)
+        ta = np.ascontiguousarray(t_out, dtype=np.float64)
+        if ta.ndim != 1 or ta.shape[0] < 1:
+            raise ValueError("t_out must be a non-empty vector of output times")
+        if method not in METHODS:
+            raise ValueError(f"method must be one of {sorted(METHODS)}, got {method!r}")
+        y_out = np.empty((ta.shape[0], self.ny))
+        ev_t = np.empty(max(max_events, 1))
+        ev_i = np.empty(max(max_events, 1), dtype=np.intc)
+        ev_d = np.empty(max(max_events, 1), dtype=np.intc)
+        cdef const double[::1] yv = ya
+        cdef const double[::1] tv = ta
+        cdef double[:, ::1] ov = y_out
+        cdef double[::1] etv = ev_t
+        cdef int[::1] eiv = ev_i
+        cdef int[::1] edv = ev_d
+        cdef gs_options opt
+        cdef gs_stats st
+        opt.method = METHODS[method]
+        opt.rtol, opt.atol, opt.h_init, opt.h_max, opt.h_event = rtol, atol, h_init, h_max, h_event
+        opt.max_steps, opt.max_wall_s, opt.jacobian_max_age = max_steps, max_wall_s, jacobian_max_age
+        opt.restart_on_events = 1
+        cdef int nev = self.ncontact if events else 0
+        cdef int nout = ta.shape[0]
+        with nogil:
+            gs_integrate(self.ny, _rhs, &self.s, _clearance, nev, t0, &yv[0], nout, &tv[0], &ov[0, 0],
+                         &opt, &st, max_events, &etv[0], &eiv[0], &edv[0])
+        n_logged = min(st.events, max_events)
+        stats = {"status": st.status, "status_name": STATUS.get(st.status, "?"),
+                 "message": st.message.decode("utf-8", "replace"), "t_reached": st.t_reached,
+                 "steps": st.steps, "rejected": st.rejected, "rhs_evals": st.rhs_evals, "jacobians": st.jacobians,
+                 "factorizations": st.factorizations, "events": st.events, "nout_filled": st.nout_filled}
+        return y_out, stats, (ev_t[:n_logged].copy(), ev_i[:n_logged].copy(), ev_d[:n_logged].copy())
+
+
+cdef void _set_field(gs_contact *c, str key, double v):
+    if key == "k": c.k = v
+    elif key == "e": c.e = v
+    elif key == "c_max": c.c_max = v
+    elif key == "d_max": c.d_max = v
+    elif key == "k_v": c.k_v = v
+    elif key == "a": c.a = v
+    elif key == "mu_s": c.mu_s = v
+    elif key == "mu_d": c.mu_d = v
+    elif key == "v_s": c.v_s = v
+    elif key == "v_d": c.v_d = v

@@ -1,0 +1,132 @@
+"""Contact laws on the model's foot spheres: settings, validation, and the system they make.
+
+The laws themselves are C (src/contact.c); this module reads their parameters (data/contact.toml,
+or a file of the user's that overrides some), checks them, and builds the contact-augmented
+system y' = f(y) whose state is the model state followed by one bristle deflection per contact
+with bristle friction.
+"""
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from . import _sim
+from .model import Model
+
+DEFAULTS_FILE = Path(__file__).parent / "data" / "contact.toml"
+NORMAL_LAWS = ("impact", "volumetric")
+FRICTION_LAWS = ("none", "coulomb", "bristle")
+_REQUIRED = {
+    "impact": ("k", "e", "c_max", "d_max"),
+    "volumetric": ("k_v", "a"),
+    "coulomb": ("mu_s", "mu_d", "v_s", "v_d"),
+    "bristle": ("mu_s", "mu_d", "v_stribeck", "sigma0", "sigma1", "sigma2", "beta", "tau_release"),
+    "passive_joints": ("stiffness", "damping"),
+}
+_MAY_BE_ZERO = {"sigma1", "sigma2", "stiffness", "damping", "c_max", "a"}
+
+
+class ContactSettingsError(ValueError):
+    """A contact settings file or value is malformed; the message names the file and the field."""
+
+
+def load_settings(path: str | Path | None = None) -> dict:
+    """The defaults, updated table by table with the file at `path` (if given), validated."""
+    settings = tomllib.loads(DEFAULTS_FILE.read_text())
+    where = str(DEFAULTS_FILE)
+    if path is not None:
+        where = str(path)
+        try:
+            user = tomllib.loads(Path(path).read_text())
+        except OSError as exc:
+            raise ContactSettingsError(f"{path}: cannot read contact settings: {exc.strerror}") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise ContactSettingsError(f"{path}: not valid TOML: {exc}") from None
+        for table, values in user.items():
+            if table not in settings:
+                raise ContactSettingsError(f"{path}: unknown table [{table}]; expected {sorted(settings)}")
+            if not isinstance(values, dict):
+                raise ContactSettingsError(f"{path}: [{table}] must be a table")
+            for key in values:
+                if key not in settings[table]:
+                    raise ContactSettingsError(f"{path}: [{table}]: unknown field '{key}'; "
+                                               f"expected {sorted(settings[table])}")
+            settings[table].update(values)
+    validate_settings(settings, where)
+    return settings
+
+
+def validate_settings(settings: dict, where: str = "contact settings") -> None:
+    for table, keys in _REQUIRED.items():
+        for key in keys:
+            value = settings.get(table, {}).get(key)
+            if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
+                raise ContactSettingsError(f"{where}: [{table}]: field '{key}' must be a finite number, got {value!r}")
+            if value < 0 or (value == 0 and key not in _MAY_BE_ZERO):
+                raise ContactSettingsError(f"{where}: [{table}]: field '{key}' must be positive, got {value!r}")
+    for table in ("coulomb", "bristle"):
+        t = settings[table]
+        if t["mu_s"] < t["mu_d"]:
+            raise ContactSettingsError(f"{where}: [{table}]: field 'mu_s' ({t['mu_s']}) must be at least mu_d ({t['mu_d']})")
+    if not settings["coulomb"]["v_s"] < settings["coulomb"]["v_d"]:
+        raise ContactSettingsError(f"{where}: [coulomb]: field 'v_s' must be below v_d")
+    if not 0 < settings["bristle"]["beta"] < 1:
+        raise ContactSettingsError(f"{where}: [bristle]: field 'beta' must lie strictly between 0 and 1")
+
+
+class ContactSystem:
+    """The model with contact laws on every sphere and passive joints; y = [x, z]."""
+
+    def __init__(self, model: Model, params, normal: str = "impact", friction: str = "coulomb",
+                 settings: dict | None = None, inputs=None, passive_joints: bool = True, joint_rest=None):
+        if normal not in NORMAL_LAWS:
+            raise ValueError(f"normal contact law must be one of {NORMAL_LAWS}, got {normal!r}")
+        if friction not in FRICTION_LAWS:
+            raise ValueError(f"friction law must be one of {FRICTION_LAWS}, got {friction!r}")
+        self.model, self.normal, self.friction = model, normal, friction
+        self.settings = copy.deepcopy(settings if settings is not None else load_settings())
+        validate_settings(self.settings)
+        self.params = np.array(params, dtype=float)
+        p = dict(zip(model.param_names, self.params))
+        contacts = []
+        for c in model.contact_names:
+            entry = {"normal": normal, "friction": friction, "radius": p[f"{c}_radius"],
+                     "input_fx": model.input_names.index(f"{c}_fx")}
+            entry.update(self.settings[normal])
+            if friction == "coulomb":
+                entry.update(self.settings["coulomb"])
+            elif friction == "bristle":
+                entry["bristle"] = dict(self.settings["bristle"])
+            contacts.append(entry)
+        joint_input = [model.input_names.index(f"tau_{q}") if f"tau_{q}" in model.input_names else -1
+                       for q in model.coordinate_names]
+        pj = self.settings["passive_joints"] if passive_joints else {"stiffness": 0.0, "damping": 0.0}
+        self.inputs = model.inputs() if inputs is None else np.array(inputs, dtype=float)
+        rest = np.zeros(model.nq) if joint_rest is None else np.asarray(joint_rest, dtype=float)
+        self.kernel = _sim.System(model.kernel.capsule, self.params, self.inputs, contacts, joint_input,
+                                  pj["stiffness"], pj["damping"], rest)
+        self.bristle_names = tuple(f"z_{c}" for c in model.contact_names) if friction == "bristle" else ()
+        self.state_names = model.state_names + self.bristle_names
+        self.ny = self.kernel.ny
+        self.rhs = self.kernel.rhs
+        self.clearance = self.kernel.clearance
+
+    def __repr__(self):
+        return f"ContactSystem({self.model.name}, {self.normal} contact, {self.friction} friction, {self.ny} states)"
+
+    @property
+    def label(self) -> str:
+        return f"{self.normal}+{self.friction}"
+
+    def initial_state(self, x) -> np.ndarray:
+        """A system state from a model state (bristles undeflected)."""
+        return np.concatenate([np.asarray(x, dtype=float), np.zeros(self.ny - self.model.nx)])
+
+    def contact_outputs(self, Y) -> dict[str, np.ndarray]:
+        """Per output name (penetration, normal_force, ...), an (n, ncontact) array."""
+        out = self.kernel.contact_outputs(Y)
+        return {name: out[:, :, k] for k, name in enumerate(_sim.CONTACT_OUTPUTS)}

@@ -1,0 +1,72 @@
+"""The drop test: the seed's convergence study (Table 1), redone and raced.
+
+The unactuated 9-dof model with heel and metatarsal contacts on both feet is dropped onto the floor
+and simulated for 10 s. Documented initial condition (ours): a staggered standing pose (right hip
+flexed 0.15 rad with the knee bent 0.15 rad, left hip extended 0.10 rad with the knee bent 0.05 rad,
+trunk upright, both soles level), released at rest with the lowest sphere 5 cm above the floor.
+Leg joints carry passive spring-dampers about that pose (gaitsim/data/contact.toml), no muscles or
+motors: without them a model whose only contacts are its feet folds up through the floor.
+"""
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .contact import ContactSystem, load_settings
+from .model import Model, load_model
+from .simulate import simulate
+from .statics import standing_pose
+
+DROP_HEIGHT_M = 0.05
+DURATION_S = 10.0
+OUTPUT_RATE_HZ = 1000
+STAGGER = dict(hip_r=0.15, knee_r=-0.15, hip_l=-0.10, knee_l=-0.05)
+TOLERANCES = (1e-5, 1e-7, 1e-9)
+REFERENCE_RTOL = 1e-12
+# The seed's Table 1, wall seconds for 10 simulated seconds (DynaFlexPro ode15s; MSC Adams).
+SEED_TABLE_1 = {"dynaflexpro_ode15s": {1e-5: 4.1, 1e-7: 7.3, 1e-9: 30.0},
+                "adams": {1e-5: None, 1e-7: 33.0, 1e-9: 36.0}}  # Adams failed to converge at 1e-5
+SIGNALS = ("hip_x", "ankle_r", "heel_r_force")
+
+
+def drop_system(model: Model | None = None, normal: str = "impact", friction: str = "coulomb",
+                settings: dict | None = None) -> tuple[ContactSystem, np.ndarray]:
+    """The drop-test system and its documented initial state."""
+    model = model or load_model("gait2d")
+    params = model.default_parameters()
+    x0 = standing_pose(model, params, **STAGGER)
+    x0[model.index("state", "hip_y")] += DROP_HEIGHT_M
+    system = ContactSystem(model, params, normal, friction, settings or load_settings(),
+                           joint_rest=x0[: model.nq])
+    return system, system.initial_state(x0)
+
+
+def output_times(duration: float = DURATION_S, rate_hz: int = OUTPUT_RATE_HZ) -> np.ndarray:
+    return np.linspace(0.0, duration, int(round(duration * rate_hz)) + 1)
+
+
+def signals(system: ContactSystem, y: np.ndarray) -> dict[str, np.ndarray]:
+    """The three signals of the seed's study: hip x (the hips coincide in a planar model, so this is
+    the left hip's horizontal position), the right ankle angle and the right heel's normal force."""
+    m = system.model
+    forces = system.contact_outputs(np.nan_to_num(y))["normal_force"][:, m.index("contact", "heel_r")]
+    forces[np.isnan(y[:, 0])] = np.nan
+    return {"hip_x": y[:, m.index("state", "hip_x")], "ankle_r": y[:, m.index("state", "ankle_r")],
+            "heel_r_force": forces}
+
+
+def relative_error(signal: np.ndarray, reference: np.ndarray) -> float:
+    """The seed's measure: largest absolute difference over the largest absolute reference value."""
+    if np.any(~np.isfinite(signal)):
+        return float("nan")
+    return float(np.max(np.abs(signal - reference)) / np.max(np.abs(reference)))
+
+
+def reference_run(system, y0, t, rtol=REFERENCE_RTOL, backend="gaitsim"):
+    ref = simulate(system, y0, t, backend, rtol=rtol, atol=rtol)
+    if not ref.ok:
+        raise RuntimeError(f"the reference run ({backend}, rtol {rtol:g}) failed: {ref.message}")
+    return ref

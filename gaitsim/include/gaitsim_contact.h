@@ -1,0 +1,91 @@
+/* gaitsim_contact.h: foot-ground contact laws and the contact-augmented system (hand-written).
+ *
+ * Conventions (shared/DESIGN.md sections 3-4): the ground is y = 0; penetration d > 0 into it, its
+ * rate positive while compressing. Forces are those of the ground on the body. Each law is written
+ * once here and called by the system right-hand side; tests compare each against numpy.
+ */
+#ifndef GAITSIM_CONTACT_H
+#define GAITSIM_CONTACT_H
+
+#include "gaitsim_model.h"
+
+#define GS_MAX_CONTACTS 16
+#define GS_MAX_INPUTS 128
+#define GS_MAX_Q 64
+
+enum gs_normal_law { GS_IMPACT = 0, GS_VOLUMETRIC = 1 };
+enum gs_friction_law { GS_NO_FRICTION = 0, GS_COULOMB = 1, GS_BRISTLE = 2 };
+
+/* Adams STEP: h0 for x <= x0, h1 for x >= x1, cubic (zero slope at both ends) between. */
+double gs_step(double x, double x0, double h0, double x1, double h1);
+
+/* Adams IMPACT: f = max(0, k d^e + STEP(d, 0, 0, d_max, c_max) ddot) for d > 0, else 0. */
+double gs_impact_force(double d, double ddot, double k, double e, double c_max, double d_max);
+
+/* Adams contact friction coefficient with its sign: F_t = mu(v) F_n opposes the slip v. */
+double gs_coulomb_mu(double v, double mu_s, double mu_d, double v_s, double v_d);
+
+/* A sphere of radius R penetrating d (0 <= d <= 2R) into a plane (Gonthier 2004). */
+typedef struct gs_cap {
+    double volume;          /* m^3: pi d^2 (3R - d) / 3 */
+    double centroid_depth;  /* m below the surface: d (4R - d) / (4 (3R - d)) */
+    double area;            /* m^2 of the contact disk: pi (2 R d - d^2) */
+    double second_moment;   /* m^5: integral of x^2 dV = pi d^3 (20R^2 - 15Rd + 3d^2) / 60 */
+} gs_cap;
+gs_cap gs_sphere_cap(double R, double d);
+
+/* Elasto-plastic bristle friction (Dupont et al. 2002), per unit normal force.
+ * z: bristle deflection (m); v: slip velocity. Steady-state friction coefficient
+ * f_ss(v) = mu_d + (mu_s - mu_d) exp(-(v / v_stribeck)^2), steady deflection z_ss = f_ss / sigma0.
+ * Below the breakaway deflection z_ba = beta mu_d / sigma0 the bristle is a pure spring (alpha = 0),
+ * which gives true stiction; between z_ba and z_ss alpha rises smoothly to 1 (LuGre).
+ *   dz/dt = v (1 - alpha(z, v) |z| / z_ss)   (alpha = 0 when z and v have opposite signs)
+ *   mu    = -(sigma0 z + sigma1 dz/dt) - sigma2 v   so F_t = mu F_n. */
+typedef struct gs_bristle {
+    double mu_s, mu_d, v_stribeck;  /* -, -, m/s */
+    double sigma0;                  /* 1/m: tangential stiffness per newton of normal force */
+    double sigma1;                  /* s/m: bristle damping per newton of normal force */
+    double sigma2;                  /* s/m: viscous friction per newton of normal force */
+    double beta;                    /* z_ba / (mu_d / sigma0), 0 < beta < 1 */
+    double tau_release;             /* s: out of contact, z relaxes to 0 with this time constant */
+} gs_bristle;
+double gs_bristle_zdot(const gs_bristle *b, double z, double v);
+double gs_bristle_mu(const gs_bristle *b, double z, double v, double zdot);
+
+typedef struct gs_contact {
+    int normal;            /* enum gs_normal_law */
+    int friction;          /* enum gs_friction_law */
+    double radius;         /* m (from the model parameters) */
+    double k, e, c_max, d_max;          /* IMPACT: N/m^e, -, N s/m, m */
+    double k_v, a;                      /* volumetric: N/m^3, s/m */
+    double mu_s, mu_d, v_s, v_d;        /* Coulomb: -, -, m/s (stiction), m/s (sliding) */
+    gs_bristle bristle;
+    int z_index;           /* bristle state index after the model state, or -1 */
+    int input_fx;          /* model input index of this contact's fx (fy, mz follow) */
+} gs_contact;
+
+/* The model plus contact laws and passive joints: y = [x (model state), z (bristle states)]. */
+typedef struct gs_system {
+    const gs_model *model;
+    const double *params;          /* model parameters, nparam */
+    const double *inputs;          /* constant inputs (joint torques); contact slots are overwritten */
+    int ncontact;
+    gs_contact contact[GS_MAX_CONTACTS];
+    int nz;                        /* bristle states */
+    int joint_input[GS_MAX_Q];     /* per coordinate: the input index of its joint torque, or -1 */
+    double joint_stiffness;        /* N m/rad, passive spring towards joint_rest (0: none) */
+    double joint_damping;          /* N m s/rad */
+    double joint_rest[GS_MAX_Q];
+} gs_system;
+
+/* Per contact, GS_NCONTACT_OUT values: */
+#define GS_NCONTACT_OUT 8  /* penetration, penetration rate, normal force, tangential force, fx, fy, mz, slip */
+
+/* Returns 0, or the model's status (mass matrix not positive definite). */
+int gs_system_rhs(const gs_system *s, double t, const double *y, double *ydot);
+/* Contact outputs (GS_NCONTACT_OUT per contact) at state y. */
+void gs_system_contact_outputs(const gs_system *s, const double *y, double *out);
+/* Event functions: per contact, the height of the sphere's lowest point above the floor (m). */
+void gs_system_clearance(const gs_system *s, const double *y, double *g);
+
+#endif

@@ -1,0 +1,57 @@
+/* gaitsim_integrator.h: a stiff, error-controlled Rosenbrock integrator in C (hand-written).
+ *
+ * It knows nothing of biomechanics (the SUNDIALS way): a right-hand side, optional event
+ * functions, output times. Linearly implicit Rosenbrock-W methods need no Newton iteration: each
+ * stage is one solve with (I/(h gamma) - J), J a finite-difference Jacobian, LU-factored densely.
+ * The W-method (Rang & Angermann 2005, ROS34PW2) keeps its order with an approximate Jacobian, so
+ * J is reused across steps and only refactored when h changes. Dense output is cubic Hermite;
+ * memory grows with the number of output times, never with the number of steps.
+ */
+#ifndef GAITSIM_INTEGRATOR_H
+#define GAITSIM_INTEGRATOR_H
+
+typedef int (*gs_rhs_fn)(void *ctx, double t, const double *y, double *ydot);  /* nonzero: failure */
+typedef void (*gs_event_fn)(void *ctx, double t, const double *y, double *g);
+
+enum gs_method { GS_ROS34PW2 = 0, GS_RODAS3 = 1 };
+
+enum gs_status {
+    GS_SUCCESS = 0,
+    GS_STEP_UNDERFLOW = 1,   /* step size fell below the round-off limit */
+    GS_RHS_FAILURE = 2,      /* the right-hand side reported failure at every retry */
+    GS_NONFINITE = 3,        /* NaN or Inf that step-size reduction could not cure */
+    GS_MAX_STEPS = 4,
+    GS_WALL_TIME = 5,
+    GS_SINGULAR = 6,         /* iteration matrix singular at every retry */
+    GS_BAD_INPUT = 7,
+};
+
+typedef struct gs_options {
+    int method;             /* enum gs_method */
+    double rtol, atol;
+    double h_init;          /* first step, s (0: estimated) */
+    double h_max;           /* largest step, s (0: unlimited) */
+    double h_event;         /* first step after an event restart, s (0: 1e-5) */
+    long max_steps;         /* 0: unlimited */
+    double max_wall_s;      /* 0: unlimited */
+    int jacobian_max_age;   /* W-method: accepted steps a Jacobian is reused (1: every step) */
+    int restart_on_events;  /* locate each event and restart the step there (1) or only record (0) */
+} gs_options;
+
+typedef struct gs_stats {
+    long steps, rejected, rhs_evals, jacobians, factorizations, events;
+    int status;             /* enum gs_status */
+    double t_reached;
+    int nout_filled;        /* output rows written (the rest are NaN on failure) */
+    char message[256];
+} gs_stats;
+
+/* Integrate y' = f(t, y) from t0 over the increasing output times t_out (nout of them), writing
+ * y at each into y_out (nout x n, row-major). Events: where a component of g changes sign, its time
+ * is located on the dense output and logged (at most max_events: time, index, direction +1 rising,
+ * -1 falling) and, with restart_on_events, the integration restarts there. Returns stats->status. */
+int gs_integrate(int n, gs_rhs_fn f, void *ctx, gs_event_fn events, int nevents, double t0, const double *y0,
+                 int nout, const double *t_out, double *y_out, const gs_options *opt, gs_stats *stats,
+                 int max_events, double *event_t, int *event_index, int *event_dir);
+
+#endif

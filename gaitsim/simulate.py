@@ -1,0 +1,124 @@
+"""Simulation through one API, with the integrator chosen by name.
+
+`gaitsim` is ours (C, Rosenbrock-W ROS34PW2, events restart the step); `gaitsim-rodas3` is the
+same engine with the RODAS3 tableau. The reference backends call the same C system through its
+Python face: `cvode` (SUNDIALS CVODE, BDF, via scikit-sundae) and scipy's `solve_ivp` with BDF,
+LSODA or Radau. Failures come back in the result (status, message), never as a crash or a hang.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .contact import ContactSystem
+
+BACKENDS = ("gaitsim", "gaitsim-rodas3", "cvode", "scipy-bdf", "scipy-lsoda", "scipy-radau")
+
+
+@dataclass
+class SimulationResult:
+    backend: str
+    t: np.ndarray
+    y: np.ndarray  # (len(t), ny); NaN rows past a failure
+    ok: bool
+    message: str
+    wall_s: float
+    rtol: float
+    atol: float
+    stats: dict = field(default_factory=dict)
+    events: list = field(default_factory=list)  # (time, contact name, "onset" | "loss")
+
+
+def simulate(system: ContactSystem, y0, t_out, backend: str = "gaitsim", rtol: float = 1e-6,
+             atol: float | None = None, max_wall_s: float = 600.0, max_steps: int = 0) -> SimulationResult:
+    """Integrate the system from y0 at t_out[0] and return it at every time of t_out."""
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    t_out = np.asarray(t_out, dtype=float)
+    if t_out.ndim != 1 or len(t_out) < 2 or np.any(np.diff(t_out) <= 0):
+        raise ValueError("t_out must be at least two strictly increasing output times")
+    y0 = np.asarray(y0, dtype=float)
+    if y0.shape != (system.ny,):
+        raise ValueError(f"y0 must have {system.ny} entries ({', '.join(system.state_names)}); got {y0.shape}")
+    atol = rtol if atol is None else atol
+    run = {"gaitsim": _native, "gaitsim-rodas3": _native, "cvode": _cvode}.get(backend, _scipy)
+    return run(system, y0, t_out, backend, rtol, atol, max_wall_s, max_steps)
+
+
+def _native(system, y0, t_out, backend, rtol, atol, max_wall_s, max_steps):
+    method = "rodas3" if backend.endswith("rodas3") else "ros34pw2"
+    start = time.perf_counter()
+    y, stats, (ev_t, ev_i, ev_d) = system.kernel.integrate(t_out[0], y0, t_out, method=method, rtol=rtol, atol=atol,
+                                                            max_wall_s=max_wall_s, max_steps=max_steps)
+    wall = time.perf_counter() - start
+    names = system.model.contact_names
+    events = [(float(t), names[i], "onset" if d < 0 else "loss") for t, i, d in zip(ev_t, ev_i, ev_d)]
+    return SimulationResult(backend, t_out, y, stats["status"] == 0, stats["message"], wall, rtol, atol, stats, events)
+
+
+def _scipy(system, y0, t_out, backend, rtol, atol, max_wall_s, max_steps):
+    from scipy.integrate import solve_ivp
+
+    method = {"scipy-bdf": "BDF", "scipy-lsoda": "LSODA", "scipy-radau": "Radau"}[backend]
+    deadline = time.perf_counter() + max_wall_s
+    calls = [0]
+
+    def rhs(t, y):
+        calls[0] += 1
+        if calls[0] % 1000 == 0 and time.perf_counter() > deadline:
+            raise TimeoutError
+        return system.rhs(t, y)
+
+    start = time.perf_counter()
+    try:
+        sol = solve_ivp(rhs, (t_out[0], t_out[-1]), y0, method=method, t_eval=t_out, rtol=rtol, atol=atol)
+    except TimeoutError:
+        return _failed(system, t_out, backend, rtol, atol, time.perf_counter() - start,
+                       f"wall-time limit ({max_wall_s:g} s) reached", calls[0])
+    except ArithmeticError as exc:
+        return _failed(system, t_out, backend, rtol, atol, time.perf_counter() - start, str(exc), calls[0])
+    wall = time.perf_counter() - start
+    y = np.full((len(t_out), system.ny), np.nan)
+    y[: sol.y.shape[1]] = sol.y.T
+    stats = {"rhs_evals": int(sol.nfev), "jacobians": int(sol.njev), "factorizations": int(sol.nlu)}
+    return SimulationResult(backend, t_out, y, sol.status == 0, sol.message, wall, rtol, atol, stats)
+
+
+def _cvode(system, y0, t_out, backend, rtol, atol, max_wall_s, max_steps):
+    try:
+        from sksundae.cvode import CVODE
+    except ImportError as exc:
+        raise ImportError("the cvode backend needs scikit-sundae (pip install scikit-sundae; in the [test] extra)") from exc
+    deadline = time.perf_counter() + max_wall_s
+    calls = [0]
+    timed_out = [False]
+
+    def rhs(t, y, yp):
+        calls[0] += 1
+        if calls[0] % 1000 == 0 and time.perf_counter() > deadline:
+            timed_out[0] = True
+            yp[:] = np.nan  # makes CVODE stop with a failure we report as the time limit
+            return
+        yp[:] = system.rhs(t, y)
+
+    solver = CVODE(rhs, method="BDF", rtol=rtol, atol=atol, max_num_steps=max_steps or 10**9)
+    start = time.perf_counter()
+    sol = solver.solve(t_out, y0)
+    wall = time.perf_counter() - start
+    y = np.full((len(t_out), system.ny), np.nan)
+    n = min(len(sol.t), len(t_out))
+    y[:n] = np.asarray(sol.y)[:n]
+    ok = bool(sol.success) and n == len(t_out)
+    message = f"wall-time limit ({max_wall_s:g} s) reached" if timed_out[0] else str(sol.message)
+    stats = {"rhs_evals": calls[0]}
+    for key in ("nfev", "njev", "nsteps"):
+        if hasattr(sol, key):
+            stats[key] = int(getattr(sol, key))
+    return SimulationResult(backend, t_out, y, ok, message, wall, rtol, atol, stats)
+
+
+def _failed(system, t_out, backend, rtol, atol, wall, message, calls):
+    y = np.full((len(t_out), system.ny), np.nan)
+    return SimulationResult(backend, t_out, y, False, message, wall, rtol, atol, {"rhs_evals": calls})

@@ -1,0 +1,510 @@
+/* integrator.c: embedded Rosenbrock(-W) integration with dense output and events.
+ *
+ * Transformed form (Hairer & Wanner, Solving ODEs II, IV.7 (7.25)): with Gamma the lower-triangular
+ * stage matrix (constant diagonal gamma) and alpha the propagation matrix,
+ *   (I/(h gamma) - J) u_i = f(y + sum_j a_ij u_j) + sum_j (c_ij / h) u_j,   y1 = y + sum_i m_i u_i,
+ *   a = alpha Gamma^-1,  c = diag(1/gamma) - Gamma^-1,  m = b Gamma^-1 (and m_hat for the estimate).
+ * Autonomous systems only (the gait models are; time-dependent control enters through states).
+ */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "gaitsim_integrator.h"
+
+#define MAX_STAGES 4
+
+typedef struct tableau {
+    const char *name;
+    int stages, order;          /* order of the main method; the embedded one is order - 1 */
+    int w_method;               /* keeps its order with an inexact Jacobian: J may be reused */
+    double alpha[MAX_STAGES][MAX_STAGES], gamma[MAX_STAGES][MAX_STAGES], b[MAX_STAGES], b_hat[MAX_STAGES];
+} tableau;
+
+/* Coefficients as registered in PETSc's TSROSW (src/ts/impls/rosw/rosw.c). */
+static const tableau TABLEAUS[] = {
+    {"ROS34PW2 (Rang & Angermann 2005)", 4, 3, 1,
+     {{0, 0, 0, 0},
+      {8.7173304301691801e-01, 0, 0, 0},
+      {8.4457060015369423e-01, -1.1299064236484185e-01, 0, 0},
+      {0, 0, 1.0, 0}},
+     {{4.3586652150845900e-01, 0, 0, 0},
+      {-8.7173304301691801e-01, 4.3586652150845900e-01, 0, 0},
+      {-9.0338057013044082e-01, 5.4180672388095326e-02, 4.3586652150845900e-01, 0},
+      {2.4212380706095346e-01, -1.2232505839045147e+00, 5.4526025533510214e-01, 4.3586652150845900e-01}},
+     {2.4212380706095346e-01, -1.2232505839045147e+00, 1.5452602553351020e+00, 4.3586652150845900e-01},
+     {3.7810903145819369e-01, -9.6042292212423178e-02, 5.0000000000000000e-01, 2.1793326075422950e-01}},
+    {"RODAS3 (Sandu et al. 1997)", 4, 3, 0,
+     {{0, 0, 0, 0}, {0, 0, 0, 0}, {1.0, 0, 0, 0}, {0.75, -0.25, 0.5, 0}},
+     {{0.5, 0, 0, 0}, {1.0, 0.5, 0, 0}, {-0.25, -0.25, 0.5, 0}, {1.0 / 12, 1.0 / 12, -2.0 / 3, 0.5}},
+     {5.0 / 6, -1.0 / 6, -1.0 / 6, 0.5},
+     {0.75, -0.25, 0.5, 0}},
+};
+
+typedef struct transformed {
+    int s, order, w_method;
+    double gamma;
+    double a[MAX_STAGES][MAX_STAGES], c[MAX_STAGES][MAX_STAGES], m[MAX_STAGES], e[MAX_STAGES];  /* e = m - m_hat */
+} transformed;
+
+static void transform(const tableau *tb, transformed *tr)
+{
+    int s = tb->stages;
+    double inv[MAX_STAGES][MAX_STAGES] = {{0}};
+    for (int i = 0; i < s; ++i) {  /* inverse of the lower-triangular Gamma, column by column */
+        for (int j = 0; j <= i; ++j) {
+            double v = (i == j) ? 1.0 : 0.0;
+            for (int k = j; k < i; ++k)
+                v -= tb->gamma[i][k] * inv[k][j];
+            inv[i][j] = v / tb->gamma[i][i];
+        }
+    }
+    memset(tr, 0, sizeof(*tr));
+    tr->s = s;
+    tr->order = tb->order;
+    tr->w_method = tb->w_method;
+    tr->gamma = tb->gamma[0][0];
+    for (int i = 0; i < s; ++i) {
+        for (int j = 0; j < s; ++j) {
+            double acc = 0.0;
+            for (int k = 0; k < s; ++k)
+                acc += tb->alpha[i][k] * inv[k][j];
+            tr->a[i][j] = acc;
+            tr->c[i][j] = (i == j ? 1.0 / tb->gamma[i][i] : 0.0) - inv[i][j];
+        }
+        double m = 0.0, mh = 0.0;
+        for (int k = 0; k < s; ++k) {
+            m += tb->b[k] * inv[k][i];
+            mh += tb->b_hat[k] * inv[k][i];
+        }
+        tr->m[i] = m;
+        tr->e[i] = m - mh;
+    }
+}
+
+/* In-place LU with partial pivoting of the n x n row-major A. Returns 0, or 1 if singular. */
+static int lu_factor(int n, double *A, int *piv)
+{
+    for (int k = 0; k < n; ++k) {
+        int p = k;
+        double best = fabs(A[k * n + k]);
+        for (int i = k + 1; i < n; ++i)
+            if (fabs(A[i * n + k]) > best) {
+                best = fabs(A[i * n + k]);
+                p = i;
+            }
+        piv[k] = p;
+        if (!(best > 0.0) || !isfinite(best))
+            return 1;
+        if (p != k)
+            for (int j = 0; j < n; ++j) {
+                double tmp = A[k * n + j];
+                A[k * n + j] = A[p * n + j];
+                A[p * n + j] = tmp;
+            }
+        double inv = 1.0 / A[k * n + k];
+        for (int i = k + 1; i < n; ++i) {
+            double l = A[i * n + k] *= inv;
+            if (l != 0.0)
+                for (int j = k + 1; j < n; ++j)
+                    A[i * n + j] -= l * A[k * n + j];
+        }
+    }
+    return 0;
+}
+
+static void lu_solve(int n, const double *LU, const int *piv, double *b)
+{
+    /* lu_factor swapped whole rows (the L part too), so all interchanges come first, as in LAPACK. */
+    for (int k = 0; k < n; ++k)
+        if (piv[k] != k) {
+            double tmp = b[k];
+            b[k] = b[piv[k]];
+            b[piv[k]] = tmp;
+        }
+    for (int i = 1; i < n; ++i) {
+        double v = b[i];
+        for (int k = 0; k < i; ++k)
+            v -= LU[i * n + k] * b[k];
+        b[i] = v;
+    }
+    for (int i = n - 1; i >= 0; --i) {
+        double v = b[i];
+        for (int j = i + 1; j < n; ++j)
+            v -= LU[i * n + j] * b[j];
+        b[i] = v / LU[i * n + i];
+    }
+}
+
+/* Cubic Hermite on [t0, t0 + h] through (y0, f0) and (y1, f1) at theta in [0, 1]. */
+static void hermite(int n, double theta, double h, const double *y0, const double *f0, const double *y1,
+                    const double *f1, double *out)
+{
+    double t = theta, a = t * (t - 1.0);
+    for (int i = 0; i < n; ++i) {
+        double dy = y1[i] - y0[i];
+        out[i] = (1.0 - t) * y0[i] + t * y1[i] + a * ((1.0 - 2.0 * t) * dy + (t - 1.0) * h * f0[i] + t * h * f1[i]);
+    }
+}
+
+static double wall_seconds(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
+
+static int all_finite(int n, const double *v)
+{
+    for (int i = 0; i < n; ++i)
+        if (!isfinite(v[i]))
+            return 0;
+    return 1;
+}
+
+typedef struct workspace {
+    double *J, *LU, *u, *ynew, *fnew, *tmp, *err, *ytry, *fcur, *gprev, *gnew, *gtry, *ydense;
+    int *piv, *sign;
+} workspace;
+
+static int finish(gs_stats *st, int status, double t, const char *fmt, double value)
+{
+    st->status = status;
+    st->t_reached = t;
+    if (fmt)
+        snprintf(st->message, sizeof st->message, fmt, value, t);
+    else
+        snprintf(st->message, sizeof st->message, "integrated to t = %.9g s", t);
+    return status;
+}
+
+int gs_integrate(int n, gs_rhs_fn f, void *ctx, gs_event_fn events, int nevents, double t0, const double *y0,
+                 int nout, const double *t_out, double *y_out, const gs_options *opt, gs_stats *st,
+                 int max_events, double *event_t, int *event_index, int *event_dir)
+{
+    memset(st, 0, sizeof(*st));
+    for (int i = 0; i < nout * n; ++i)
+        y_out[i] = NAN;
+    if (n <= 0 || nout <= 0 || !(opt->rtol > 0.0) || !(opt->atol >= 0.0) || opt->method < 0 ||
+        opt->method >= (int)(sizeof TABLEAUS / sizeof TABLEAUS[0]))
+        return finish(st, GS_BAD_INPUT, t0, "bad arguments (n, nout, tolerances or method %g) at t = %g s", opt->method);
+    for (int i = 1; i < nout; ++i)
+        if (!(t_out[i] >= t_out[i - 1]))
+            return finish(st, GS_BAD_INPUT, t0, "output times must increase (at index %g, t = %g s)", i);
+    if (!(t_out[0] >= t0))
+        return finish(st, GS_BAD_INPUT, t0, "output times start before t0 (%g < %g s)", t_out[0]);
+
+    transformed tr;
+    transform(&TABLEAUS[opt->method], &tr);
+    const int s = tr.s;
+    workspace w;
+    size_t nn = (size_t)n * n;
+    double *block = calloc(2 * nn + (size_t)n * (MAX_STAGES + 8) + 3 * (size_t)(nevents + 1), sizeof(double));
+    int *iblock = calloc((size_t)n + nevents + 1, sizeof(int));
+    if (!block || !iblock) {
+        free(block);
+        free(iblock);
+        return finish(st, GS_BAD_INPUT, t0, "out of memory (n = %g) at t = %g s", n);
+    }
+    w.J = block;
+    w.LU = w.J + nn;
+    w.u = w.LU + nn;
+    w.ynew = w.u + (size_t)n * MAX_STAGES;
+    w.fnew = w.ynew + n;
+    w.tmp = w.fnew + n;
+    w.err = w.tmp + n;
+    w.ytry = w.err + n;
+    w.fcur = w.ytry + n;
+    w.ydense = w.fcur + n;
+    double *y = w.ydense + n;
+    w.gprev = y + n;
+    w.gnew = w.gprev + nevents + 1;
+    w.gtry = w.gnew + nevents + 1;
+    w.piv = iblock;
+    w.sign = iblock + n;
+
+    const double rtol = opt->rtol, atol = opt->atol;
+    const double t_end = t_out[nout - 1];
+    const double h_max = opt->h_max > 0.0 ? opt->h_max : INFINITY;
+    const double h_event = opt->h_event > 0.0 ? opt->h_event : 1e-5;
+    const int max_age = tr.w_method ? (opt->jacobian_max_age > 0 ? opt->jacobian_max_age : 1) : 1;
+    const double start_wall = wall_seconds();
+    double t = t0, h, h_factored = 0.0;
+    int status = GS_SUCCESS, out_i = 0, need_jac = 1, jac_age = 0, failures = 0, last_rejected = 0;
+
+    memcpy(y, y0, sizeof(double) * n);
+    st->rhs_evals++;
+    if (f(ctx, t, y, w.fcur) != 0 || !all_finite(n, w.fcur)) {
+        free(block);
+        free(iblock);
+        return finish(st, GS_RHS_FAILURE, t, "right-hand side failed at the initial state (%g) at t = %g s", 0);
+    }
+    if (nevents > 0) {
+        events(ctx, t, y, w.gprev);
+        for (int k = 0; k < nevents; ++k)
+            w.sign[k] = w.gprev[k] >= 0.0 ? 1 : -1;
+    }
+    while (out_i < nout && t_out[out_i] <= t) {
+        memcpy(y_out + (size_t)out_i * n, y, sizeof(double) * n);
+        out_i++;
+    }
+    if (opt->h_init > 0.0) {
+        h = opt->h_init;
+    } else {  /* one explicit-Euler step should change y by about the tolerance */
+        double sc = 0.0;
+        for (int i = 0; i < n; ++i) {
+            double r = w.fcur[i] / (atol + rtol * fabs(y[i]));
+            sc += r * r;
+        }
+        sc = sqrt(sc / n);
+        h = sc > 0.0 ? 0.01 * pow(1.0 / sc, 1.0) : 1e-3;
+        if (h > 1e-2)
+            h = 1e-2;
+        if (h < 1e-8)
+            h = 1e-8;
+    }
+
+    while (t < t_end && status == GS_SUCCESS) {
+        if (opt->max_steps > 0 && st->steps + st->rejected >= opt->max_steps) {
+            status = finish(st, GS_MAX_STEPS, t, "step limit (%g) reached at t = %g s", (double)opt->max_steps);
+            break;
+        }
+        if (opt->max_wall_s > 0.0 && ((st->steps + st->rejected) & 63) == 0 &&
+            wall_seconds() - start_wall > opt->max_wall_s) {
+            status = finish(st, GS_WALL_TIME, t, "wall-time limit (%g s) reached at t = %g s", opt->max_wall_s);
+            break;
+        }
+        if (h > h_max)
+            h = h_max;
+        if (t + h > t_end)
+            h = t_end - t;
+        double h_min = 16.0 * 2.220446049250313e-16 * fmax(fabs(t), 1.0);
+        if (h < h_min) {
+            status = finish(st, GS_STEP_UNDERFLOW, t, "step size %.3g s below the round-off limit at t = %.9g s", h);
+            break;
+        }
+
+        if (need_jac) {  /* forward differences around (t, y) */
+            for (int j = 0; j < n; ++j) {
+                double yj = y[j], d = 1.4901161193847656e-08 * fmax(fabs(yj), 1e-3);
+                y[j] = yj + d;
+                st->rhs_evals++;
+                int bad = f(ctx, t, y, w.tmp);
+                y[j] = yj;
+                if (bad) {
+                    status = finish(st, GS_RHS_FAILURE, t, "right-hand side failed in the Jacobian (column %g) at t = %g s", j);
+                    break;
+                }
+                for (int i = 0; i < n; ++i)
+                    w.J[(size_t)i * n + j] = (w.tmp[i] - w.fcur[i]) / d;
+            }
+            if (status)
+                break;
+            st->jacobians++;
+            need_jac = 0;
+            jac_age = 0;
+            h_factored = 0.0;
+        }
+        if (h != h_factored) {
+            double diag = 1.0 / (h * tr.gamma);
+            for (size_t k = 0; k < nn; ++k)
+                w.LU[k] = -w.J[k];
+            for (int i = 0; i < n; ++i)
+                w.LU[(size_t)i * n + i] += diag;
+            st->factorizations++;
+            if (lu_factor(n, w.LU, w.piv)) {
+                h_factored = 0.0;
+                h *= 0.25;
+                if (++failures > 20)
+                    status = finish(st, GS_SINGULAR, t, "iteration matrix singular (h = %.3g s) at t = %.9g s", h);
+                continue;
+            }
+            h_factored = h;
+        }
+
+        /* Stages. */
+        int stage_failed = 0;
+        for (int i = 0; i < s && !stage_failed; ++i) {
+            double *ui = w.u + (size_t)i * n;
+            if (i == 0) {
+                memcpy(ui, w.fcur, sizeof(double) * n);
+            } else {
+                memcpy(w.ytry, y, sizeof(double) * n);
+                for (int j = 0; j < i; ++j)
+                    if (tr.a[i][j] != 0.0) {
+                        const double *uj = w.u + (size_t)j * n;
+                        for (int k = 0; k < n; ++k)
+                            w.ytry[k] += tr.a[i][j] * uj[k];
+                    }
+                st->rhs_evals++;
+                if (f(ctx, t, w.ytry, ui) != 0 || !all_finite(n, ui)) {
+                    stage_failed = 1;
+                    break;
+                }
+            }
+            for (int j = 0; j < i; ++j)
+                if (tr.c[i][j] != 0.0) {
+                    const double *uj = w.u + (size_t)j * n;
+                    double cj = tr.c[i][j] / h;
+                    for (int k = 0; k < n; ++k)
+                        ui[k] += cj * uj[k];
+                }
+            lu_solve(n, w.LU, w.piv, ui);
+        }
+        double err = INFINITY;
+        if (!stage_failed) {
+            memcpy(w.ynew, y, sizeof(double) * n);
+            memset(w.err, 0, sizeof(double) * n);
+            for (int i = 0; i < s; ++i) {
+                const double *ui = w.u + (size_t)i * n;
+                for (int k = 0; k < n; ++k) {
+                    w.ynew[k] += tr.m[i] * ui[k];
+                    w.err[k] += tr.e[i] * ui[k];
+                }
+            }
+            /* Filter the estimate through (I - h gamma J)^-1 (as Radau5's improved estimate does):
+               it leaves non-stiff components as they are to O(h) and damps the stiff ones, whose
+               raw estimate (the embedded method is not L-stable) would force h into the explicit
+               stability region of the fastest mode, e.g. the near-rigid friction of a foot at rest. */
+            lu_solve(n, w.LU, w.piv, w.err);
+            for (int k = 0; k < n; ++k)
+                w.err[k] /= h * tr.gamma;
+            double acc = 0.0;
+            for (int k = 0; k < n; ++k) {
+                double sc = atol + rtol * fmax(fabs(y[k]), fabs(w.ynew[k]));
+                double r = w.err[k] / sc;
+                acc += r * r;
+            }
+            err = sqrt(acc / n);
+            if (err <= 1.0) {
+                st->rhs_evals++;
+                if (f(ctx, t + h, w.ynew, w.fnew) != 0 || !all_finite(n, w.fnew))
+                    err = INFINITY;  /* cannot continue from there: treat as a rejected step */
+            }
+        }
+        if (!(err <= 1.0)) {  /* rejected: NaN, failed stage or too large an error */
+            st->rejected++;
+            last_rejected = 1;
+            if (!isfinite(err)) {
+                h *= 0.25;
+                if (++failures > 40) {
+                    status = finish(st, stage_failed ? GS_RHS_FAILURE : GS_NONFINITE, t,
+                                    "no finite step found (h = %.3g s) at t = %.9g s", h);
+                }
+            } else {
+                h *= fmax(0.2, 0.9 * pow(err, -1.0 / tr.order));
+            }
+            if (tr.w_method && jac_age > 0)
+                need_jac = 1;  /* a stale Jacobian may be why */
+            continue;
+        }
+
+        /* Accepted. Events on the dense output: the earliest sign change wins. */
+        double t_new = t + h, theta_event = 2.0;
+        int k_event = -1;
+        if (nevents > 0) {
+            events(ctx, t_new, w.ynew, w.gnew);
+            for (int k = 0; k < nevents; ++k) {
+                int new_sign = w.gnew[k] > 0.0 ? 1 : (w.gnew[k] < 0.0 ? -1 : w.sign[k]);
+                if (new_sign == w.sign[k])
+                    continue;
+                /* Illinois (modified regula falsi) on theta in [0, 1]. */
+                double lo = 0.0, hi = 1.0, glo = w.gprev[k], ghi = w.gnew[k];
+                int side = 0;
+                for (int it = 0; it < 60 && (hi - lo) * h > 1e-13 * fmax(1.0, fabs(t)); ++it) {
+                    double mid = (glo * hi - ghi * lo) / (glo - ghi);
+                    if (!(mid > lo && mid < hi))
+                        mid = 0.5 * (lo + hi);
+                    hermite(n, mid, h, y, w.fcur, w.ynew, w.fnew, w.ydense);
+                    events(ctx, t + mid * h, w.ydense, w.gtry);
+                    double gm = w.gtry[k];
+                    if ((gm > 0.0 ? 1 : -1) == (glo > 0.0 ? 1 : -1)) {
+                        lo = mid;
+                        glo = gm;
+                        if (side == -1)
+                            ghi *= 0.5;
+                        side = -1;
+                    } else {
+                        hi = mid;
+                        ghi = gm;
+                        if (side == 1)
+                            glo *= 0.5;
+                        side = 1;
+                    }
+                }
+                if (hi < theta_event) {
+                    theta_event = hi;  /* the side past the crossing */
+                    k_event = k;
+                }
+            }
+        }
+        int restart = k_event >= 0 && opt->restart_on_events && theta_event < 1.0;
+        double t_stop = restart ? t + theta_event * h : t_new;
+        while (out_i < nout && t_out[out_i] <= t_stop) {
+            double theta = (t_out[out_i] - t) / h;
+            hermite(n, theta, h, y, w.fcur, w.ynew, w.fnew, y_out + (size_t)out_i * n);
+            out_i++;
+        }
+        if (k_event >= 0) {
+            if (st->events < max_events) {
+                event_t[st->events] = t + theta_event * h;
+                event_index[st->events] = k_event;
+                event_dir[st->events] = -w.sign[k_event];
+            }
+            st->events++;
+            w.sign[k_event] = -w.sign[k_event];
+        }
+        st->steps++;
+        failures = 0;
+        if (restart) {  /* restart at the event with a small step and a fresh Jacobian */
+            hermite(n, theta_event, h, y, w.fcur, w.ynew, w.fnew, w.ytry);
+            t = t_stop;
+            memcpy(y, w.ytry, sizeof(double) * n);
+            st->rhs_evals++;
+            if (f(ctx, t, y, w.fcur) != 0) {
+                status = finish(st, GS_RHS_FAILURE, t, "right-hand side failed after an event (%g) at t = %.9g s", 0);
+                break;
+            }
+            events(ctx, t, y, w.gprev);
+            for (int k = 0; k < nevents; ++k)  /* other components keep their side */
+                if (k != k_event && (w.gprev[k] > 0.0 ? 1 : -1) != w.sign[k] && w.gprev[k] != 0.0)
+                    w.sign[k] = w.gprev[k] > 0.0 ? 1 : -1;
+            h = fmin(h, h_event);
+            need_jac = 1;
+            last_rejected = 0;
+            continue;
+        }
+        /* Events also flip sign for components that crossed without a restart (recorded above). */
+        for (int k = 0; k < nevents; ++k) {
+            w.gprev[k] = w.gnew[k];
+            if (w.gnew[k] != 0.0)
+                w.sign[k] = w.gnew[k] > 0.0 ? 1 : -1;
+        }
+        t = t_new;
+        memcpy(y, w.ynew, sizeof(double) * n);
+        memcpy(w.fcur, w.fnew, sizeof(double) * n);
+        if (++jac_age >= max_age)
+            need_jac = 1;
+        double grow = err > 0.0 ? 0.9 * pow(err, -1.0 / tr.order) : 4.0;
+        grow = fmin(4.0, fmax(0.2, grow));
+        if (last_rejected && grow > 1.0)
+            grow = 1.0;
+        last_rejected = 0;
+        h *= grow;
+    }
+    while (status == GS_SUCCESS && out_i < nout) {  /* t_out == t_end exactly, or round-off */
+        memcpy(y_out + (size_t)out_i * n, y, sizeof(double) * n);
+        out_i++;
+    }
+    st->nout_filled = out_i;
+    if (status == GS_SUCCESS)
+        finish(st, GS_SUCCESS, t, NULL, 0);
+    if (st->events > max_events && status == GS_SUCCESS)
+        snprintf(st->message, sizeof st->message, "integrated to t = %.9g s; %ld events, only the first %d logged",
+                 t, st->events, max_events);
+    free(block);
+    free(iblock);
+    return st->status;
+}
