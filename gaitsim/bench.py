@@ -90,3 +90,136 @@ def format_kernels(r: dict) -> str:
              f"|{'-' * (width + 2)}|-------|"]
     lines += [f"| {a:<{width}} | {b} |" for a, b in rows]
     return "\n".join(lines)
+
+
+# --- gaitsim bench drop: the race on the drop test ------------------------------------------------
+
+RACE_TOLERANCES = (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9)
+RACE_BACKENDS = ("gaitsim", "gaitsim-rodas3", "cvode", "scipy-bdf", "scipy-lsoda")
+
+
+def _median_wall(fn, repeats: int, budget_s: float = 60.0):
+    walls, result = [], None
+    for _ in range(repeats):
+        result = fn()
+        walls.append(result.wall_s)
+        if sum(walls) > budget_s:
+            break
+    return float(np.median(walls)), result
+
+
+def _race_error(system, y, ref_signals) -> float:
+    from .drop import relative_error, signals
+
+    sig = signals(system, y)
+    return max(relative_error(sig[k], ref_signals[k]) for k in ref_signals)
+
+
+def _ratio_at_equal_or_better_error(peer_runs, our_runs) -> list[float]:
+    """For each peer run: its wall time over that of our fastest run with an error no larger."""
+    ratios = []
+    for p in peer_runs:
+        if not np.isfinite(p["error"]):
+            continue
+        ours = [o["wall_s"] for o in our_runs if np.isfinite(o["error"]) and o["error"] <= p["error"]]
+        if ours:
+            ratios.append(p["wall_s"] / min(ours))
+    return ratios
+
+
+def bench_drop(repeats: int = 5, with_pydy: bool = True, tolerances=RACE_TOLERANCES, progress=True) -> dict:
+    import tempfile
+    import tracemalloc
+
+    from .drop import drop_system, output_times, reference_run, signals
+    from .simulate import simulate
+
+    system, y0 = drop_system(normal="impact", friction="coulomb")
+    t = output_times()
+    ref = reference_run(system, y0, t)
+    ref_signals = signals(system, ref.y)
+    runs = []
+    for backend in RACE_BACKENDS:
+        for rtol in tolerances:
+            if progress:
+                print(f"  {backend} rtol {rtol:g}", file=sys.stderr, flush=True)
+            wall, r = _median_wall(lambda: simulate(system, y0, t, backend, rtol=rtol, atol=rtol), repeats)
+            runs.append({"backend": backend, "rtol": rtol, "wall_s": wall, "error": _race_error(system, r.y, ref_signals),
+                         "ok": r.ok, "rhs_evals": r.stats.get("rhs_evals")})
+    result = {"problem": "drop test, impact contact + Coulomb friction, 10 s at 1 kHz output",
+              "reference": {"backend": "gaitsim", "rtol": ref.rtol, "wall_s": ref.wall_s}, "runs": runs}
+    if with_pydy:
+        if progress:
+            print("  pydy-lsoda (PyDy's Cython right-hand side + scipy LSODA; subprocess) ...", file=sys.stderr, flush=True)
+        with tempfile.TemporaryDirectory() as tmp:
+            npz = Path(tmp) / "pydy.npz"
+            request = {"mode": "drop", "params": system.params.tolist(), "impact": system.settings["impact"],
+                       "coulomb": system.settings["coulomb"], "passive_joints": system.settings["passive_joints"],
+                       "joint_rest": y0[: system.model.nq].tolist(), "y0": y0.tolist(), "t_out": t.tolist(),
+                       "tolerances": list(tolerances), "repeats": max(1, min(repeats, 3)), "npz": str(npz)}
+            proc = subprocess.run([sys.executable, "-m", "modelgen.bench"], input=json.dumps(request),
+                                  capture_output=True, text=True, cwd=ROOT)
+            if proc.returncode != 0:
+                raise RuntimeError("gaitsim bench drop: the PyDy peer failed (it needs the [bench] extra):\n"
+                                   + proc.stderr[-3000:])
+            peer = json.loads(proc.stdout.strip().splitlines()[-1])
+            data = np.load(npz)
+            for run in peer["runs"]:
+                y = data[f"{run['rtol']:g}"]
+                runs.append({"backend": "pydy-lsoda", "rtol": run["rtol"], "wall_s": run["wall_s"],
+                             "error": _race_error(system, y, ref_signals), "ok": run["ok"],
+                             "rhs_evals": run["rhs_evals"]})
+            result["pydy_rhs_us"] = peer["rhs_us"]
+    ours = [r for r in runs if r["backend"] == "gaitsim"]
+    for peer_name, key in (("pydy-lsoda", "ratio_vs_pydy_lsoda"), ("cvode", "ratio_vs_cvode"),
+                           ("scipy-bdf", "ratio_vs_scipy_bdf"), ("scipy-lsoda", "ratio_vs_scipy_lsoda")):
+        ratios = _ratio_at_equal_or_better_error([r for r in runs if r["backend"] == peer_name], ours)
+        if ratios:
+            result[key] = float(np.median(ratios))
+            result[key + "_min"] = float(min(ratios))
+    # Peak memory of a 10-s run with 1 kHz output, and with 11 outputs: it follows the outputs.
+    memory = {}
+    for n in (11, len(t)):
+        tracemalloc.start()
+        r = simulate(system, y0, np.linspace(0, t[-1], n), "gaitsim", rtol=1e-6, atol=1e-6)
+        memory[f"outputs_{n}"] = {"peak_bytes": tracemalloc.get_traced_memory()[1], "steps": r.stats["steps"]}
+        tracemalloc.stop()
+    result["peak_memory"] = memory
+    return result
+
+
+def format_drop(r: dict) -> str:
+    lines = [f"gaitsim bench drop: {r['problem']}; error = the seed's relative error (max over hip x, right ankle, "
+             f"right heel force) against gaitsim at rtol {r['reference']['rtol']:g}", "",
+             "| backend | rtol | wall (s) | error | rhs evaluations |", "|---|---|---|---|---|"]
+    for run in r["runs"]:
+        lines.append(f"| {run['backend']} | {run['rtol']:.0e} | {run['wall_s']:.4f} | {run['error']:.2e} | "
+                     f"{run['rhs_evals']} |")
+    lines.append("")
+    for key, label in (("ratio_vs_pydy_lsoda", "PyDy + LSODA"), ("ratio_vs_cvode", "CVODE (our kernels)"),
+                       ("ratio_vs_scipy_bdf", "scipy BDF"), ("ratio_vs_scipy_lsoda", "scipy LSODA")):
+        if key in r:
+            lines.append(f"gaitsim is {r[key]:.1f}x faster than {label} at equal or better error "
+                         f"(median over the peer's runs; least {r[key + '_min']:.1f}x)")
+    for k, m in r["peak_memory"].items():
+        lines.append(f"peak Python memory, 10 s, {k.replace('_', ' ')}: {m['peak_bytes'] / 1024:.0f} KiB ({m['steps']} steps)")
+    return "\n".join(lines)
+
+
+def work_precision_figure(r: dict, path: Path) -> None:
+    from .plots import use_agg
+
+    plt = use_agg()
+    fig, ax = plt.subplots(figsize=(7, 5))
+    for backend in dict.fromkeys(run["backend"] for run in r["runs"]):
+        pts = [(run["wall_s"], run["error"]) for run in r["runs"] if run["backend"] == backend and np.isfinite(run["error"])]
+        if pts:
+            w, e = zip(*pts)
+            ax.loglog(w, e, "o-", label=backend)
+    ax.set(xlabel="wall time for 10 s simulated (s)", ylabel="relative error (seed's measure)",
+           title="work-precision, drop test (impact + Coulomb)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

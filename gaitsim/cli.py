@@ -16,6 +16,22 @@ def _passive(args) -> int:
 def _bench(args) -> int:
     from .bench import bench_kernels, format_kernels
 
+    if args.what == "drop":
+        from pathlib import Path
+
+        from .bench import bench_drop, format_drop, work_precision_figure
+
+        if not args.json:
+            print("gaitsim bench drop: the drop test with every backend at 6 tolerances, median of "
+                  f"{args.repeats} runs, and PyDy + LSODA (a few minutes)...", file=sys.stderr)
+        result = bench_drop(repeats=args.repeats, with_pydy=not args.no_pydy, progress=not args.json)
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        work_precision_figure(result, out / "work_precision.png")
+        (out / "bench_drop.json").write_text(json.dumps(result, indent=2))
+        print(json.dumps(result, indent=2) if args.json else format_drop(result)
+              + f"\nwrote {out / 'bench_drop.json'} and {out / 'work_precision.png'}")
+        return 0
     if args.what == "kernels":
         if not args.json:
             print("gaitsim bench kernels: timing the C kernels, then deriving, emitting and compiling "
@@ -62,7 +78,10 @@ def main(argv=None) -> int:
     p.set_defaults(func=_passive)
 
     p = sub.add_parser("bench", help="benchmarks with their peers measured in the same run")
-    p.add_argument("what", choices=["kernels"])
+    p.add_argument("what", choices=["kernels", "drop"])
+    p.add_argument("--repeats", type=int, default=5, help="drop: runs per point, the median is reported")
+    p.add_argument("--no-pydy", action="store_true", help="drop: skip the PyDy + LSODA peer")
+    p.add_argument("--out", default="out/bench", help="drop: folder for the JSON and the work-precision figure")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     p.add_argument("--no-generation", action="store_true", help="kernel timings only (no sympy or PyDy needed)")
     p.add_argument("--symbolic-solve", type=float, default=0.0, metavar="SECONDS",

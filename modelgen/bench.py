@@ -1,4 +1,7 @@
-"""Generation-side figures for `gaitsim bench kernels` (run as a subprocess: it needs sympy).
+"""The sympy-side peers of `gaitsim bench` (run as a subprocess: they need sympy and PyDy).
+
+Mode "drop" (`gaitsim bench drop`): PyDy's Cython right-hand side fed to scipy LSODA, see drop_peer.
+Default mode (`gaitsim bench kernels`):
 
 `python -m modelgen.bench` reads {"x", "inputs", "params"} as JSON on stdin and prints JSON:
 the time to derive, emit and compile our kernels; the same equations through PyDy's Cython code
@@ -89,8 +92,93 @@ def _symbolic_solve(d, seconds: float) -> dict:
     return {"finished": True, **queue.get()}
 
 
+def drop_peer(request: dict) -> dict:
+    """The pipeline users run today: PyDy's Cython right-hand side, contact kinematics from sympy's
+    lambdify, the same IMPACT + Coulomb laws and passive joints in numpy, fed to scipy's LSODA.
+
+    Every quantity comes from the request (parameters, contact settings, rest pose, initial state),
+    so it integrates the same system as gaitsim's backends; the trajectories go to an .npz file.
+    """
+    import sympy as sm
+    from pydy.codegen.ode_function_generators import generate_ode_function
+    from scipy.integrate import solve_ivp
+
+    from .derive import derive
+    from .spec import SPECS_DIR, load_spec
+
+    d = derive(load_spec(SPECS_DIR / "gait2d.toml"))
+    constants = [sm.Symbol(q.name, real=True) for q in d.parameters]
+    specifieds = [sm.Symbol(q.name, real=True) for q in d.inputs]
+    with tempfile.TemporaryDirectory() as tmp:
+        pydy_rhs = generate_ode_function(d.forcing, d.coordinates, d.speeds, constants, mass_matrix=d.mass_matrix,
+                                         coordinate_derivatives=sm.Matrix(d.speeds), specifieds=specifieds,
+                                         generator="cython", constants_arg_type="array",
+                                         specifieds_arg_type="array", tmp_dir=tmp)
+    args = d.coordinates + d.speeds + constants
+    kinematics = sm.lambdify(args, [d.contact_position, d.contact_velocity, d.contact_rate], "numpy", cse=True)
+
+    p = np.array(request["params"])
+    names = [q.name for q in d.parameters]
+    inputs_names = [q.name for q in d.inputs]
+    contacts = d.contact_names
+    radius = np.array([p[names.index(f"{c}_radius")] for c in contacts])
+    fx_index = np.array([inputs_names.index(f"{c}_fx") for c in contacts])
+    joint_index = [(i, inputs_names.index(f"tau_{c.name}")) for i, c in enumerate(d.coordinates)
+                   if f"tau_{c.name}" in inputs_names]
+    imp, cou, pj = request["impact"], request["coulomb"], request["passive_joints"]
+    rest = np.array(request["joint_rest"])
+    nq = len(d.coordinates)
+
+    def step(x, x0, h0, x1, h1):
+        dd = np.clip((x - x0) / (x1 - x0), 0.0, 1.0)
+        return h0 + (h1 - h0) * dd * dd * (3 - 2 * dd)
+
+    def rhs(t, x):
+        pos, vel, omega = kinematics(*x, *p)
+        pos, vel, omega = np.asarray(pos), np.asarray(vel), np.asarray(omega).ravel()
+        pen = radius - pos[:, 1]
+        rate = -vel[:, 1]
+        fn = np.where(pen > 0, imp["k"] * np.clip(pen, 0, None) ** imp["e"]
+                      + step(pen, 0.0, 0.0, imp["d_max"], imp["c_max"]) * rate, 0.0)
+        fn = np.maximum(fn, 0.0)
+        slip = vel[:, 0] + omega * radius
+        speed = np.abs(slip)
+        mu = np.where(speed <= cou["v_s"], step(slip, -cou["v_s"], cou["mu_s"], cou["v_s"], -cou["mu_s"]),
+                      np.where(speed < cou["v_d"], -np.sign(slip) * step(speed, cou["v_s"], cou["mu_s"], cou["v_d"],
+                                                                           cou["mu_d"]),
+                               -np.sign(slip) * cou["mu_d"]))
+        ft = mu * fn
+        r = np.zeros(len(inputs_names))
+        r[fx_index], r[fx_index + 1], r[fx_index + 2] = ft, fn, radius * ft
+        for i, k in joint_index:
+            r[k] = -pj["stiffness"] * (x[i] - rest[i]) - pj["damping"] * x[nq + i]
+        return pydy_rhs(x, t, r, p)
+
+    t_out = np.array(request["t_out"])
+    y0 = np.array(request["y0"])
+    out = {"runs": []}
+    trajectories = {}
+    for rtol in request["tolerances"]:
+        walls = []
+        for _ in range(request["repeats"]):
+            start = time.perf_counter()
+            sol = solve_ivp(rhs, (t_out[0], t_out[-1]), y0, method="LSODA", t_eval=t_out, rtol=rtol, atol=rtol)
+            walls.append(time.perf_counter() - start)
+            if walls[-1] * request["repeats"] > request.get("max_wall_s", 120):
+                break
+        trajectories[f"{rtol:g}"] = sol.y.T if sol.status == 0 else np.full((len(t_out), len(y0)), np.nan)
+        out["runs"].append({"rtol": rtol, "wall_s": float(np.median(walls)), "ok": sol.status == 0,
+                            "rhs_evals": int(sol.nfev), "message": sol.message})
+    np.savez(request["npz"], **trajectories)
+    out["rhs_us"] = _median_call_us(lambda: rhs(0.0, y0), number=2000)
+    return out
+
+
 def main() -> int:
     request = json.load(sys.stdin)
+    if request.get("mode") == "drop":
+        print(json.dumps(drop_peer(request)))
+        return 0
     symbolic_solve_s = float(request.get("symbolic_solve_s", 0))
     from .build import compile_model
     from .derive import derive

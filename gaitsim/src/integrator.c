@@ -491,6 +491,8 @@ int gs_integrate(int n, gs_rhs_fn f, void *ctx, gs_event_fn events, int nevents,
         grow = fmin(4.0, fmax(0.2, grow));
         if (last_rejected && grow > 1.0)
             grow = 1.0;
+        if (grow >= 1.0 && grow < 1.2)
+            grow = 1.0;  /* keep h, and with it the factorization, for a small gain (as Radau5 does) */
         last_rejected = 0;
         h *= grow;
     }
