@@ -30,12 +30,13 @@ check-generated: setup
 test: setup check-generated
 	$(PY) -m pytest
 
-# The main job on its built-in default (for now: a passive flight of the gait model).
+# The main job on its built-in default (until walking exists: the drop test with contact).
 run: setup
-	$(VENV)/bin/gaitsim passive --out out/passive
+	$(VENV)/bin/gaitsim drop --out out/drop
 
 bench: setup
 	$(VENV)/bin/gaitsim bench kernels
+	$(VENV)/bin/gaitsim bench drop --out out/bench
 
 clean:
 	rm -rf build out *.egg-info gaitsim/*.so

@@ -72,7 +72,15 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="gaitsim", description="Predictive forward-dynamic gait simulation.")
     sub = ap.add_subparsers(dest="command", required=True)
 
-    p = sub.add_parser("passive", help="passive flight of the gait model (the default job until walking exists)")
+    p = sub.add_parser("drop", help="the drop test with contact (the default job until walking exists)")
+    p.add_argument("--out", default="out/drop", help="output folder (default: out/drop)")
+    p.add_argument("--contact", default="volumetric", choices=["impact", "volumetric"])
+    p.add_argument("--friction", default="bristle", choices=["none", "coulomb", "bristle"])
+    p.add_argument("--rtol", type=float, default=1e-6)
+    p.set_defaults(func=lambda a: __import__("gaitsim.drop", fromlist=["x"]).run_job(
+        a.out, a.contact, a.friction, a.rtol) and 0)
+
+    p = sub.add_parser("passive", help="passive flight of the gait model without contact")
     p.add_argument("--out", default="out/passive", help="output folder (default: out/passive)")
     p.add_argument("--duration", type=float, default=2.0, help="longest flight, s (ends at first touch)")
     p.set_defaults(func=_passive)

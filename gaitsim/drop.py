@@ -70,3 +70,68 @@ def reference_run(system, y0, t, rtol=REFERENCE_RTOL, backend="gaitsim"):
     if not ref.ok:
         raise RuntimeError(f"the reference run ({backend}, rtol {rtol:g}) failed: {ref.message}")
     return ref
+
+
+def run_job(out_dir: str | Path = "out/drop", normal: str = "volumetric", friction: str = "bristle",
+            rtol: float = 1e-6, quiet: bool = False) -> dict:
+    """The `make run` job until walking exists: the drop test with contact, files and a figure."""
+    from .plots import draw_stick_figure, use_agg
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    system, y0 = drop_system(normal=normal, friction=friction)
+    model, params = system.model, system.params
+    t = output_times()
+    r = simulate(system, y0, t, "gaitsim", rtol=rtol, atol=rtol)
+    if not r.ok:
+        raise RuntimeError(f"drop test failed: {r.message}")
+    contacts = system.contact_outputs(r.y)
+    weight = model.body_mass(params) * params[model.param_names.index("g")]
+    fy = contacts["fy"]
+    summary = {
+        "job": f"drop test ({normal} contact, {friction} friction), {DURATION_S:g} s",
+        "initial_condition": "staggered standing pose, at rest, lowest sphere 5 cm above the floor; passive joints",
+        "wall_s": round(r.wall_s, 4), "steps": r.stats["steps"], "rejected": r.stats["rejected"],
+        "rhs_evaluations": r.stats["rhs_evals"], "contact_events": len(r.events),
+        "first_touch_s": r.events[0][0] if r.events else None,
+        "peak_total_vertical_force_bw": float(fy.sum(axis=1).max() / weight),
+        "final_total_vertical_force_bw": float(fy[-1].sum() / weight),
+        "final_penetration_mm": {c: float(1000 * contacts["penetration"][-1, i]) for i, c in enumerate(model.contact_names)},
+        "final_hip_height_m": float(r.y[-1, model.index("state", "hip_y")]),
+    }
+    np.savez(out / "trajectory.npz", t=t, states=r.y, state_names=np.array(system.state_names),
+             contact_names=np.array(model.contact_names),
+             **{f"contact_{k}": v for k, v in contacts.items()})
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+
+    plt = use_agg()
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.6), gridspec_kw={"width_ratios": [1.0, 1.4, 1.4]})
+    ax = axes[0]
+    for k, tk in enumerate((0.0, 0.1, 0.3, 10.0)):
+        i = int(np.searchsorted(t, tk))
+        draw_stick_figure(ax, model, r.y[i, : model.nx], params, alpha=0.3 + 0.7 * k / 3)
+    ax.axhline(0, color="0.4", lw=1)
+    ax.set_aspect("equal")
+    ax.set(xlabel="x (m)", ylabel="y (m)", title="at 0, 0.1, 0.3 and 10 s")
+    ax = axes[1]
+    early = t <= 1.0
+    for i, c in enumerate(model.contact_names):
+        ax.plot(t[early], fy[early, i] / weight, label=c)
+    ax.plot(t[early], fy[early].sum(axis=1) / weight, "k", lw=1.5, label="total")
+    ax.set(xlabel="time (s)", ylabel="vertical ground force (body weights)", title="landing: ground reactions")
+    ax.legend(fontsize=8)
+    ax = axes[2]
+    for name in ("hip_r", "knee_r", "ankle_r", "trunk_pitch"):
+        ax.plot(t, np.degrees(r.y[:, model.index("state", name)]), label=name)
+    ax.set(xlabel="time (s)", ylabel="angle (deg)", title="joint angles settle (passive joints)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "drop.png", dpi=110)
+    plt.close(fig)
+    if not quiet:
+        print(f"drop test ({normal} + {friction}): {DURATION_S:g} s simulated in {r.wall_s * 1e3:.1f} ms, "
+              f"{r.stats['steps']} steps, {len(r.events)} contact events")
+        print(f"  peak vertical ground force {summary['peak_total_vertical_force_bw']:.2f} BW, "
+              f"at rest {summary['final_total_vertical_force_bw']:.3f} BW")
+        print(f"  wrote {out / 'trajectory.npz'}, {out / 'summary.json'}, {out / 'drop.png'}")
+    return summary

@@ -137,3 +137,27 @@ def test_every_backend_runs_the_same_system(drop, drop_reference, backend):
     r = simulate(system, y0, t, backend, rtol=1e-8, atol=1e-8)
     assert r.ok, r.message
     assert relative_error(signals(system, r.y)["hip_x"], signals(system, ref.y[:501])["hip_x"]) < 1e-4
+
+
+def test_the_make_run_job_writes_its_files_and_comes_to_rest_on_its_feet(tmp_path):
+    from gaitsim.drop import run_job
+
+    summary = run_job(tmp_path, quiet=True)
+    for name in ("trajectory.npz", "summary.json", "drop.png"):
+        assert (tmp_path / name).stat().st_size > 0
+    assert summary["final_total_vertical_force_bw"] == pytest.approx(1.0, abs=0.01)  # at rest: the floor carries the weight
+    assert summary["first_touch_s"] == pytest.approx(np.sqrt(2 * 0.05 / 9.81), rel=1e-6)  # free fall from 5 cm
+    assert summary["peak_total_vertical_force_bw"] > 1.5
+    assert 0.9 < summary["final_hip_height_m"] < 1.0
+
+
+def test_convergence_table_rows_have_the_published_keys():
+    from gaitsim.convergence import markdown, run_convergence
+
+    result = run_convergence(contacts=("impact",), backends=("gaitsim", "scipy-lsoda"), tolerances=(1e-5, 1e-7),
+                             duration=0.5, progress=False)
+    keys = {"backend", "contact", "rtol", "wall_s", "err_hip_x", "err_ankle_angle", "err_heel_force"}
+    assert len(result["rows"]) == 4 and all(keys <= set(r) for r in result["rows"])
+    gs = [r for r in result["rows"] if r["backend"] == "gaitsim"]
+    assert gs[1]["err_hip_x"] < gs[0]["err_hip_x"]
+    assert "| impact | gaitsim | 1e-05 |" in markdown(result)

@@ -14,6 +14,7 @@ def _modules_after(code: str) -> set[str]:
 
 def test_gaitsim_never_imports_sympy_at_run_time():
     mods = _modules_after("import gaitsim, gaitsim.passive, gaitsim.statics, gaitsim.mjcf, gaitsim.cli, gaitsim.bench\n"
+                          "import gaitsim.contact, gaitsim.simulate, gaitsim.drop, gaitsim.convergence\n"
                           "m = gaitsim.load_model(); m.rhs(0, m.state(hip_y=1), m.inputs(), m.default_parameters())")
     assert not any(m == "sympy" or m.startswith("sympy.") for m in mods)
     assert not any(m == "modelgen" or m.startswith("modelgen.") for m in mods)
