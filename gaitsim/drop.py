@@ -75,7 +75,7 @@ def reference_run(system, y0, t, rtol=REFERENCE_RTOL, backend="gaitsim"):
 def run_job(out_dir: str | Path = "out/drop", normal: str = "volumetric", friction: str = "bristle",
             rtol: float = 1e-6, quiet: bool = False) -> dict:
     """The `make run` job until walking exists: the drop test with contact, files and a figure."""
-    from .plots import draw_stick_figure, use_agg
+    from .plots import draw_stick_figure, plot_angles, save, use_agg
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -120,14 +120,9 @@ def run_job(out_dir: str | Path = "out/drop", normal: str = "volumetric", fricti
     ax.plot(t[early], fy[early].sum(axis=1) / weight, "k", lw=1.5, label="total")
     ax.set(xlabel="time (s)", ylabel="vertical ground force (body weights)", title="landing: ground reactions")
     ax.legend(fontsize=8)
-    ax = axes[2]
-    for name in ("hip_r", "knee_r", "ankle_r", "trunk_pitch"):
-        ax.plot(t, np.degrees(r.y[:, model.index("state", name)]), label=name)
-    ax.set(xlabel="time (s)", ylabel="angle (deg)", title="joint angles settle (passive joints)")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out / "drop.png", dpi=110)
-    plt.close(fig)
+    plot_angles(axes[2], model, t, r.y, ("hip_r", "knee_r", "ankle_r", "trunk_pitch"),
+                "joint angles settle (passive joints)")
+    save(fig, out / "drop.png")
     if not quiet:
         print(f"drop test ({normal} + {friction}): {DURATION_S:g} s simulated in {r.wall_s * 1e3:.1f} ms, "
               f"{r.stats['steps']} steps, {len(r.events)} contact events")

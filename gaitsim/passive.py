@@ -59,7 +59,7 @@ def simulate_unconstrained(model: Model, x0, duration: float, params, inputs=Non
 
 def run(out_dir: str | Path = "out/passive", duration: float = 2.0, quiet: bool = False) -> dict:
     """Simulate the default launch, write trajectory.npz, summary.json and passive_flight.png."""
-    from .plots import draw_stick_figure, use_agg
+    from .plots import draw_stick_figure, plot_angles, save, use_agg
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -106,20 +106,15 @@ def run(out_dir: str | Path = "out/passive", duration: float = 2.0, quiet: bool 
     ax.set_aspect("equal")
     ax.set(xlabel="x (m)", ylabel="y (m)", title=f"passive flight to first touch, {duration:.3f} s (right red, left blue)")
     ax.legend(loc="lower right", fontsize=8)
-    ax = axes[1]
-    for name in ("hip_r", "knee_r", "ankle_r", "hip_l", "knee_l", "ankle_l", "trunk_pitch"):
-        ax.plot(t, np.degrees(xs[:, model.index("state", name)]), label=name)
-    ax.set(xlabel="time (s)", ylabel="angle (deg)", title="joint angles (unactuated)")
-    ax.legend(fontsize=7, ncol=2)
+    plot_angles(axes[1], model, t, xs, ("hip_r", "knee_r", "ankle_r", "hip_l", "knee_l", "ankle_l", "trunk_pitch"),
+                "joint angles (unactuated)")
     ax = axes[2]
     ax.plot(t, energy[:, 0], label="kinetic")
     ax.plot(t, energy[:, 1], label="potential")
     ax.plot(t, total, "k", label=f"total (drift {summary['energy_relative_drift_max']:.1e})")
     ax.set(xlabel="time (s)", ylabel="energy (J)", title="energy is conserved")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out / "passive_flight.png", dpi=110)
-    plt.close(fig)
+    save(fig, out / "passive_flight.png")
     if not quiet:
         print(f"passive flight of {model.name} to first touch: {duration:.3f} s in {stats['wall_s'] * 1e3:.0f} ms "
               f"({stats['rhs_evaluations']} right-hand sides)")

@@ -32,3 +32,19 @@ def use_agg():
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def plot_angles(ax, model, t, states, names, title):
+    """Coordinates `names` of the model states (n, >= nx) against time, in degrees."""
+    for name in names:
+        ax.plot(t, np.degrees(states[:, model.index("state", name)]), label=name)
+    ax.set(xlabel="time (s)", ylabel="angle (deg)", title=title)
+    ax.legend(fontsize=7, ncol=2)
+
+
+def save(fig, path):
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
