@@ -55,7 +55,14 @@ def _native(system, y0, t_out, backend, rtol, atol, max_wall_s, max_steps):
     wall = time.perf_counter() - start
     names = system.model.contact_names
     events = [(float(t), names[i], "onset" if d < 0 else "loss") for t, i, d in zip(ev_t, ev_i, ev_d)]
-    return SimulationResult(backend, t_out, y, stats["status"] == 0, stats["message"], wall, rtol, atol, stats, events)
+    message = stats["message"]
+    if stats["status_name"] == "right-hand side failure":  # the C integrator knows only a code: say why
+        filled = stats["nout_filled"]
+        try:
+            system.rhs(stats["t_reached"], y[filled - 1] if filled else y0)
+        except ArithmeticError as exc:
+            message += f": {exc}"
+    return SimulationResult(backend, t_out, y, stats["status"] == 0, message, wall, rtol, atol, stats, events)
 
 
 def _scipy(system, y0, t_out, backend, rtol, atol, max_wall_s, max_steps):

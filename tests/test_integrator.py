@@ -97,7 +97,7 @@ def test_bad_parameters_fail_with_a_message(model, params):
     bad[model.param_names.index("I_foot_r")] = -1.0  # mass matrix not positive definite
     system = ContactSystem(model, bad)
     r = simulate(system, system.initial_state(model.state(hip_y=1.0)), [0.0, 1.0], "gaitsim")
-    assert not r.ok and "right-hand side failed" in r.message
+    assert not r.ok and "right-hand side failed" in r.message and "not positive definite" in r.message
     nan = np.asarray(params).copy()
     nan[model.param_names.index("m_hat")] = np.nan
     r = simulate(ContactSystem(model, nan), system.initial_state(model.state(hip_y=1.0)), [0.0, 1.0], "gaitsim")

@@ -189,10 +189,10 @@ int gs_integrate(int n, gs_rhs_fn f, void *ctx, gs_event_fn events, int nevents,
         y_out[i] = NAN;
     if (n <= 0 || nout <= 0 || !(opt->rtol > 0.0) || !(opt->atol >= 0.0) || opt->method < 0 ||
         opt->method >= (int)(sizeof TABLEAUS / sizeof TABLEAUS[0]))
-        return finish(st, GS_BAD_INPUT, t0, "bad arguments (n, nout, tolerances or method %g) at t = %g s", opt->method);
+        return finish(st, GS_BAD_INPUT, t0, "bad arguments: n, nout, tolerances or method (%g); t0 = %g s", opt->method);
     for (int i = 1; i < nout; ++i)
         if (!(t_out[i] >= t_out[i - 1]))
-            return finish(st, GS_BAD_INPUT, t0, "output times must increase (at index %g, t = %g s)", i);
+            return finish(st, GS_BAD_INPUT, t0, "output times must increase (at index %g); t0 = %g s", i);
     if (!(t_out[0] >= t0))
         return finish(st, GS_BAD_INPUT, t0, "output times start before t0 (%g < %g s)", t_out[0]);
 
@@ -236,10 +236,12 @@ int gs_integrate(int n, gs_rhs_fn f, void *ctx, gs_event_fn events, int nevents,
 
     memcpy(y, y0, sizeof(double) * n);
     st->rhs_evals++;
-    if (f(ctx, t, y, w.fcur) != 0 || !all_finite(n, w.fcur)) {
+    int rc = f(ctx, t, y, w.fcur);
+    if (rc != 0 || !all_finite(n, w.fcur)) {
         free(block);
         free(iblock);
-        return finish(st, GS_RHS_FAILURE, t, "right-hand side failed at the initial state (%g) at t = %g s", 0);
+        return finish(st, rc ? GS_RHS_FAILURE : GS_NONFINITE, t,
+                      "right-hand side failed (code %g, or not finite) at the initial state, t = %g s", rc);
     }
     if (nevents > 0) {
         events(ctx, t, y, w.gprev);
@@ -463,8 +465,9 @@ int gs_integrate(int n, gs_rhs_fn f, void *ctx, gs_event_fn events, int nevents,
             t = t_stop;
             memcpy(y, w.ytry, sizeof(double) * n);
             st->rhs_evals++;
-            if (f(ctx, t, y, w.fcur) != 0) {
-                status = finish(st, GS_RHS_FAILURE, t, "right-hand side failed after an event (%g) at t = %.9g s", 0);
+            rc = f(ctx, t, y, w.fcur);
+            if (rc != 0) {
+                status = finish(st, GS_RHS_FAILURE, t, "right-hand side failed (code %g) after an event at t = %.9g s", rc);
                 break;
             }
             events(ctx, t, y, w.gprev);
