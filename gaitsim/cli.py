@@ -57,6 +57,20 @@ def _mjcf(args) -> int:
     return 0
 
 
+def _recordings(args) -> int:
+    from .recordings import data_dir, export_all, read_recording
+
+    root = data_dir()
+    if not root.is_dir():
+        print(f"gaitsim: the recordings folder {root} does not exist (set GAITSIM_DATA)", file=sys.stderr)
+        return 2
+    for path in export_all(args.out, root):
+        rec = read_recording(path)
+        print(f"{path}: {len(rec.time_s)} samples, {rec.duration_s:.3f} s, peak vertical force "
+              f"{rec.grf_y_N.max() / (9.81 * rec.body_mass_kg):.2f} BW" + (f"; {'; '.join(rec.notes)}" if rec.notes else ""))
+    return 0
+
+
 def _parameters(args) -> int:
     from .model import load_model
 
@@ -105,6 +119,11 @@ def main(argv=None) -> int:
     p.add_argument("--json", action="store_true", help="print JSON instead of Markdown")
     p.set_defaults(func=lambda a: __import__("gaitsim.convergence", fromlist=["x"]).main_convergence(a))
 
+    p = sub.add_parser("recordings", help="foot recordings from ../shared/data in the gaitsim format")
+    p.add_argument("action", choices=["export"])
+    p.add_argument("--out", default="out/recordings", help="output folder (default: out/recordings)")
+    p.set_defaults(func=_recordings)
+
     p = sub.add_parser("mjcf", help="write the model as MuJoCo MJCF (same parameters)")
     p.add_argument("--model", default="gait2d")
     p.add_argument("--params", help="parameter file (TOML)")
@@ -123,7 +142,7 @@ def main(argv=None) -> int:
 
     try:
         return args.func(args)
-    except (ParameterFileError, FileNotFoundError) as exc:
+    except (ParameterFileError, FileNotFoundError, ValueError) as exc:
         print(f"gaitsim: {exc}", file=sys.stderr)
         return 2
 

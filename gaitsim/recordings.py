@@ -1,0 +1,277 @@
+"""Foot recordings: one stance of measured ankle kinematics and ground reactions, in one format.
+
+The format (gaitsim foot recording v1) is a CSV per stance, comment lines first, then a header row:
+
+    # gaitsim foot recording v1
+    # body_mass_kg: 56.7
+    # side: right
+    # source: free text
+    time_s,ankle_x_m,ankle_y_m,foot_angle_rad,grf_x_N,grf_y_N,cop_x_m
+
+SI units; x forward (walking direction), y up. `foot_angle_rad` is the angle of the line from the
+heel to the metatarsal head above the horizontal, counter-clockwise positive (toe up is positive).
+`grf_*` is the ground's force on the foot. `cop_x_m` is optional; extra columns are kept and
+ignored. Loaders below turn the recordings in ../shared/data into this format (see each loader's
+docstring for how stances are cut); `gaitsim recordings export` writes them out.
+"""
+from __future__ import annotations
+
+import csv
+import math
+import os
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+FORMAT_LINE = "# gaitsim foot recording v1"
+REQUIRED = ("time_s", "ankle_x_m", "ankle_y_m", "foot_angle_rad", "grf_x_N", "grf_y_N")
+OPTIONAL = ("cop_x_m",)
+MAX_FORCE_N_PER_KG = 30.0  # about 3 body weights: walking and running stay well below
+MAX_POSITION_M = 20.0  # a lab; centimetres would read as hundreds
+
+
+class RecordingError(ValueError):
+    """A recording is malformed; the message names the file, the column and the problem."""
+
+
+def data_dir() -> Path:
+    """The shared recordings folder: $GAITSIM_DATA, else ../shared/data beside the project."""
+    env = os.environ.get("GAITSIM_DATA")
+    if env:
+        return Path(env)
+    return Path(__file__).resolve().parent.parent.parent / "shared" / "data"
+
+
+@dataclass
+class FootRecording:
+    name: str
+    body_mass_kg: float
+    side: str
+    source: str
+    time_s: np.ndarray
+    ankle_x_m: np.ndarray
+    ankle_y_m: np.ndarray
+    foot_angle_rad: np.ndarray
+    grf_x_N: np.ndarray
+    grf_y_N: np.ndarray
+    cop_x_m: np.ndarray | None = None
+    extra: dict = field(default_factory=dict)
+    notes: list = field(default_factory=list)  # what the loader did (gaps filled, rows dropped, ...)
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.time_s[-1] - self.time_s[0])
+
+    def columns(self) -> dict[str, np.ndarray]:
+        cols = {k: getattr(self, k) for k in REQUIRED}
+        if self.cop_x_m is not None:
+            cols["cop_x_m"] = self.cop_x_m
+        return cols
+
+    def validate(self, where: str | None = None) -> None:
+        validate_columns(self.columns(), self.body_mass_kg, where or self.name)
+
+    def write(self, path: str | Path) -> Path:
+        path = Path(path)
+        self.validate(str(path))
+        cols = self.columns()
+        with path.open("w", newline="") as f:
+            f.write(f"{FORMAT_LINE}\n# body_mass_kg: {self.body_mass_kg:g}\n# side: {self.side}\n"
+                    f"# source: {self.source}\n")
+            for note in self.notes:
+                f.write(f"# note: {note}\n")
+            w = csv.writer(f)
+            w.writerow(list(cols))
+            for row in zip(*cols.values()):
+                w.writerow([f"{v:.9g}" for v in row])
+        return path
+
+
+def validate_columns(cols: dict[str, np.ndarray], body_mass_kg: float, where: str) -> None:
+    for name in REQUIRED:
+        if name not in cols:
+            raise RecordingError(f"{where}: missing column '{name}' (required: {', '.join(REQUIRED)})")
+    n = len(cols["time_s"])
+    if n < 3:
+        raise RecordingError(f"{where}: column 'time_s' has {n} rows; a stance needs at least 3")
+    for name, values in cols.items():
+        bad = np.flatnonzero(~np.isfinite(values))
+        if bad.size:
+            rows = ", ".join(str(i + 1) for i in bad[:5]) + (" ..." if bad.size > 5 else "")
+            raise RecordingError(f"{where}: column '{name}' has {bad.size} NaN or infinite value(s), at data rows {rows}")
+    steps = np.diff(cols["time_s"])
+    if np.any(steps <= 0):
+        i = int(np.argmax(steps <= 0)) + 2
+        raise RecordingError(f"{where}: column 'time_s' must increase, but does not at data row {i}")
+    if not (math.isfinite(body_mass_kg) and 20.0 <= body_mass_kg <= 300.0):
+        raise RecordingError(f"{where}: header 'body_mass_kg' = {body_mass_kg} is not a plausible body mass (20-300 kg)")
+    for name in ("grf_x_N", "grf_y_N"):
+        peak = float(np.max(np.abs(cols[name])))
+        if peak > MAX_FORCE_N_PER_KG * body_mass_kg:
+            raise RecordingError(f"{where}: column '{name}' peaks at {peak:.4g} N, {peak / body_mass_kg:.1f} N/kg for "
+                                 f"{body_mass_kg:g} kg: implausible for walking (wrong units, or kN per kg?)")
+    for name in ("ankle_x_m", "ankle_y_m", "cop_x_m"):
+        if name in cols:
+            peak = float(np.max(np.abs(cols[name])))
+            if peak > MAX_POSITION_M:
+                raise RecordingError(f"{where}: column '{name}' reaches {peak:.4g} m: positions in cm or mm? "
+                                     "The format wants metres")
+    if float(np.max(np.abs(cols["foot_angle_rad"]))) > math.pi:
+        raise RecordingError(f"{where}: column 'foot_angle_rad' exceeds pi: degrees? The format wants radians")
+    if float(np.max(cols["grf_y_N"])) < 0.2 * 9.81 * body_mass_kg:
+        warnings.warn(f"{where}: column 'grf_y_N' never reaches 0.2 body weights: is this a stance, and is +y up?",
+                      stacklevel=3)
+
+
+def read_recording(path: str | Path) -> FootRecording:
+    """Read a gaitsim foot recording v1; every problem names the file and the column."""
+    path = Path(path)
+    try:
+        lines = path.read_text().splitlines()
+    except OSError as exc:
+        raise RecordingError(f"{path}: cannot read recording: {exc.strerror}") from None
+    if not lines or lines[0].strip() != FORMAT_LINE:
+        raise RecordingError(f"{path}: first line must be '{FORMAT_LINE}'")
+    header: dict[str, str] = {}
+    notes = []
+    i = 0
+    while i < len(lines) and lines[i].startswith("#"):
+        text = lines[i][1:].strip()
+        if ":" in text:
+            key, value = (s.strip() for s in text.split(":", 1))
+            if key == "note":
+                notes.append(value)
+            else:
+                header[key] = value
+        i += 1
+    for key in ("body_mass_kg", "side"):
+        if key not in header:
+            raise RecordingError(f"{path}: missing header line '# {key}: ...'")
+    try:
+        mass = float(header["body_mass_kg"])
+    except ValueError:
+        raise RecordingError(f"{path}: header 'body_mass_kg' must be a number, got {header['body_mass_kg']!r}") from None
+    if header["side"] not in ("left", "right"):
+        raise RecordingError(f"{path}: header 'side' must be 'left' or 'right', got {header['side']!r}")
+    rows = list(csv.reader(lines[i:]))
+    if not rows:
+        raise RecordingError(f"{path}: no header row after the comment lines")
+    names = [n.strip() for n in rows[0]]
+    data = {n: [] for n in names}
+    for r, row in enumerate(rows[1:], start=1):
+        if not row:
+            continue
+        if len(row) != len(names):
+            raise RecordingError(f"{path}: data row {r} has {len(row)} fields, the header {len(names)}")
+        for n, v in zip(names, row):
+            try:
+                data[n].append(float(v) if v.strip() else math.nan)
+            except ValueError:
+                raise RecordingError(f"{path}: column '{n}', data row {r}: {v!r} is not a number") from None
+    cols = {n: np.array(v) for n, v in data.items()}
+    validate_columns({k: v for k, v in cols.items() if k in REQUIRED + OPTIONAL}, mass, str(path))
+    extra = {k: v for k, v in cols.items() if k not in REQUIRED + OPTIONAL}
+    return FootRecording(path.stem, mass, header["side"], header.get("source", ""), *(cols[k] for k in REQUIRED),
+                         cols.get("cop_x_m"), extra, notes)
+
+
+# --- loaders for ../shared/data -------------------------------------------------------------------
+
+def _foot_angle(heel_x, heel_y, meta_x, meta_y):
+    return np.arctan2(meta_y - heel_y, meta_x - heel_x)
+
+
+def load_winter_appendix_a(root: Path | None = None) -> list[FootRecording]:
+    """Winter (2009) Appendix A, right stance: heel contact (frame 28) to the last frame with load
+    (frame 69). Ankle from the filtered markers (A2, m); foot angle from the raw heel and 5th
+    metatarsal markers (A1, cm -> m); ground reaction and COP from A5. Body mass 56.7 kg (PROVENANCE.md)."""
+    folder = (root or data_dir()) / "winter-appendix-a"
+    a1 = np.genfromtxt(folder / "A1_raw_marker_coordinates.csv", delimiter=",", names=True)
+    a2 = np.genfromtxt(folder / "A2_filtered_marker_kinematics.csv", delimiter=",", names=True, dtype=None,
+                       encoding="utf-8")
+    a5 = np.genfromtxt(folder / "A5_reaction_forces_moments.csv", delimiter=",", names=True, dtype=None,
+                       encoding="utf-8")
+    frames = np.arange(28, 70)
+    pick = lambda table: np.searchsorted(table["frame"], frames)
+    i1, i2, i5 = pick(a1), pick(a2), pick(a5)
+    rec = FootRecording(
+        name="winter_appendix_a_right_1", body_mass_kg=56.7, side="right",
+        source="shared/data/winter-appendix-a (Winter 2009, Appendix A; frames 28-69)",
+        time_s=a2["time_s"][i2].astype(float), ankle_x_m=a2["ankle_x_m"][i2].astype(float),
+        ankle_y_m=a2["ankle_y_m"][i2].astype(float),
+        foot_angle_rad=_foot_angle(a1["heel_x_cm"][i1] / 100, a1["heel_y_cm"][i1] / 100,
+                                   a1["meta5_x_cm"][i1] / 100, a1["meta5_y_cm"][i1] / 100),
+        grf_x_N=a5["foot_ground_Rx_N"][i5].astype(float), grf_y_N=a5["foot_ground_Ry_N"][i5].astype(float),
+        cop_x_m=a5["ground_CoP_x_m"][i5].astype(float),
+        notes=["foot angle from raw (unfiltered) heel and meta5 markers"])
+    rec.validate()
+    return [rec]
+
+
+def load_csu_treadmill(root: Path | None = None, threshold_n: float = 50.0, max_gap: int = 3) -> list[FootRecording]:
+    """CSU HMC leg2d treadmill walk, right foot, 100 Hz: each complete stance (FP2 Fy above
+    threshold_n, not cut by the file's ends). Ankle = lateral malleolus (RLM); foot angle from RHEE
+    to RMT5; COP x = MomZ / ForY (PROVENANCE.md). Marker gaps of at most max_gap samples are filled
+    linearly and noted; a stance with a longer gap is skipped with a warning. Body mass 67.2 kg."""
+    folder = (root or data_dir()) / "csu-hmc-leg2d-treadmill-walk"
+    path = folder / "rawdata.txt"
+    with path.open() as f:
+        names = f.readline().lstrip("%").split()
+    table = np.loadtxt(path, comments="%")
+    col = {n: table[:, i] for i, n in enumerate(names)}
+    t, fy = col["TimeStamp"], col["FP2.ForY"]
+    loaded = fy > threshold_n
+    stances = []  # [on, off) index ranges, only those that start and end inside the file
+    on = None
+    for i in range(1, len(t)):
+        if loaded[i] and not loaded[i - 1]:
+            on = i
+        elif not loaded[i] and loaded[i - 1] and on is not None:
+            stances.append((on, i))  # [on, i)
+            on = None
+    out = []
+    for k, (a, b) in enumerate(stances, start=1):
+        sl = slice(a, b)
+        notes = [f"stance {k}: FP2.ForY > {threshold_n:g} N from t = {t[a]:.2f} to {t[b - 1]:.2f} s"]
+        cols = {}
+        skip = False
+        for key in ("RLM.PosX", "RLM.PosY", "RHEE.PosX", "RHEE.PosY", "RMT5.PosX", "RMT5.PosY"):
+            v = col[key][sl].copy()
+            bad = ~np.isfinite(v)
+            if bad.any():
+                runs = np.diff(np.concatenate([[0], bad.astype(int), [0]]))
+                longest = int(np.max(np.flatnonzero(runs == -1) - np.flatnonzero(runs == 1)))
+                if longest > max_gap or bad[0] or bad[-1]:
+                    warnings.warn(f"{path}: stance {k}: column '{key}' has a gap of {longest} samples: stance skipped")
+                    skip = True
+                    break
+                good = np.flatnonzero(~bad)
+                v[bad] = np.interp(np.flatnonzero(bad), good, v[good])
+                notes.append(f"{key}: {int(bad.sum())} missing sample(s) filled linearly")
+            cols[key] = v
+        if skip:
+            continue
+        rec = FootRecording(
+            name=f"csu_treadmill_right_{k}", body_mass_kg=67.2, side="right",
+            source="shared/data/csu-hmc-leg2d-treadmill-walk (CSU HMC GaitAnalysisToolKit rawdata.txt)",
+            time_s=t[sl], ankle_x_m=cols["RLM.PosX"], ankle_y_m=cols["RLM.PosY"],
+            foot_angle_rad=_foot_angle(cols["RHEE.PosX"], cols["RHEE.PosY"], cols["RMT5.PosX"], cols["RMT5.PosY"]),
+            grf_x_N=col["FP2.ForX"][sl], grf_y_N=fy[sl], cop_x_m=col["FP2.MomZ"][sl] / fy[sl], notes=notes)
+        rec.validate()
+        out.append(rec)
+    return out
+
+
+LOADERS = {"winter-appendix-a": load_winter_appendix_a, "csu-hmc-leg2d-treadmill-walk": load_csu_treadmill}
+
+
+def export_all(out_dir: str | Path, root: Path | None = None) -> list[Path]:
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    for folder, loader in LOADERS.items():
+        for rec in loader(root):
+            written.append(rec.write(out / f"{rec.name}.csv"))
+    return written

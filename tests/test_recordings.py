@@ -1,0 +1,106 @@
+"""Foot recordings: the format, its validation, and the loaders of ../shared/data."""
+import numpy as np
+import pytest
+
+from gaitsim.recordings import FORMAT_LINE, FootRecording, RecordingError, data_dir, read_recording
+
+DATA = data_dir()
+needs_data = pytest.mark.skipif(not DATA.is_dir(), reason=f"recordings folder {DATA} absent (set GAITSIM_DATA)")
+
+
+def _synthetic(n=50):
+    """A made-up stance (synthetic, not a measurement): half a sine of vertical force."""
+    t = np.linspace(0, 0.6, n)
+    return FootRecording("synthetic", 70.0, "right", "synthetic test stance", t, 0.1 * t, 0.08 + 0 * t,
+                         np.linspace(0.3, -0.9, n), -50 * np.sin(2 * np.pi * t / 0.6), 700 * np.sin(np.pi * t / 0.6),
+                         np.linspace(-0.05, 0.15, n))
+
+
+def test_round_trip(tmp_path):
+    rec = _synthetic()
+    rec.write(tmp_path / "a.csv")
+    back = read_recording(tmp_path / "a.csv")
+    assert back.body_mass_kg == 70.0 and back.side == "right" and back.source == "synthetic test stance"
+    for k, v in rec.columns().items():
+        np.testing.assert_allclose(getattr(back, k), v, rtol=1e-8)
+
+
+def _write(tmp_path, header_lines, columns, rows):
+    path = tmp_path / "bad.csv"
+    text = "\n".join(header_lines + [",".join(columns)] + [",".join(map(str, r)) for r in rows]) + "\n"
+    path.write_text(text)
+    return path
+
+
+GOOD_HEADER = [FORMAT_LINE, "# body_mass_kg: 70", "# side: right", "# source: synthetic"]
+COLUMNS = ["time_s", "ankle_x_m", "ankle_y_m", "foot_angle_rad", "grf_x_N", "grf_y_N", "cop_x_m", "marker_extra"]
+
+
+def _rows(changes=None):
+    rows = [[0.01 * i, 0.1, 0.08, 0.1, -10.0, 600.0, 0.05, 7.0] for i in range(10)]
+    for (r, c), v in (changes or {}).items():
+        rows[r][COLUMNS.index(c)] = v
+    return rows
+
+
+@pytest.mark.parametrize("header, columns, rows, message", [
+    (GOOD_HEADER, [c for c in COLUMNS if c != "grf_y_N"], [r[:5] + r[6:] for r in _rows()], "missing column 'grf_y_N'"),
+    (GOOD_HEADER, COLUMNS, _rows({(4, "time_s"): 0.01}), "column 'time_s' must increase, but does not at data row 5"),
+    (GOOD_HEADER, COLUMNS, _rows({(3, "ankle_y_m"): "nan"}), "column 'ankle_y_m' has 1 NaN or infinite value"),
+    (GOOD_HEADER, COLUMNS, _rows({(3, "grf_y_N"): 600000.0}), "column 'grf_y_N' peaks at 6e\\+05 N"),
+    (GOOD_HEADER, COLUMNS, [r[:1] + [10.0 * (r[0] * 100 + 1), 8.0] + r[3:] for r in _rows()], "column 'ankle_x_m' .* cm or mm"),
+    (GOOD_HEADER, COLUMNS, _rows({(2, "foot_angle_rad"): 25.0}), "column 'foot_angle_rad' exceeds pi: degrees"),
+    (GOOD_HEADER, COLUMNS, _rows({(2, "grf_x_N"): "ten"}), "column 'grf_x_N', data row 3: 'ten' is not a number"),
+    (GOOD_HEADER[:1] + ["# side: right"], COLUMNS, _rows(), "missing header line '# body_mass_kg"),
+    (["# some other csv"] + GOOD_HEADER[1:], COLUMNS, _rows(), "first line must be"),
+    (GOOD_HEADER[:1] + ["# body_mass_kg: 7000", "# side: right"], COLUMNS, _rows(), "not a plausible body mass"),
+])
+def test_malformed_recordings_name_the_file_and_the_column(tmp_path, header, columns, rows, message):
+    path = _write(tmp_path, header, columns, rows)
+    with pytest.raises(RecordingError, match=message) as info:
+        read_recording(path)
+    assert str(path) in str(info.value)
+
+
+def test_extra_columns_are_kept_and_cop_is_optional(tmp_path):
+    path = _write(tmp_path, GOOD_HEADER, COLUMNS, _rows())
+    rec = read_recording(path)
+    assert "marker_extra" in rec.extra and rec.cop_x_m is not None
+    no_cop = [c for c in COLUMNS if c != "cop_x_m"]
+    rec = read_recording(_write(tmp_path, GOOD_HEADER, no_cop, [r[:6] + r[7:] for r in _rows()]))
+    assert rec.cop_x_m is None
+
+
+@needs_data
+def test_winter_appendix_a_stance():
+    from gaitsim.recordings import load_winter_appendix_a
+
+    (rec,) = load_winter_appendix_a()
+    assert len(rec.time_s) == 42 and rec.body_mass_kg == 56.7
+    assert rec.grf_y_N.max() == pytest.approx(612.1)  # PROVENANCE.md: peak vertical GRF in A5
+    assert 1.2 < rec.cop_x_m.min() < rec.cop_x_m.max() < 1.5  # heel to toe, forward
+    assert rec.foot_angle_rad[0] > 0.2 and rec.foot_angle_rad[-1] < -0.5  # toe up at heel strike, heel up at push-off
+
+
+@needs_data
+def test_csu_treadmill_stances_and_gap_report():
+    from gaitsim.recordings import load_csu_treadmill
+
+    with pytest.warns(UserWarning, match="gap of 4 samples: stance skipped"):
+        recs = load_csu_treadmill()
+    assert len(recs) == 1
+    rec = recs[0]
+    assert 0.6 < rec.duration_s < 0.8 and rec.body_mass_kg == 67.2
+    assert rec.ankle_x_m[-1] < rec.ankle_x_m[0]  # on a treadmill the stance foot travels backwards
+    assert np.all(np.diff(rec.cop_x_m[5:-5]) < 0.02)  # the COP moves with the foot, heel to toe
+
+
+@needs_data
+def test_export_writes_readable_files(tmp_path):
+    from gaitsim.recordings import export_all
+
+    with pytest.warns(UserWarning):
+        paths = export_all(tmp_path)
+    assert len(paths) >= 2
+    for p in paths:
+        read_recording(p)
