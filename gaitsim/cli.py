@@ -64,7 +64,14 @@ def _recordings(args) -> int:
     if not root.is_dir():
         print(f"gaitsim: the recordings folder {root} does not exist (set GAITSIM_DATA)", file=sys.stderr)
         return 2
-    for path in export_all(args.out, root):
+    import warnings
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        paths = export_all(args.out, root)
+    for w in caught:
+        print(f"warning: {w.message}", file=sys.stderr)
+    for path in paths:
         rec = read_recording(path)
         print(f"{path}: {len(rec.time_s)} samples, {rec.duration_s:.3f} s, peak vertical force "
               f"{rec.grf_y_N.max() / (9.81 * rec.body_mass_kg):.2f} BW" + (f"; {'; '.join(rec.notes)}" if rec.notes else ""))
