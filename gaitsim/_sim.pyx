@@ -15,6 +15,9 @@ cdef extern from "gaitsim_model.h" nogil:
         const char *name
         int nq, nx, ninput, nparam, ncontact, npoint, nkin
 
+cdef extern from "gaitsim_model.h" nogil:
+    int GS_MODEL_ABI
+
 cdef extern from "gaitsim_contact.h" nogil:
     int GS_MAX_CONTACTS, GS_MAX_INPUTS, GS_MAX_Q, GS_NCONTACT_OUT
     ctypedef struct gs_bristle:
@@ -131,6 +134,8 @@ cdef class System:
         memset(&self.s, 0, sizeof(gs_system))
         cdef const gs_model *m = <const gs_model *> PyCapsule_GetPointer(capsule, "gaitsim.gs_model")
         self._capsule = capsule
+        if m.abi != GS_MODEL_ABI:
+            raise ImportError(f"compiled model has model ABI {m.abi}, gaitsim expects {GS_MODEL_ABI}: rebuild")
         if m.ncontact != len(contacts) or m.ncontact > GS_MAX_CONTACTS or m.nkin != 6:
             raise ValueError(f"{m.name.decode()}: {m.ncontact} contacts need {m.ncontact} contact settings, "
                              f"got {len(contacts)}")
@@ -148,6 +153,7 @@ cdef class System:
         self.s.ncontact = m.ncontact
         nz = 0
         for i, c in enumerate(contacts):
+            _check_contact(i, c, m.ninput)
             self.s.contact[i].normal = NORMAL_LAWS[c["normal"]]
             self.s.contact[i].friction = FRICTION_LAWS[c["friction"]]
             self.s.contact[i].radius = c["radius"]
@@ -164,6 +170,10 @@ cdef class System:
         self.s.nz = nz
         ji = np.asarray(joint_input, dtype=int)
         rest = np.zeros(m.nq) if joint_rest is None else np.asarray(joint_rest, dtype=float)
+        if ji.shape != (m.nq,) or np.any(ji < -1) or np.any(ji >= m.ninput):
+            raise ValueError(f"joint_input must hold {m.nq} input indices in [-1, {m.ninput})")
+        if rest.shape != (m.nq,) or not np.all(np.isfinite(rest)):
+            raise ValueError(f"joint_rest must hold {m.nq} finite angles")
         for i in range(m.nq):
             self.s.joint_input[i] = ji[i]
             self.s.joint_rest[i] = rest[i]
@@ -221,8 +231,10 @@ cdef class System:
         """Integrate in C; returns (y_out (nout, ny), stats dict, events (times, contact, direction))."""
         ya = self._y(y0)
         ta = np.ascontiguousarray(t_out, dtype=np.float64)
-        if ta.ndim != 1 or ta.shape[0] < 1:
+        if ta.ndim != 1 or ta.shape[0] < 1 or ta.shape[0] > 2**31 - 1:
             raise ValueError("t_out must be a non-empty vector of output times")
+        if not (rtol > 0 and atol > 0):
+            raise ValueError(f"rtol and atol must be positive, got {rtol}, {atol}")
         if method not in METHODS:
             raise ValueError(f"method must be one of {sorted(METHODS)}, got {method!r}")
         y_out = np.empty((ta.shape[0], self.ny))
@@ -252,6 +264,30 @@ cdef class System:
                  "steps": st.steps, "rejected": st.rejected, "rhs_evals": st.rhs_evals, "jacobians": st.jacobians,
                  "factorizations": st.factorizations, "events": st.events, "nout_filled": st.nout_filled}
         return y_out, stats, (ev_t[:n_logged].copy(), ev_i[:n_logged].copy(), ev_d[:n_logged].copy())
+
+
+def _check_contact(int i, dict c, int ninput):
+    """Reject settings the C would read out of bounds or divide by."""
+    where = f"contact {i}"
+    if c["normal"] not in NORMAL_LAWS or c["friction"] not in FRICTION_LAWS:
+        raise ValueError(f"{where}: normal must be one of {sorted(NORMAL_LAWS)}, friction one of {sorted(FRICTION_LAWS)}")
+    if not (0 <= c["input_fx"] <= ninput - 3):
+        raise ValueError(f"{where}: input_fx {c['input_fx']} leaves no room for fx, fy, mz among {ninput} inputs")
+    if not c["radius"] > 0:
+        raise ValueError(f"{where}: radius must be positive")
+    positive = {"impact": ("k", "e", "d_max"), "volumetric": ("k_v",)}[c["normal"]]
+    if c["friction"] == "coulomb":
+        positive += ("v_s", "v_d")
+    for key in positive:
+        if not c.get(key, 0) > 0:
+            raise ValueError(f"{where}: {key} must be positive, got {c.get(key)}")
+    if c["friction"] == "bristle":
+        b = c["bristle"]
+        for key in ("sigma0", "v_stribeck", "tau_release", "mu_d"):
+            if not b[key] > 0:
+                raise ValueError(f"{where}: bristle {key} must be positive, got {b[key]}")
+        if not 0 < b["beta"] < 1:
+            raise ValueError(f"{where}: bristle beta must lie in (0, 1), got {b['beta']}")
 
 
 cdef void _set_field(gs_contact *c, str key, double v):

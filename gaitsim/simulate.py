@@ -43,6 +43,8 @@ def simulate(system: ContactSystem, y0, t_out, backend: str = "gaitsim", rtol: f
     if y0.shape != (system.ny,):
         raise ValueError(f"y0 must have {system.ny} entries ({', '.join(system.state_names)}); got {y0.shape}")
     atol = rtol if atol is None else atol
+    if not (rtol > 0 and atol > 0):
+        raise ValueError(f"rtol and atol must be positive, got {rtol}, {atol}")
     run = {"gaitsim": _native, "gaitsim-rodas3": _native, "cvode": _cvode}.get(backend, _scipy)
     return run(system, y0, t_out, backend, rtol, atol, max_wall_s, max_steps)
 

@@ -161,3 +161,35 @@ def test_convergence_table_rows_have_the_published_keys():
     gs = [r for r in result["rows"] if r["backend"] == "gaitsim"]
     assert gs[1]["err_hip_x"] < gs[0]["err_hip_x"]
     assert "| impact | gaitsim | 1e-05 |" in markdown(result)
+
+
+def test_simultaneous_touchdowns_are_each_an_event(sled):
+    """A sled dropped flat: both spheres touch at the same instant; both onsets are logged."""
+    system = ContactSystem(sled, sled.default_parameters(), passive_joints=False)
+    y0 = system.initial_state(sled.state(sled_y=0.1 + sled.default_parameters()["front_radius"]))
+    _, stats, (times, index, direction) = system.kernel.integrate(0.0, y0, [0.0, 0.2], rtol=1e-9, atol=1e-9)
+    assert stats["status"] == 0
+    assert sorted(index[:2]) == [0, 1] and np.all(direction[:2] < 0)
+    assert times[0] == pytest.approx(times[1], abs=1e-12) == pytest.approx(np.sqrt(2 * 0.1 / 9.81), rel=1e-8)
+
+
+def test_a_fixed_step_cap_still_ends_exactly_at_the_last_output(sled):
+    system = ContactSystem(sled, sled.default_parameters(), passive_joints=False)
+    y0 = system.initial_state(sled.state(sled_y=50.0, sled_x_rate=1.0))  # in flight all along (falls 19.6 m)
+    y, stats, _ = system.kernel.integrate(0.0, y0, [0.0, 1.0, 2.0], rtol=1e-9, atol=1e-9, h_init=0.025, h_max=0.025)
+    assert stats["status"] == 0, stats["message"]
+    np.testing.assert_allclose(y[-1, 0], 2.0, rtol=1e-9)  # x = v t
+
+
+def test_an_event_that_starts_exactly_on_the_floor_is_found_at_the_start(sled):
+    system = ContactSystem(sled, sled.default_parameters(), passive_joints=False)
+    y0 = system.initial_state(sled.state(sled_y=sled.default_parameters()["front_radius"]))  # touching, falling
+    _, stats, (times, index, direction) = system.kernel.integrate(0.0, y0, [0.0, 0.2], rtol=1e-8, atol=1e-8)
+    assert stats["status"] == 0
+    assert len(times) >= 2 and times[0] < 1e-6 and direction[0] < 0
+
+
+def test_non_positive_tolerances_are_refused(drop):
+    system, y0 = drop
+    with pytest.raises(ValueError, match="rtol and atol must be positive"):
+        simulate(system, y0, [0, 1], "gaitsim", rtol=1e-6, atol=0.0)

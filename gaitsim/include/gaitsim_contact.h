@@ -68,7 +68,8 @@ typedef struct gs_contact {
 typedef struct gs_system {
     const gs_model *model;
     const double *params;          /* model parameters, nparam */
-    const double *inputs;          /* constant inputs (joint torques); contact slots are overwritten */
+    const double *inputs;          /* constant inputs: joint torques, and external loads at the spheres,
+                                      to which the contact forces are added */
     int ncontact;
     gs_contact contact[GS_MAX_CONTACTS];
     int nz;                        /* bristle states */

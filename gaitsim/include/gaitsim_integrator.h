@@ -28,7 +28,7 @@ enum gs_status {
 
 typedef struct gs_options {
     int method;             /* enum gs_method */
-    double rtol, atol;
+    double rtol, atol;      /* both > 0 */
     double h_init;          /* first step, s (0: estimated) */
     double h_max;           /* largest step, s (0: unlimited) */
     double h_event;         /* first step after an event restart, s (0: 1e-5) */
@@ -46,7 +46,8 @@ typedef struct gs_stats {
     char message[256];
 } gs_stats;
 
-/* Integrate y' = f(t, y) from t0 over the increasing output times t_out (nout of them), writing
+/* Integrate y' = f(y) (autonomous: t is passed to f, but no df/dt term is formed, so a system that
+ * depends on t explicitly loses order) from t0 over the increasing output times t_out (nout), writing
  * y at each into y_out (nout x n, row-major). Events: where a component of g changes sign, its time
  * is located on the dense output and logged (at most max_events: time, index, direction +1 rising,
  * -1 falling) and, with restart_on_events, the integration restarts there. Returns stats->status. */

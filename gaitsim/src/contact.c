@@ -87,9 +87,10 @@ static void contact_forces(const gs_contact *c, const double *kin, double z, dou
         if (d > 0.0) {
             /* v_cn: penetration rate of the body point at the centroid = the centre's, for a sphere */
             fn = c->k_v * cap.volume * (1.0 + c->a * ddot);
-            if (fn < 0.0)
+            if (fn > 0.0)  /* separating fast enough to clip the pressure: no rolling torque either */
+                roll = -c->k_v * c->a * cap.second_moment * omega;
+            else
                 fn = 0.0;
-            roll = -c->k_v * c->a * cap.second_moment * omega;
         }
     }
     /* Slip: velocity of the body point at the force point, omega x (0, -lever) = (omega lever, 0). */

@@ -4,7 +4,9 @@
  * stage matrix (constant diagonal gamma) and alpha the propagation matrix,
  *   (I/(h gamma) - J) u_i = f(y + sum_j a_ij u_j) + sum_j (c_ij / h) u_j,   y1 = y + sum_i m_i u_i,
  *   a = alpha Gamma^-1,  c = diag(1/gamma) - Gamma^-1,  m = b Gamma^-1 (and m_hat for the estimate).
- * Autonomous systems only (the gait models are; time-dependent control enters through states).
+ * Stages sample f at their own times t + h sum_j alpha_ij, but the method has no df/dt term: it keeps
+ * its order for autonomous systems only (the gait models are; time-dependent control enters
+ * through states, such as a phase variable).
  */
 #include <math.h>
 #include <stdio.h>
@@ -47,6 +49,7 @@ typedef struct transformed {
     int s, order, w_method;
     double gamma;
     double a[MAX_STAGES][MAX_STAGES], c[MAX_STAGES][MAX_STAGES], m[MAX_STAGES], e[MAX_STAGES];  /* e = m - m_hat */
+    double stage_time[MAX_STAGES];  /* sum_j alpha_ij: where stage i samples f, in steps */
 } transformed;
 
 static void transform(const tableau *tb, transformed *tr)
@@ -75,6 +78,9 @@ static void transform(const tableau *tb, transformed *tr)
             tr->c[i][j] = (i == j ? 1.0 / tb->gamma[i][i] : 0.0) - inv[i][j];
         }
         double m = 0.0, mh = 0.0;
+        tr->stage_time[i] = 0.0;
+        for (int k = 0; k < s; ++k)
+            tr->stage_time[i] += tb->alpha[i][k];
         for (int k = 0; k < s; ++k) {
             m += tb->b[k] * inv[k][i];
             mh += tb->b_hat[k] * inv[k][i];
@@ -164,8 +170,36 @@ static int all_finite(int n, const double *v)
     return 1;
 }
 
+/* The side of g: +1 or -1, with g = 0 counted as the side it was on. */
+static int side_of(double g, int previous)
+{
+    return g > 0.0 ? 1 : (g < 0.0 ? -1 : previous);
+}
+
+/* Log the crossings (theta[k] <= 1) in time order and move their sides over. */
+static void log_events(int nevents, double *theta, double t, double h, int *sign, gs_stats *st, int max_events,
+                       double *event_t, int *event_index, int *event_dir)
+{
+    for (;;) {
+        int k_min = -1;
+        for (int k = 0; k < nevents; ++k)
+            if (theta[k] <= 1.0 && (k_min < 0 || theta[k] < theta[k_min]))
+                k_min = k;
+        if (k_min < 0)
+            return;
+        if (st->events < max_events) {
+            event_t[st->events] = t + theta[k_min] * h;
+            event_index[st->events] = k_min;
+            event_dir[st->events] = -sign[k_min];
+        }
+        st->events++;
+        sign[k_min] = -sign[k_min];
+        theta[k_min] = 2.0;
+    }
+}
+
 typedef struct workspace {
-    double *J, *LU, *u, *ynew, *fnew, *tmp, *err, *ytry, *fcur, *gprev, *gnew, *gtry, *ydense;
+    double *J, *LU, *u, *ynew, *fnew, *tmp, *err, *ytry, *fcur, *gprev, *gnew, *gtry, *theta, *ydense;
     int *piv, *sign;
 } workspace;
 
@@ -185,11 +219,13 @@ int gs_integrate(int n, gs_rhs_fn f, void *ctx, gs_event_fn events, int nevents,
                  int max_events, double *event_t, int *event_index, int *event_dir)
 {
     memset(st, 0, sizeof(*st));
-    for (int i = 0; i < nout * n; ++i)
+    if (n <= 0 || nout <= 0 || !f || !y0 || !t_out || !y_out || !(opt->rtol > 0.0) || !(opt->atol > 0.0) ||
+        opt->method < 0 || opt->method >= (int)(sizeof TABLEAUS / sizeof TABLEAUS[0]) ||
+        (nevents > 0 && !events) || nevents < 0 || (max_events > 0 && !(event_t && event_index && event_dir)))
+        return finish(st, GS_BAD_INPUT, t0, "bad arguments: sizes, pointers, tolerances (rtol, atol > 0) or "
+                      "method (%g); t0 = %g s", opt->method);
+    for (size_t i = 0; i < (size_t)nout * (size_t)n; ++i)
         y_out[i] = NAN;
-    if (n <= 0 || nout <= 0 || !(opt->rtol > 0.0) || !(opt->atol >= 0.0) || opt->method < 0 ||
-        opt->method >= (int)(sizeof TABLEAUS / sizeof TABLEAUS[0]))
-        return finish(st, GS_BAD_INPUT, t0, "bad arguments: n, nout, tolerances or method (%g); t0 = %g s", opt->method);
     for (int i = 1; i < nout; ++i)
         if (!(t_out[i] >= t_out[i - 1]))
             return finish(st, GS_BAD_INPUT, t0, "output times must increase (at index %g); t0 = %g s", i);
@@ -201,7 +237,7 @@ int gs_integrate(int n, gs_rhs_fn f, void *ctx, gs_event_fn events, int nevents,
     const int s = tr.s;
     workspace w;
     size_t nn = (size_t)n * n;
-    double *block = calloc(2 * nn + (size_t)n * (MAX_STAGES + 8) + 3 * (size_t)(nevents + 1), sizeof(double));
+    double *block = calloc(2 * nn + (size_t)n * (MAX_STAGES + 8) + 4 * (size_t)(nevents + 1), sizeof(double));
     int *iblock = calloc((size_t)n + nevents + 1, sizeof(int));
     if (!block || !iblock) {
         free(block);
@@ -222,6 +258,7 @@ int gs_integrate(int n, gs_rhs_fn f, void *ctx, gs_event_fn events, int nevents,
     w.gprev = y + n;
     w.gnew = w.gprev + nevents + 1;
     w.gtry = w.gnew + nevents + 1;
+    w.theta = w.gtry + nevents + 1;
     w.piv = iblock;
     w.sign = iblock + n;
 
@@ -278,11 +315,15 @@ int gs_integrate(int n, gs_rhs_fn f, void *ctx, gs_event_fn events, int nevents,
             status = finish(st, GS_WALL_TIME, t, "wall-time limit (%g s) reached at t = %g s", opt->max_wall_s);
             break;
         }
+        double h_min = 16.0 * 2.220446049250313e-16 * fmax(fabs(t), 1.0);
+        if (t_end - t <= h_min) {  /* round-off away from the end: that is the end */
+            t = t_end;
+            break;
+        }
         if (h > h_max)
             h = h_max;
-        if (t + h > t_end)
+        if (t + h > t_end - h_min)  /* reach t_end exactly, never leave a sliver of a step */
             h = t_end - t;
-        double h_min = 16.0 * 2.220446049250313e-16 * fmax(fabs(t), 1.0);
         if (h < h_min) {
             status = finish(st, GS_STEP_UNDERFLOW, t, "step size %.3g s below the round-off limit at t = %.9g s", h);
             break;
@@ -297,6 +338,10 @@ int gs_integrate(int n, gs_rhs_fn f, void *ctx, gs_event_fn events, int nevents,
                 y[j] = yj;
                 if (bad) {
                     status = finish(st, GS_RHS_FAILURE, t, "right-hand side failed in the Jacobian (column %g) at t = %g s", j);
+                    break;
+                }
+                if (!all_finite(n, w.tmp)) {
+                    status = finish(st, GS_NONFINITE, t, "right-hand side not finite in the Jacobian (column %g) at t = %g s", j);
                     break;
                 }
                 for (int i = 0; i < n; ++i)
@@ -319,6 +364,7 @@ int gs_integrate(int n, gs_rhs_fn f, void *ctx, gs_event_fn events, int nevents,
             if (lu_factor(n, w.LU, w.piv)) {
                 h_factored = 0.0;
                 h *= 0.25;
+                need_jac = 1;
                 if (++failures > 20)
                     status = finish(st, GS_SINGULAR, t, "iteration matrix singular (h = %.3g s) at t = %.9g s", h);
                 continue;
@@ -341,7 +387,7 @@ int gs_integrate(int n, gs_rhs_fn f, void *ctx, gs_event_fn events, int nevents,
                             w.ytry[k] += tr.a[i][j] * uj[k];
                     }
                 st->rhs_evals++;
-                if (f(ctx, t, w.ytry, ui) != 0 || !all_finite(n, ui)) {
+                if (f(ctx, t + tr.stage_time[i] * h, w.ytry, ui) != 0 || !all_finite(n, ui)) {
                     stage_failed = 1;
                     break;
                 }
@@ -403,88 +449,85 @@ int gs_integrate(int n, gs_rhs_fn f, void *ctx, gs_event_fn events, int nevents,
             continue;
         }
 
-        /* Accepted. Events on the dense output: the earliest sign change wins. */
-        double t_new = t + h, theta_event = 2.0;
-        int k_event = -1;
+        /* Accepted. Events on the dense output: locate every sign change in the step. */
+        double t_new = t + h, theta_first = 2.0;
+        int ncross = 0;
         if (nevents > 0) {
             events(ctx, t_new, w.ynew, w.gnew);
             for (int k = 0; k < nevents; ++k) {
-                int new_sign = w.gnew[k] > 0.0 ? 1 : (w.gnew[k] < 0.0 ? -1 : w.sign[k]);
+                w.theta[k] = 2.0;  /* no crossing */
+                int new_sign = side_of(w.gnew[k], w.sign[k]);
                 if (new_sign == w.sign[k])
                     continue;
-                /* Illinois (modified regula falsi) on theta in [0, 1]. */
+                /* Illinois (modified regula falsi) on theta in [0, 1]; g = 0 counts as the old side. */
                 double lo = 0.0, hi = 1.0, glo = w.gprev[k], ghi = w.gnew[k];
-                int side = 0;
+                int last = 0;
                 for (int it = 0; it < 60 && (hi - lo) * h > 1e-13 * fmax(1.0, fabs(t)); ++it) {
-                    double mid = (glo * hi - ghi * lo) / (glo - ghi);
+                    double mid = (glo != ghi) ? (glo * hi - ghi * lo) / (glo - ghi) : 0.5 * (lo + hi);
                     if (!(mid > lo && mid < hi))
                         mid = 0.5 * (lo + hi);
                     hermite(n, mid, h, y, w.fcur, w.ynew, w.fnew, w.ydense);
                     events(ctx, t + mid * h, w.ydense, w.gtry);
                     double gm = w.gtry[k];
-                    if ((gm > 0.0 ? 1 : -1) == (glo > 0.0 ? 1 : -1)) {
+                    if (side_of(gm, w.sign[k]) == w.sign[k]) {
                         lo = mid;
                         glo = gm;
-                        if (side == -1)
+                        if (last == -1)
                             ghi *= 0.5;
-                        side = -1;
+                        last = -1;
                     } else {
                         hi = mid;
                         ghi = gm;
-                        if (side == 1)
+                        if (last == 1)
                             glo *= 0.5;
-                        side = 1;
+                        last = 1;
                     }
                 }
-                if (hi < theta_event) {
-                    theta_event = hi;  /* the side past the crossing */
-                    k_event = k;
-                }
+                w.theta[k] = hi;  /* the side past the crossing */
+                ncross++;
+                if (hi < theta_first)
+                    theta_first = hi;
             }
         }
-        int restart = k_event >= 0 && opt->restart_on_events && theta_event < 1.0;
-        double t_stop = restart ? t + theta_event * h : t_new;
+        int restart = ncross > 0 && opt->restart_on_events && theta_first < 1.0;
+        double t_stop = restart ? t + theta_first * h : t_new;
         while (out_i < nout && t_out[out_i] <= t_stop) {
             double theta = (t_out[out_i] - t) / h;
             hermite(n, theta, h, y, w.fcur, w.ynew, w.fnew, y_out + (size_t)out_i * n);
             out_i++;
         }
-        if (k_event >= 0) {
-            if (st->events < max_events) {
-                event_t[st->events] = t + theta_event * h;
-                event_index[st->events] = k_event;
-                event_dir[st->events] = -w.sign[k_event];
-            }
-            st->events++;
-            w.sign[k_event] = -w.sign[k_event];
+        if (restart) {
+            /* Every crossing up to the restart time is an event now (several spheres may touch
+               at once); a later crossing is found again from the restart. */
+            hermite(n, theta_first, h, y, w.fcur, w.ynew, w.fnew, w.ytry);
+            events(ctx, t_stop, w.ytry, w.gtry);
+            for (int k = 0; k < nevents; ++k)
+                if (w.theta[k] <= theta_first || side_of(w.gtry[k], w.sign[k]) != w.sign[k])
+                    w.theta[k] = theta_first;
+                else
+                    w.theta[k] = 2.0;
         }
+        if (ncross > 0)
+            log_events(nevents, w.theta, t, h, w.sign, st, max_events, event_t, event_index, event_dir);
         st->steps++;
         failures = 0;
         if (restart) {  /* restart at the event with a small step and a fresh Jacobian */
-            hermite(n, theta_event, h, y, w.fcur, w.ynew, w.fnew, w.ytry);
             t = t_stop;
             memcpy(y, w.ytry, sizeof(double) * n);
             st->rhs_evals++;
             rc = f(ctx, t, y, w.fcur);
-            if (rc != 0) {
-                status = finish(st, GS_RHS_FAILURE, t, "right-hand side failed (code %g) after an event at t = %.9g s", rc);
+            if (rc != 0 || !all_finite(n, w.fcur)) {
+                status = finish(st, rc ? GS_RHS_FAILURE : GS_NONFINITE, t,
+                                "right-hand side failed (code %g, or not finite) after an event at t = %.9g s", rc);
                 break;
             }
-            events(ctx, t, y, w.gprev);
-            for (int k = 0; k < nevents; ++k)  /* other components keep their side */
-                if (k != k_event && (w.gprev[k] > 0.0 ? 1 : -1) != w.sign[k] && w.gprev[k] != 0.0)
-                    w.sign[k] = w.gprev[k] > 0.0 ? 1 : -1;
+            memcpy(w.gprev, w.gtry, sizeof(double) * nevents);
             h = fmin(h, h_event);
             need_jac = 1;
             last_rejected = 0;
             continue;
         }
-        /* Events also flip sign for components that crossed without a restart (recorded above). */
-        for (int k = 0; k < nevents; ++k) {
-            w.gprev[k] = w.gnew[k];
-            if (w.gnew[k] != 0.0)
-                w.sign[k] = w.gnew[k] > 0.0 ? 1 : -1;
-        }
+        memcpy(w.gprev, w.gnew, sizeof(double) * nevents);
         t = t_new;
         memcpy(y, w.ynew, sizeof(double) * n);
         memcpy(w.fcur, w.fnew, sizeof(double) * n);
