@@ -143,7 +143,7 @@ def bench_drop(repeats: int = 5, with_pydy: bool = True, tolerances=RACE_TOLERAN
         for rtol in tolerances:
             if progress:
                 print(f"  {backend} rtol {rtol:g}", file=sys.stderr, flush=True)
-            wall, r = _median_wall(lambda: simulate(system, y0, t, backend, rtol=rtol, atol=rtol), repeats)
+            wall, r = _median_wall(lambda b=backend, tol=rtol: simulate(system, y0, t, b, rtol=tol, atol=tol), repeats)
             runs.append({"backend": backend, "rtol": rtol, "wall_s": wall, "error": _race_error(system, r.y, ref_signals),
                          "ok": r.ok, "rhs_evals": r.stats.get("rhs_evals")})
     result = {"problem": "drop test, impact contact + Coulomb friction, 10 s at 1 kHz output",

@@ -5,8 +5,6 @@ import json
 import sys
 from pathlib import Path
 
-import numpy as np
-
 from .drop import (DURATION_S, REFERENCE_RTOL, SEED_TABLE_1, SIGNALS, TOLERANCES, drop_system, output_times,
                    reference_run, relative_error, signals)
 from .simulate import simulate

@@ -10,7 +10,6 @@ motors: without them a model whose only contacts are its feet folds up through t
 from __future__ import annotations
 
 import json
-import time
 from pathlib import Path
 
 import numpy as np

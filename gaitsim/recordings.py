@@ -244,7 +244,8 @@ def load_csu_treadmill(root: Path | None = None, threshold_n: float = 50.0, max_
                 runs = np.diff(np.concatenate([[0], bad.astype(int), [0]]))
                 longest = int(np.max(np.flatnonzero(runs == -1) - np.flatnonzero(runs == 1)))
                 if longest > max_gap or bad[0] or bad[-1]:
-                    warnings.warn(f"{path}: stance {k}: column '{key}' has a gap of {longest} samples: stance skipped")
+                    warnings.warn(f"{path}: stance {k}: column '{key}' has a gap of {longest} samples: stance skipped",
+                                  stacklevel=2)
                     skip = True
                     break
                 good = np.flatnonzero(~bad)
@@ -271,7 +272,7 @@ def export_all(out_dir: str | Path, root: Path | None = None) -> list[Path]:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     written = []
-    for folder, loader in LOADERS.items():
+    for loader in LOADERS.values():
         for rec in loader(root):
             written.append(rec.write(out / f"{rec.name}.csv"))
     return written

@@ -44,9 +44,6 @@ class Derivation:
     point_names: list[str]
     points: sm.Matrix  # NPOINTS x 2, functions of q and p only
 
-    def symbol(self, name: str) -> sm.Symbol:
-        return sm.Symbol(name, real=True)
-
 
 def _sym(name: str) -> sm.Symbol:
     return sm.Symbol(name, real=True)
@@ -76,7 +73,7 @@ def derive(spec: ModelSpec) -> Derivation:
     loads = []
     potential = sm.S.Zero
     points: list[tuple[str, me.Point]] = []
-    contacts: list[tuple[str, me.Point, me.ReferenceFrame]] = []
+    contacts: list[tuple[str, me.Point, str]] = []  # name, sphere centre, carrying segment
     mass_total = sm.S.Zero
     com_sum = 0 * N.x
 
@@ -149,7 +146,7 @@ def derive(spec: ModelSpec) -> Derivation:
             centre = origin.locatenew(con.name, px * frame.x + py * frame.y)
             centre.v2pt_theory(origin, N, frame)
             points.append((con.name, centre))
-            contacts.append((con.name, centre, frame))
+            contacts.append((con.name, centre, s))
             fx, fy, mz = _sym(f"{con.name}_fx"), _sym(f"{con.name}_fy"), _sym(f"{con.name}_mz")
             inputs += [
                 Quantity(fx.name, "N", f"ground force on {con.name}, x, applied at the sphere centre"),
@@ -176,20 +173,19 @@ def derive(spec: ModelSpec) -> Derivation:
     points.append(("com", None))
 
     pos, vel, ang, rate, jac = [], [], [], [], []
-    speeds_t = list(u_t)
-    for name, centre, frame in contacts:
+    for _, centre, segment in contacts:
         r = centre.pos_from(ground)
         v = centre.vel(N)
         pos.append([to_plain(r.dot(N.x)), to_plain(r.dot(N.y))])
         vel.append([to_plain(v.dot(N.x)), to_plain(v.dot(N.y))])
-        w = frame.ang_vel_in(N).dot(N.z)
-        ang.append(to_plain(sum(qi[c] for c in _chain(spec, frame_owner(spec, frames, frame)))))
+        w = frames[segment].ang_vel_in(N).dot(N.z)
+        ang.append(to_plain(sum(qi[c] for c in _chain(spec, segment))))
         rate.append(to_plain(w))
         for comp in (v.dot(N.x), v.dot(N.y), w):
-            jac.append([to_plain(sm.expand(comp).coeff(u)) for u in speeds_t])
+            jac.append([to_plain(sm.expand(comp).coeff(u)) for u in u_t])
 
     point_xy = []
-    for name, p in points:
+    for _, p in points:
         r = com_body if p is None else p.pos_from(ground)
         point_xy.append([to_plain(r.dot(N.x)), to_plain(r.dot(N.y))])
 
@@ -216,10 +212,6 @@ def derive(spec: ModelSpec) -> Derivation:
         point_names=[n for n, _ in points],
         points=sm.Matrix(point_xy),
     )
-
-
-def frame_owner(spec: ModelSpec, frames: dict, frame) -> str:
-    return next(name for name, f in frames.items() if f is frame)
 
 
 def _chain(spec: ModelSpec, segment: str) -> list[str]:
