@@ -78,6 +78,36 @@ def _recordings(args) -> int:
     return 0
 
 
+def _fit_foot(args) -> int:
+    from pathlib import Path
+
+    from .footfit import DrivenFoot, figure
+    from .recordings import read_recording
+
+    recordings = [read_recording(p) for p in args.recordings]
+    foot = DrivenFoot(args.model, args.contact)
+    groups = [recordings] if args.joint else [[r] for r in recordings]
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    print(f"| stances | model | contact | normal RMSE (% BW) | friction RMSE (% BW) | COP RMSE (cm) | "
+          f"peak compression (mm) | fit (s) |\n|---|---|---|---|---|---|---|---|")
+    reports = []
+    for group in groups:
+        res = foot.fit(group, limits=args.limits)
+        label = "+".join(r.name for r in group)
+        peaks = ", ".join(f"{c} {v:.1f}" for c, v in res.peak_compression_mm.items())
+        print(f"| {label} | {res.model} | {res.normal} | {res.normal_rmse_pct_bw:.1f} | {res.friction_rmse_pct_bw:.1f} | "
+              f"{res.cop_rmse_cm:.2f} | {peaks} | {res.fit_s:.1f} |")
+        figure(res, group, out / f"fit_{res.model}_{res.normal}_{label}.png")
+        reports.append({"stances": res.recordings, "model": res.model, "contact": res.normal,
+                        "normal_rmse_pct_bw": res.normal_rmse_pct_bw, "friction_rmse_pct_bw": res.friction_rmse_pct_bw,
+                        "cop_rmse_cm": res.cop_rmse_cm, "peak_compression_mm": res.peak_compression_mm,
+                        "parameters": res.parameters.__dict__, "fit_s": res.fit_s, "message": res.message})
+    (out / "fit_foot.json").write_text(json.dumps(reports, indent=2, default=float))
+    print(f"wrote {out / 'fit_foot.json'} and the figures in {out}")
+    return 0
+
+
 def _parameters(args) -> int:
     from .model import load_model
 
@@ -130,6 +160,15 @@ def main(argv=None) -> int:
     p.add_argument("action", choices=["export"])
     p.add_argument("--out", default="out/recordings", help="output folder (default: out/recordings)")
     p.set_defaults(func=_recordings)
+
+    p = sub.add_parser("fit-foot", help="fit a driven-foot model to recorded stances (gaitsim recordings format)")
+    p.add_argument("recordings", nargs="+", help="recording CSV files (see `gaitsim recordings export`)")
+    p.add_argument("--model", default="foot_rigid2", choices=["foot_rigid2", "foot_rigid3"])
+    p.add_argument("--contact", default="volumetric", choices=["impact", "volumetric"])
+    p.add_argument("--limits", action="store_true", help="penalize pad compression beyond heel 10 mm, metatarsal 7 mm")
+    p.add_argument("--joint", action="store_true", help="one fit across all stances (default: each stance alone)")
+    p.add_argument("--out", default="out/fit-foot")
+    p.set_defaults(func=_fit_foot)
 
     p = sub.add_parser("mjcf", help="write the model as MuJoCo MJCF (same parameters)")
     p.add_argument("--model", default="gait2d")

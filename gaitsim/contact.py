@@ -82,7 +82,10 @@ class ContactSystem:
     """The model with contact laws on every sphere and passive joints; y = [x, z]."""
 
     def __init__(self, model: Model, params, normal: str = "impact", friction: str = "coulomb",
-                 settings: dict | None = None, inputs=None, passive_joints: bool = True, joint_rest=None):
+                 settings: dict | None = None, inputs=None, passive_joints: bool = True, joint_rest=None,
+                 per_contact: dict[str, dict] | None = None):
+        """per_contact: {contact name: {law field: value}} overrides for single spheres (e.g. a
+        stiffer heel); the fields are those of the chosen normal and friction tables."""
         if normal not in NORMAL_LAWS:
             raise ValueError(f"normal contact law must be one of {NORMAL_LAWS}, got {normal!r}")
         if friction not in FRICTION_LAWS:
@@ -101,7 +104,17 @@ class ContactSystem:
                 entry.update(self.settings["coulomb"])
             elif friction == "bristle":
                 entry["bristle"] = dict(self.settings["bristle"])
+            for key, value in (per_contact or {}).get(c, {}).items():
+                if key not in self.settings[normal] and key not in self.settings.get(friction, {}):
+                    raise ValueError(f"per_contact[{c!r}]: {key!r} is not a field of [{normal}] or [{friction}]")
+                if friction == "bristle" and key in self.settings["bristle"]:
+                    entry["bristle"][key] = value
+                else:
+                    entry[key] = value
             contacts.append(entry)
+        unknown = set(per_contact or {}) - set(model.contact_names)
+        if unknown:
+            raise ValueError(f"per_contact names unknown contacts {sorted(unknown)}; known: {model.contact_names}")
         joint_input = [model.input_names.index(f"tau_{q}") if f"tau_{q}" in model.input_names else -1
                        for q in model.coordinate_names]
         pj = self.settings["passive_joints"] if passive_joints else {"stiffness": 0.0, "damping": 0.0}

@@ -11,7 +11,8 @@ The format (gaitsim foot recording v1) is a CSV per stance, comment lines first,
 SI units; x forward (walking direction), y up. `foot_angle_rad` is the angle of the line from the
 heel to the metatarsal head above the horizontal, counter-clockwise positive (toe up is positive).
 `grf_*` is the ground's force on the foot. `cop_x_m` is optional; extra columns are kept and
-ignored. Loaders below turn the recordings in ../shared/data into this format (see each loader's
+ignored. An optional header `# ground_velocity_x_m_s: v` gives a treadmill belt's velocity in the
+recording's frame (negative when it runs backwards): contact laws need the slip against the belt. Loaders below turn the recordings in ../shared/data into this format (see each loader's
 docstring for how stances are cut); `gaitsim recordings export` writes them out.
 """
 from __future__ import annotations
@@ -59,6 +60,7 @@ class FootRecording:
     cop_x_m: np.ndarray | None = None
     extra: dict = field(default_factory=dict)
     notes: list = field(default_factory=list)  # what the loader did (gaps filled, rows dropped, ...)
+    ground_velocity_x_m_s: float = 0.0  # a treadmill belt's velocity (negative: moving backwards)
 
     @property
     def duration_s(self) -> float:
@@ -80,6 +82,8 @@ class FootRecording:
         with path.open("w", newline="") as f:
             f.write(f"{FORMAT_LINE}\n# body_mass_kg: {self.body_mass_kg:g}\n# side: {self.side}\n"
                     f"# source: {self.source}\n")
+            if self.ground_velocity_x_m_s:
+                f.write(f"# ground_velocity_x_m_s: {self.ground_velocity_x_m_s:.6g}\n")
             for note in self.notes:
                 f.write(f"# note: {note}\n")
             w = csv.writer(f)
@@ -155,6 +159,10 @@ def read_recording(path: str | Path) -> FootRecording:
         raise RecordingError(f"{path}: header 'body_mass_kg' must be a number, got {header['body_mass_kg']!r}") from None
     if header["side"] not in ("left", "right"):
         raise RecordingError(f"{path}: header 'side' must be 'left' or 'right', got {header['side']!r}")
+    try:
+        ground_v = float(header.get("ground_velocity_x_m_s", 0.0))
+    except ValueError:
+        raise RecordingError(f"{path}: header 'ground_velocity_x_m_s' must be a number") from None
     rows = list(csv.reader(lines[i:]))
     if not rows:
         raise RecordingError(f"{path}: no header row after the comment lines")
@@ -174,7 +182,7 @@ def read_recording(path: str | Path) -> FootRecording:
     validate_columns({k: v for k, v in cols.items() if k in REQUIRED + OPTIONAL}, mass, str(path))
     extra = {k: v for k, v in cols.items() if k not in REQUIRED + OPTIONAL}
     return FootRecording(path.stem, mass, header["side"], header.get("source", ""), *(cols[k] for k in REQUIRED),
-                         cols.get("cop_x_m"), extra, notes)
+                         cols.get("cop_x_m"), extra, notes, ground_v)
 
 
 # --- loaders for ../shared/data -------------------------------------------------------------------
@@ -214,7 +222,8 @@ def load_csu_treadmill(root: Path | None = None, threshold_n: float = 50.0, max_
     """CSU HMC leg2d treadmill walk, right foot, 100 Hz: each complete stance (FP2 Fy above
     threshold_n, not cut by the file's ends). Ankle = lateral malleolus (RLM); foot angle from RHEE
     to RMT5; COP x = MomZ / ForY (PROVENANCE.md). Marker gaps of at most max_gap samples are filled
-    linearly and noted; a stance with a longer gap is skipped with a warning. Body mass 67.2 kg."""
+    linearly and noted; a stance with a longer gap is skipped with a warning. Body mass 67.2 kg.
+    Treadmill: the belt velocity is estimated from the data and written as ground_velocity_x_m_s."""
     folder = (root or data_dir()) / "csu-hmc-leg2d-treadmill-walk"
     path = folder / "rawdata.txt"
     with path.open() as f:
@@ -231,6 +240,10 @@ def load_csu_treadmill(root: Path | None = None, threshold_n: float = 50.0, max_
         elif not loaded[i] and loaded[i - 1] and on is not None:
             stances.append((on, i))  # [on, i)
             on = None
+    # The belt speed is not documented: the ankle marker's backward speed in mid-stance (the middle
+    # third of each stance, foot flat on the belt) estimates it.
+    mids = [np.gradient(col["RLM.PosX"][a:b], t[a:b])[(b - a) // 3: 2 * (b - a) // 3] for a, b in stances]
+    belt = float(np.nanmedian(np.concatenate(mids))) if mids else 0.0
     out = []
     for k, (a, b) in enumerate(stances, start=1):
         sl = slice(a, b)
@@ -259,7 +272,9 @@ def load_csu_treadmill(root: Path | None = None, threshold_n: float = 50.0, max_
             source="shared/data/csu-hmc-leg2d-treadmill-walk (CSU HMC GaitAnalysisToolKit rawdata.txt)",
             time_s=t[sl], ankle_x_m=cols["RLM.PosX"], ankle_y_m=cols["RLM.PosY"],
             foot_angle_rad=_foot_angle(cols["RHEE.PosX"], cols["RHEE.PosY"], cols["RMT5.PosX"], cols["RMT5.PosY"]),
-            grf_x_N=col["FP2.ForX"][sl], grf_y_N=fy[sl], cop_x_m=col["FP2.MomZ"][sl] / fy[sl], notes=notes)
+            grf_x_N=col["FP2.ForX"][sl], grf_y_N=fy[sl], cop_x_m=col["FP2.MomZ"][sl] / fy[sl],
+            notes=notes + [f"belt velocity {belt:.3f} m/s, estimated: median ankle-marker x velocity in mid-stance"],
+            ground_velocity_x_m_s=belt)
         rec.validate()
         out.append(rec)
     return out

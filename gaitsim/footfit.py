@@ -1,0 +1,257 @@
+"""Driven-foot models: the foot follows a recorded stance, the contact laws make the ground reaction.
+
+The ankle position and the foot angle of a recording (gaitsim.recordings) are smoothed and
+differentiated with a cubic smoothing spline whose smoothing is chosen by generalized
+cross-validation (scipy.interpolate.make_smoothing_spline), giving the state of a generated
+floating-foot model (foot_rigid2: heel and metatarsal spheres; foot_rigid3: plus a mid-foot
+sphere). Its contact kinematics and the C contact laws (gaitsim.contact) give the force of every
+sphere; summed, they are compared with the recorded ground reaction and centre of pressure.
+
+Fitting (FootFit.fit) adjusts, within bounds, each sphere's stiffness, one damping, the friction
+coefficient and small geometry: each sphere's position (within 2 cm of the start) in the frame of
+the recorded ankle marker and heel-to-metatarsal marker line. The start places the model's default
+sole level, 3 mm into the floor, at the instant of peak load.
+Not yet here (see the issue): the toe segment, bristle friction, held-out validation, heel pad.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.interpolate import make_smoothing_spline
+from scipy.optimize import least_squares
+
+from .contact import ContactSystem, load_settings
+from .model import load_model
+from .recordings import FootRecording
+
+FOOT_MODELS = ("foot_rigid2", "foot_rigid3")
+G = 9.81
+LOADED_FRACTION = 0.1  # COP is compared where the vertical force exceeds this share of body weight
+PAD_LIMITS_M = {"heel": 0.010, "metatarsal": 0.007}  # Cavanagh 1999; shared/DESIGN.md section 4
+GEOMETRY_BOUND_M = 0.02
+
+
+
+def foot_states(rec: FootRecording) -> np.ndarray:
+    """(n, 6) model states [ankle_x, ankle_y, foot_angle, and their rates] from the recording, in
+    the frame of the ground (a treadmill belt's, if the recording gives its velocity)."""
+    t = rec.time_s
+    cols = []
+    for signal in (rec.ankle_x_m, rec.ankle_y_m, rec.foot_angle_rad):
+        spline = make_smoothing_spline(t, signal)  # smoothing by generalized cross-validation
+        cols.append((spline(t), spline.derivative()(t)))
+    y = np.column_stack([c[0] for c in cols] + [c[1] for c in cols])
+    y[:, 0] -= rec.ground_velocity_x_m_s * (t - t[0])
+    y[:, 3] -= rec.ground_velocity_x_m_s
+    return y
+
+
+@dataclass
+class FootParameters:
+    """What a fit adjusts, by name. Stiffness per sphere (k for impact, k_v for volumetric)."""
+    stiffness: dict[str, float]
+    damping: float  # c_max (impact, N s/m) or a (volumetric, s/m)
+    mu: float  # dynamic friction coefficient; static = mu + 0.1
+    dx: dict[str, float]  # sphere position offsets from the model's defaults, in the frame of the
+    dy: dict[str, float]  # recorded ankle marker and heel-to-metatarsal marker line, m
+
+    def vector(self, names) -> np.ndarray:
+        return np.array([*(self.stiffness[n] for n in names), self.damping, self.mu,
+                         *(self.dx[n] for n in names), *(self.dy[n] for n in names)])
+
+    @classmethod
+    def from_vector(cls, v, names) -> "FootParameters":
+        n = len(names)
+        return cls(dict(zip(names, v[:n])), float(v[n]), float(v[n + 1]), dict(zip(names, v[n + 2:2 * n + 2])),
+                   dict(zip(names, v[2 * n + 2:3 * n + 2])))
+
+
+@dataclass
+class FootFitResult:
+    model: str
+    normal: str
+    parameters: FootParameters
+    recordings: list[str]
+    normal_rmse_pct_bw: float
+    friction_rmse_pct_bw: float
+    cop_rmse_cm: float
+    peak_compression_mm: dict[str, float]
+    fit_s: float
+    success: bool
+    message: str
+    cost: float = float("nan")  # least-squares cost at the solution
+    traces: list = field(default_factory=list, repr=False)  # per recording: dict of simulated signals
+
+
+class DrivenFoot:
+    """A foot model driven through recordings, with one normal law and Coulomb friction."""
+
+    def __init__(self, model: str = "foot_rigid2", normal: str = "volumetric", settings: dict | None = None):
+        if model not in FOOT_MODELS:
+            raise ValueError(f"foot model must be one of {FOOT_MODELS}, got {model!r}")
+        self.model = load_model(model)
+        self.normal = normal
+        self.settings = settings or load_settings()
+        self.contacts = self.model.contact_names
+        self.base_params = self.model.default_parameters()
+
+    def defaults(self) -> FootParameters:
+        key = "k" if self.normal == "impact" else "k_v"
+        damping = self.settings[self.normal]["c_max" if self.normal == "impact" else "a"]
+        zero = {c: 0.0 for c in self.contacts}
+        return FootParameters({c: self.settings[self.normal][key] for c in self.contacts}, damping,
+                              self.settings["coulomb"]["mu_d"], dict(zero), dict(zero))
+
+    def initial_guess(self, recordings: list[FootRecording]) -> FootParameters:
+        """Defaults, with the default sole level and its lowest sphere 3 mm into the floor at the
+        instant of peak vertical force of the first stance. (Markers sit on skin, above bones:
+        the recorded ankle is not the joint and the marker line is not the sole.)"""
+        fp = self.defaults()
+        rec = recordings[0]
+        y = foot_states(rec)[int(np.argmax(rec.grf_y_N))]
+        phi = y[2]  # the marker line's angle when the sole is taken to be level
+        c, s = np.cos(-phi), np.sin(-phi)
+        radii = np.array([self.base_params[f"{n}_radius"] for n in self.contacts])
+        default = np.array([[self.base_params[f"{n}_x"], self.base_params[f"{n}_y"]] for n in self.contacts])
+        # Sphere positions in the marker frame that put the default sole level in the world.
+        rotated = default @ np.array([[c, s], [-s, c]])
+        world_y = y[1] + rotated @ np.array([np.sin(phi), np.cos(phi)])
+        lift = -(world_y - radii).min() - 0.003  # move the sole down so the lowest sphere is 3 mm in
+        shift = lift * np.array([np.sin(phi), np.cos(phi)])  # world vertical, in the marker frame
+        for i, n in enumerate(self.contacts):
+            fp.dx[n] = float(rotated[i, 0] + shift[0] - default[i, 0])
+            fp.dy[n] = float(rotated[i, 1] + shift[1] - default[i, 1])
+        return fp
+
+    def _system(self, fp: FootParameters) -> ContactSystem:
+        p = self.base_params.replace(**{f"{c}_x": self.base_params[f"{c}_x"] + fp.dx[c] for c in self.contacts},
+                                     **{f"{c}_y": self.base_params[f"{c}_y"] + fp.dy[c] for c in self.contacts})
+        settings = {k: dict(v) for k, v in self.settings.items()}
+        settings[self.normal]["c_max" if self.normal == "impact" else "a"] = fp.damping
+        settings["coulomb"]["mu_d"], settings["coulomb"]["mu_s"] = fp.mu, fp.mu + 0.1
+        key = "k" if self.normal == "impact" else "k_v"
+        return ContactSystem(self.model, p, self.normal, "coulomb", settings, passive_joints=False,
+                             per_contact={c: {key: fp.stiffness[c]} for c in self.contacts})
+
+    def simulate(self, rec: FootRecording, fp: FootParameters, states: np.ndarray | None = None) -> dict:
+        """Ground reaction, COP and per-sphere compression for the recording's motion."""
+        y = foot_states(rec) if states is None else states.copy()
+        system = self._system(fp)
+        out = system.contact_outputs(y)
+        kin = self.model.contact_kinematics  # sphere centres, for the moment about the origin
+        centres = np.array([kin(s, system.params)[:, :2] for s in y])
+        fx, fy = out["fx"].sum(axis=1), out["fy"].sum(axis=1)
+        moment = (centres[:, :, 0] * out["fy"] - centres[:, :, 1] * out["fx"] + out["mz"]).sum(axis=1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            cop = np.where(fy > 0, moment / fy, np.nan)
+        cop = cop + rec.ground_velocity_x_m_s * (rec.time_s - rec.time_s[0])  # back to the recording's frame
+        return {"grf_x_N": fx, "grf_y_N": fy, "cop_x_m": cop, "penetration_m": out["penetration"]}
+
+    def residuals(self, rec, sim, limits: bool) -> np.ndarray:
+        weight = rec.body_mass_kg * G
+        r = [(sim["grf_y_N"] - rec.grf_y_N) / weight, (sim["grf_x_N"] - rec.grf_x_N) / weight]
+        if rec.cop_x_m is not None:
+            loaded = rec.grf_y_N > LOADED_FRACTION * weight
+            # 1 cm of COP error at 1 body weight counts as 1 % BW of force error.
+            cop_err = np.where(loaded & np.isfinite(sim["cop_x_m"]), sim["cop_x_m"] - rec.cop_x_m, 0.0)
+            cop_err = np.where(loaded & ~np.isfinite(sim["cop_x_m"]), 0.1, cop_err)
+            r.append(cop_err * rec.grf_y_N / weight)
+        if limits:
+            peaks = sim["penetration_m"].max(axis=0)
+            r.append(np.array([10.0 * max(0.0, peaks[i] - PAD_LIMITS_M.get(c, np.inf))
+                               for i, c in enumerate(self.contacts)]))
+        return np.concatenate(r)
+
+    def fit(self, recordings: list[FootRecording], limits: bool = False, start: FootParameters | None = None,
+            max_nfev: int = 400, geometry: bool = True) -> FootFitResult:
+        """Least squares over all given stances jointly (pass one stance to fit it alone).
+
+        geometry=False holds the sphere positions at the start's and fits the laws alone."""
+        names = self.contacts
+        states = [foot_states(r) for r in recordings]
+        if start is None:
+            # The cost is flat where spheres are off the floor and the stance kinematics come from
+            # skin markers: start from the levelled default sole at several heights, keep the best.
+            base = self.initial_guess(recordings)
+            starts = [FootParameters(base.stiffness, base.damping, base.mu, dict(base.dx),
+                                     {n: v + lift for n, v in base.dy.items()}) for lift in (0.0, -0.01, 0.01, 0.02)]
+            fits = [self.fit(recordings, limits, s, max_nfev, geometry) for s in starts]
+            best = min(fits, key=lambda f: f.cost)
+            best.fit_s = sum(f.fit_s for f in fits)
+            return best
+        x0 = start.vector(names)
+        # Stiffness and damping are fitted on a log scale (they span decades); the rest linearly.
+        n = len(names)
+        log_idx = list(range(n + 1))
+        z0 = x0.copy()
+        z0[log_idx] = np.log(x0[log_idx])
+        bound = GEOMETRY_BOUND_M if geometry else 1e-12  # least_squares wants lo < hi
+        lo = np.concatenate([z0[:n + 1] - np.log(100.0), [0.05], z0[n + 2:] - bound])
+        hi = np.concatenate([z0[:n + 1] + np.log(100.0), [1.5], z0[n + 2:] + bound])
+        z0 = np.clip(z0, lo, hi)
+
+        def unpack(z):
+            x = z.copy()
+            x[log_idx] = np.exp(z[log_idx])
+            return FootParameters.from_vector(x, names)
+
+        def fun(z):
+            fp = unpack(z)
+            return np.concatenate([self.residuals(r, self.simulate(r, fp, s), limits)
+                                   for r, s in zip(recordings, states)])
+
+        start_t = time.perf_counter()
+        sol = least_squares(fun, z0, bounds=(lo, hi), x_scale="jac", max_nfev=max_nfev)
+        fit_s = time.perf_counter() - start_t
+        fp = unpack(sol.x)
+        result = self.report(recordings, fp, fit_s, bool(sol.success), str(sol.message), states)
+        result.cost = float(sol.cost)
+        return result
+
+    def report(self, recordings, fp, fit_s=0.0, success=True, message="", states=None) -> FootFitResult:
+        states = states or [foot_states(r) for r in recordings]
+        sims = [self.simulate(r, fp, s) for r, s in zip(recordings, states)]
+        fy_err, fx_err, cop_err = [], [], []
+        peaks = {c: 0.0 for c in self.contacts}
+        for r, sim in zip(recordings, sims):
+            w = r.body_mass_kg * G
+            fy_err.append((sim["grf_y_N"] - r.grf_y_N) / w)
+            fx_err.append((sim["grf_x_N"] - r.grf_x_N) / w)
+            if r.cop_x_m is not None:
+                loaded = r.grf_y_N > LOADED_FRACTION * w
+                cop_err.append((sim["cop_x_m"] - r.cop_x_m)[loaded])
+            for i, c in enumerate(self.contacts):
+                peaks[c] = max(peaks[c], 1000 * float(sim["penetration_m"][:, i].max()))
+        def rms(parts):
+            values = np.concatenate(parts) if parts else np.array([])
+            values = values[np.isfinite(values)]
+            return float(np.sqrt(np.mean(values**2))) if values.size else float("nan")
+        return FootFitResult(self.model.name, self.normal, fp, [r.name for r in recordings], 100 * rms(fy_err),
+                             100 * rms(fx_err), 100 * rms(cop_err), peaks, fit_s, success, message, traces=sims)
+
+
+def figure(result: FootFitResult, recordings: list[FootRecording], path) -> None:
+    from .plots import save, use_agg
+
+    plt = use_agg()
+    fig, axes = plt.subplots(3, len(recordings), figsize=(5 * len(recordings), 8), squeeze=False, sharex="col")
+    for j, (rec, sim) in enumerate(zip(recordings, result.traces)):
+        w = rec.body_mass_kg * G
+        t = rec.time_s - rec.time_s[0]
+        for i, (key, label, scale) in enumerate((("grf_y_N", "normal force (BW)", 1 / w),
+                                                  ("grf_x_N", "friction force (BW)", 1 / w),
+                                                  ("cop_x_m", "COP x (m)", 1.0))):
+            ax = axes[i, j]
+            if key == "cop_x_m" and rec.cop_x_m is None:
+                continue
+            ax.plot(t, getattr(rec, key) * scale, "k", label="recorded")
+            ax.plot(t, sim[key] * scale, "r--", label="simulated")
+            ax.set_ylabel(label)
+        axes[0, j].set_title(rec.name, fontsize=9)
+        axes[-1, j].set_xlabel("time in stance (s)")
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle(f"{result.model}, {result.normal} contact: normal RMSE {result.normal_rmse_pct_bw:.1f} % BW, "
+                 f"friction {result.friction_rmse_pct_bw:.1f} % BW, COP {result.cop_rmse_cm:.1f} cm", fontsize=10)
+    save(fig, path)

@@ -1,0 +1,120 @@
+"""Driven-foot models: a hand-computed static case and recovery of known parameters (synthetic)."""
+import numpy as np
+import pytest
+
+from gaitsim.contact import load_settings
+from gaitsim.footfit import DrivenFoot, FootParameters, foot_states
+from gaitsim.recordings import FootRecording
+
+
+def _static_recording(height, n=40):
+    """Synthetic, not measured: the foot held level and still at a given ankle height."""
+    t = np.linspace(0, 0.4, n)
+    z = np.zeros(n)
+    return FootRecording("static", 70.0, "right", "synthetic static foot", t, z + 1.0, z + height, z,
+                         z, z + 700.0, z + 1.0)
+
+
+@pytest.mark.parametrize("model", ["foot_rigid2", "foot_rigid3"])
+def test_a_level_foot_at_rest_pushes_with_k_d_to_the_e(model):
+    foot = DrivenFoot(model, "impact")
+    p = foot.base_params
+    heel_bottom = p["heel_y"] - p["heel_radius"]  # below the ankle, foot level
+    depth = 0.002
+    rec = _static_recording(-heel_bottom - depth)
+    sim = foot.simulate(rec, foot.defaults())
+    k, e = load_settings()["impact"]["k"], load_settings()["impact"]["e"]
+    # Every default sphere is tangent to the sole, so all of them are 2 mm in (to the spec's rounding).
+    pen = sim["penetration_m"][len(rec.time_s) // 2]
+    np.testing.assert_allclose(pen, depth, atol=5e-5)
+    expected = sum(k * d**e for d in pen)
+    assert sim["grf_y_N"][len(rec.time_s) // 2] == pytest.approx(expected, rel=1e-9)
+    assert abs(sim["grf_x_N"]).max() < 1e-6  # no slip, no friction
+    # COP: the force-weighted mean of the sphere positions.
+    xs = np.array([p[f"{c}_x"] for c in foot.contacts]) + 1.0
+    forces = k * pen**e
+    assert sim["cop_x_m"][len(rec.time_s) // 2] == pytest.approx(float(forces @ xs / forces.sum()), rel=1e-9)
+
+
+def _synthetic_stance(foot, truth):
+    """Synthetic, not measured: a foot that rolls from heel to toe, its lowest sphere 2-5 mm into the
+    floor, sliding slightly forward; its ground reaction is what `truth` makes of that motion."""
+    t = np.linspace(0, 0.6, 61)
+    phi = 0.25 * np.cos(np.pi * t / 0.6) - 0.05  # heel strike toe-up, push-off heel-up
+    params = foot._system(truth).params
+    radii = np.array([params[foot.model.param_names.index(f"{c}_radius")] for c in foot.contacts])
+    lowest = np.array([(foot.model.contact_kinematics(foot.model.state(foot_angle=a), params)[:, 1] - radii).min()
+                       for a in phi])
+    ankle_y = -lowest - (0.002 + 0.003 * np.sin(np.pi * t / 0.6))
+    rec = FootRecording("synthetic", 70.0, "right", "synthetic stance", t, 1.0 + 0.02 * t, ankle_y, phi,
+                        np.zeros_like(t), np.zeros_like(t), np.zeros_like(t))
+    sim = foot.simulate(rec, truth)
+    rec.grf_x_N, rec.grf_y_N, rec.cop_x_m = sim["grf_x_N"], sim["grf_y_N"], np.nan_to_num(sim["cop_x_m"])
+    return rec
+
+
+def _truth(foot):
+    d = foot.defaults()
+    return FootParameters({"heel": 1.6 * d.stiffness["heel"], "metatarsal": 0.7 * d.stiffness["metatarsal"]},
+                          1.3 * d.damping, 0.6, {"heel": 0.004, "metatarsal": -0.003},
+                          {"heel": -0.002, "metatarsal": 0.003})
+
+
+@pytest.mark.parametrize("normal", ["impact", "volumetric"])
+def test_fit_recovers_known_contact_laws_from_a_synthetic_stance(normal):
+    """Geometry known, laws unknown: stiffness per sphere, damping and friction come back."""
+    foot = DrivenFoot("foot_rigid2", normal)
+    truth = _truth(foot)
+    rec = _synthetic_stance(foot, truth)
+    assert rec.grf_y_N.max() > 300  # a real load, on both spheres
+    pen = foot.simulate(rec, truth)["penetration_m"]
+    assert (pen > 0).any(axis=0).all()
+    start = FootParameters({c: v * 2.0 for c, v in truth.stiffness.items()}, truth.damping * 0.5, 0.9,
+                           dict(truth.dx), dict(truth.dy))
+    result = foot.fit([rec], start=start, geometry=False)
+    assert result.normal_rmse_pct_bw < 0.01 and result.friction_rmse_pct_bw < 0.01
+    got = result.parameters
+    for c in foot.contacts:
+        assert got.stiffness[c] == pytest.approx(truth.stiffness[c], rel=1e-3)
+    assert got.mu == pytest.approx(0.6, rel=1e-3) and got.damping == pytest.approx(truth.damping, rel=1e-2)
+
+
+def test_fit_with_free_geometry_reproduces_the_forces():
+    """All free: sphere depth and stiffness trade against each other on one stance, but the fit
+    must still find forces and COP that match (a joint fit over stances separates them)."""
+    foot = DrivenFoot("foot_rigid2", "volumetric")
+    truth = _truth(foot)
+    rec = _synthetic_stance(foot, truth)
+    start = FootParameters({c: v * 1.5 for c, v in truth.stiffness.items()}, truth.damping * 0.7, 0.8,
+                           {c: v + 0.004 for c, v in truth.dx.items()}, {c: v - 0.002 for c, v in truth.dy.items()})
+    result = foot.fit([rec], start=start)
+    assert len(result.traces) == 1 and len(result.traces[0]["grf_y_N"]) == len(rec.time_s)
+    assert result.normal_rmse_pct_bw < 0.1 and result.friction_rmse_pct_bw < 0.1 and result.cop_rmse_cm < 0.1
+    for c in foot.contacts:  # within the bounds
+        assert abs(result.parameters.dx[c] - start.dx[c]) <= 0.02 + 1e-12
+
+
+def test_smoothing_differentiates_a_known_motion():
+    t = np.linspace(0, 1, 101)
+    rec = FootRecording("s", 70.0, "right", "synthetic", t, np.sin(t), 0.1 + 0 * t, 0.2 * t, 0 * t, 0 * t + 700)
+    y = foot_states(rec)
+    np.testing.assert_allclose(y[10:-10, 3], np.cos(t[10:-10]), atol=2e-3)
+    np.testing.assert_allclose(y[:, 5], 0.2, atol=1e-3)
+
+
+def test_on_a_treadmill_the_slip_is_against_the_belt(tmp_path):
+    """A foot carried backwards by the belt at belt speed does not slip: no friction."""
+    foot = DrivenFoot("foot_rigid2", "impact")
+    p = foot.base_params
+    rec = _static_recording(-(p["heel_y"] - p["heel_radius"]) - 0.002)
+    rec.ankle_x_m = 1.0 - 1.1 * (rec.time_s - rec.time_s[0])
+    moving = foot.simulate(rec, foot.defaults())
+    assert np.abs(moving["grf_x_N"][5:-5]).min() > 100  # against a static floor it slides
+    rec.ground_velocity_x_m_s = -1.1
+    belt = foot.simulate(rec, foot.defaults())
+    assert np.abs(belt["grf_x_N"][5:-5]).max() < 1e-3
+    # and the header survives a round trip
+    rec.write(tmp_path / "t.csv")
+    from gaitsim.recordings import read_recording
+
+    assert read_recording(tmp_path / "t.csv").ground_velocity_x_m_s == -1.1
