@@ -89,8 +89,8 @@ def _fit_foot(args) -> int:
     groups = [recordings] if args.joint else [[r] for r in recordings]
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    print(f"| stances | model | contact | normal RMSE (% BW) | friction RMSE (% BW) | COP RMSE (cm) | "
-          f"peak compression (mm) | fit (s) |\n|---|---|---|---|---|---|---|---|")
+    print("| stances | model | contact | normal RMSE (% BW) | friction RMSE (% BW) | COP RMSE (cm) | "
+          "peak compression (mm) | fit (s) |\n|---|---|---|---|---|---|---|---|")
     reports = []
     for group in groups:
         res = foot.fit(group, limits=args.limits)
