@@ -280,7 +280,80 @@ def load_csu_treadmill(root: Path | None = None, threshold_n: float = 50.0, max_
     return out
 
 
-LOADERS = {"winter-appendix-a": load_winter_appendix_a, "csu-hmc-leg2d-treadmill-walk": load_csu_treadmill}
+def read_trc(path: Path) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """An OpenSim .trc marker file: (time, {marker: (n, 3) in metres}), from mm or m as its header says."""
+    lines = path.read_text().splitlines()
+    units = lines[2].split()[4]
+    scale = {"mm": 1e-3, "m": 1.0, "cm": 1e-2}.get(units)
+    if scale is None:
+        raise RecordingError(f"{path}: unknown marker units {units!r}")
+    names = [n.strip() for n in lines[3].split("\t")[2:] if n.strip()]
+    data = np.genfromtxt(path, skip_header=5, delimiter="\t")
+    return data[:, 1], {n: data[:, 2 + 3 * i: 5 + 3 * i] * scale for i, n in enumerate(names)}
+
+
+def read_mot(path: Path) -> dict[str, np.ndarray]:
+    """An OpenSim .mot/.sto table: {column: values}; the header ends at 'endheader'."""
+    lines = path.read_text().splitlines()
+    end = next(i for i, line in enumerate(lines) if line.strip() == "endheader")
+    names = [n.strip() for n in lines[end + 1].split("\t")]
+    table = np.loadtxt(path, skiprows=end + 2)
+    return {n: table[:, i] for i, n in enumerate(names)}
+
+
+def _stances(t, fy, threshold):
+    loaded = fy > threshold
+    on, out = None, []
+    for i in range(1, len(t)):
+        if loaded[i] and not loaded[i - 1]:
+            on = i
+        elif not loaded[i] and loaded[i - 1] and on is not None:
+            out.append((t[on], t[i - 1]))
+            on = None
+    return out
+
+
+def load_rajagopal_walk(root: Path | None = None, threshold_n: float = 20.0) -> list[FootRecording]:
+    """Rajagopal et al. (2016) overground walk: every complete stance of either foot. Markers at
+    100 Hz (R/L.Ankle = ankle; foot angle from R/L.Heel to R/L.MT5; OpenSim axes, x forward, y up);
+    plate forces and COP at 2000 Hz, averaged over 10 ms and sampled at the marker times. The body
+    mass is not documented: it is estimated from the first right stance as 2 * integral(Fy dt) /
+    (g * stride time), since each foot carries half the weight over a stride."""
+    folder = (root or data_dir()) / "opensim-rajagopal-walk-run"
+    t, markers = read_trc(folder / "motion_capture_walk.trc")
+    grf = read_mot(folder / "grf_walk.mot")
+    tg = grf["time"]
+    window = max(1, int(round(0.01 / np.median(np.diff(tg)))))
+    smooth = lambda v: np.convolve(v, np.ones(window) / window, mode="same")
+    right = _stances(tg, grf["ground_force_r_vy"], threshold_n)
+    if len(right) < 2:
+        raise RecordingError(f"{folder}: fewer than two right stances; cannot estimate the body mass")
+    first = (tg >= right[0][0]) & (tg <= right[0][1])
+    mass = 2 * np.trapezoid(grf["ground_force_r_vy"][first], tg[first]) / (9.81 * (right[1][0] - right[0][0]))
+    out = []
+    for side, prefix in (("right", "R"), ("left", "L")):
+        key = "r" if side == "right" else "l"
+        for k, (a, b) in enumerate(_stances(tg, grf[f"ground_force_{key}_vy"], threshold_n), start=1):
+            sel = (t >= a) & (t <= b)
+            ts = t[sel]
+            ankle, heel, mt5 = (markers[f"{prefix}.{m}"][sel] for m in ("Ankle", "Heel", "MT5"))
+            sample = lambda name: np.interp(ts, tg, smooth(grf[name]))
+            rec = FootRecording(
+                name=f"rajagopal_walk_{side}_{k}", body_mass_kg=round(float(mass), 1), side=side,
+                source="shared/data/opensim-rajagopal-walk-run (Rajagopal et al. 2016; motion_capture_walk.trc, grf_walk.mot)",
+                time_s=ts, ankle_x_m=ankle[:, 0], ankle_y_m=ankle[:, 1],
+                foot_angle_rad=_foot_angle(heel[:, 0], heel[:, 1], mt5[:, 0], mt5[:, 1]),
+                grf_x_N=sample(f"ground_force_{key}_vx"), grf_y_N=sample(f"ground_force_{key}_vy"),
+                cop_x_m=sample(f"ground_force_{key}_px"),
+                notes=[f"stance {k}: Fy > {threshold_n:g} N from t = {a:.3f} to {b:.3f} s",
+                       f"body mass {mass:.1f} kg estimated from the right vertical impulse (not documented)"])
+            rec.validate()
+            out.append(rec)
+    return out
+
+
+LOADERS = {"winter-appendix-a": load_winter_appendix_a, "csu-hmc-leg2d-treadmill-walk": load_csu_treadmill,
+           "opensim-rajagopal-walk-run": load_rajagopal_walk}
 
 
 def export_all(out_dir: str | Path, root: Path | None = None) -> list[Path]:

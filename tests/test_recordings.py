@@ -104,3 +104,16 @@ def test_export_writes_readable_files(tmp_path):
     assert len(paths) >= 2
     for p in paths:
         read_recording(p)
+
+
+@needs_data
+def test_rajagopal_walk_stances_of_both_feet():
+    from gaitsim.recordings import load_rajagopal_walk
+
+    recs = load_rajagopal_walk()
+    assert [r.side for r in recs] == ["right", "right", "left"]  # PROVENANCE.md: two right, one left contact
+    for r in recs:
+        assert 0.7 < r.duration_s < 0.8 and 60 < r.body_mass_kg < 100
+        assert r.ankle_x_m[-1] - r.ankle_x_m[0] > 0.1  # overground: the ankle rolls forward over the foot
+        assert r.cop_x_m[-1] > r.cop_x_m[0]  # heel to toe
+        assert 1.0 < r.grf_y_N.max() / (9.81 * r.body_mass_kg) < 1.3
