@@ -108,6 +108,45 @@ def _fit_foot(args) -> int:
     return 0
 
 
+def _validate_foot(args) -> int:
+    import warnings
+
+    from .footfit import FOOT_MODELS, DrivenFoot, held_out
+    from .recordings import LOADERS, data_dir
+
+    root = data_dir()
+    if not root.is_dir():
+        print(f"gaitsim: the recordings folder {root} does not exist (set GAITSIM_DATA)", file=sys.stderr)
+        return 2
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        subjects = {name: loader(root) for name, loader in LOADERS.items()}
+    for w in caught:
+        print(f"warning: {w.message}", file=sys.stderr)
+    rows = []
+    for model in FOOT_MODELS:
+        foot = DrivenFoot(model, args.contact)
+        for subject, stances in subjects.items():
+            if len(stances) < 2:
+                print(f"note: {subject}: {len(stances)} usable stance(s), none to hold out: skipped", file=sys.stderr)
+                continue
+            if not args.json:
+                print(f"[{model}] {subject}: {len(stances)} folds ...", file=sys.stderr, flush=True)
+            rows.append({"model": model, "subject": subject, "contact": args.contact,
+                         **held_out(foot, stances, limits=not args.no_limits)})
+    if args.json:
+        print(json.dumps({"rows": rows}, indent=2))
+        return 0
+    print("| model | subject | folds | held-out normal RMSE (% BW) | friction RMSE (% BW) | COP RMSE (cm) | "
+          "peak heel / meta compression (mm) |\n|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['model']} | {r['subject']} | {r['folds']} | {r['heldout_normal_rmse_pct_bw']:.1f} | "
+              f"{r['heldout_friction_rmse_pct_bw']:.1f} | {r['heldout_cop_rmse_cm']:.2f} | "
+              f"{r['peak_heel_compression_mm']:.1f} / {r['peak_meta_compression_mm']:.1f} |")
+    print("targets for the best model: normal <= 5 % BW, COP <= 1.5 cm, heel <= 10 mm, metatarsal <= 7 mm")
+    return 0
+
+
 def _parameters(args) -> int:
     from .model import load_model
 
@@ -169,6 +208,12 @@ def main(argv=None) -> int:
     p.add_argument("--joint", action="store_true", help="one fit across all stances (default: each stance alone)")
     p.add_argument("--out", default="out/fit-foot")
     p.set_defaults(func=_fit_foot)
+
+    p = sub.add_parser("validate-foot", help="leave-one-stance-out validation of every foot model on every subject")
+    p.add_argument("--contact", default="volumetric", choices=["impact", "volumetric"])
+    p.add_argument("--no-limits", action="store_true", help="do not penalize pad compression beyond the limits")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_validate_foot)
 
     p = sub.add_parser("mjcf", help="write the model as MuJoCo MJCF (same parameters)")
     p.add_argument("--model", default="gait2d")

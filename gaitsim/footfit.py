@@ -232,6 +232,35 @@ class DrivenFoot:
                              100 * rms(fx_err), 100 * rms(cop_err), peaks, fit_s, success, message, traces=sims)
 
 
+def held_out(foot: DrivenFoot, stances: list[FootRecording], limits: bool = True) -> dict:
+    """Leave one stance out: fit on the others jointly, report on the one left out; the RMSEs pool
+    the held-out samples of every fold. Needs at least two stances."""
+    if len(stances) < 2:
+        raise ValueError("held-out validation needs at least two stances of a subject")
+    parts = {"fy": [], "fx": [], "cop": []}
+    peaks = {c: 0.0 for c in foot.contacts}
+    for i, test in enumerate(stances):
+        fit = foot.fit([s for j, s in enumerate(stances) if j != i], limits=limits)
+        rep = foot.report([test], fit.parameters)
+        sim, w = rep.traces[0], test.body_mass_kg * G
+        parts["fy"].append((sim["grf_y_N"] - test.grf_y_N) / w)
+        parts["fx"].append((sim["grf_x_N"] - test.grf_x_N) / w)
+        if test.cop_x_m is not None:
+            loaded = test.grf_y_N > LOADED_FRACTION * w
+            parts["cop"].append((sim["cop_x_m"] - test.cop_x_m)[loaded])
+        for c, v in rep.peak_compression_mm.items():
+            peaks[c] = max(peaks[c], v)
+
+    def rms(values):
+        v = np.concatenate(values) if values else np.array([np.nan])
+        v = v[np.isfinite(v)]
+        return float(np.sqrt(np.mean(v**2))) if v.size else float("nan")
+
+    return {"heldout_normal_rmse_pct_bw": 100 * rms(parts["fy"]), "heldout_friction_rmse_pct_bw": 100 * rms(parts["fx"]),
+            "heldout_cop_rmse_cm": 100 * rms(parts["cop"]), "peak_heel_compression_mm": peaks.get("heel", float("nan")),
+            "peak_meta_compression_mm": peaks.get("metatarsal", float("nan")), "folds": len(stances)}
+
+
 def figure(result: FootFitResult, recordings: list[FootRecording], path) -> None:
     from .plots import save, use_agg
 

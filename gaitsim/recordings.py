@@ -218,10 +218,11 @@ def load_winter_appendix_a(root: Path | None = None) -> list[FootRecording]:
     return [rec]
 
 
-def load_csu_treadmill(root: Path | None = None, threshold_n: float = 50.0, max_gap: int = 3) -> list[FootRecording]:
+def load_csu_treadmill(root: Path | None = None, threshold_n: float = 50.0, max_gap: int = 5) -> list[FootRecording]:
     """CSU HMC leg2d treadmill walk, right foot, 100 Hz: each complete stance (FP2 Fy above
     threshold_n, not cut by the file's ends). Ankle = lateral malleolus (RLM); foot angle from RHEE
-    to RMT5; COP x = MomZ / ForY (PROVENANCE.md). Marker gaps of at most max_gap samples are filled
+    to RMT5; COP x = MomZ / ForY (PROVENANCE.md). Marker gaps of at most max_gap samples (50 ms:
+    the stance foot rides the belt at nearly constant velocity, so a line is close) are filled
     linearly and noted; a stance with a longer gap is skipped with a warning. Body mass 67.2 kg.
     Treadmill: the belt velocity is estimated from the data and written as ground_velocity_x_m_s."""
     folder = (root or data_dir()) / "csu-hmc-leg2d-treadmill-walk"

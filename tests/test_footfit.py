@@ -118,3 +118,23 @@ def test_on_a_treadmill_the_slip_is_against_the_belt(tmp_path):
     from gaitsim.recordings import read_recording
 
     assert read_recording(tmp_path / "t.csv").ground_velocity_x_m_s == -1.1
+
+
+def test_held_out_validation_on_synthetic_stances_of_one_subject():
+    """Three synthetic stances of one made-up foot: fitted on two, the third is predicted."""
+    from gaitsim.footfit import held_out
+
+    foot = DrivenFoot("foot_rigid2", "impact")
+    truth = _truth(foot)
+    stances = []
+    for speed in (0.0, 0.02, 0.04):
+        rec = _synthetic_stance(foot, truth)
+        rec.ankle_x_m = rec.ankle_x_m + speed * rec.time_s  # each slides differently
+        sim = foot.simulate(rec, truth)
+        rec.grf_x_N, rec.grf_y_N, rec.cop_x_m = sim["grf_x_N"], sim["grf_y_N"], np.nan_to_num(sim["cop_x_m"])
+        stances.append(rec)
+    row = held_out(foot, stances, limits=False)
+    assert row["folds"] == 3
+    assert row["heldout_normal_rmse_pct_bw"] < 1.0 and row["heldout_cop_rmse_cm"] < 0.5
+    with pytest.raises(ValueError, match="at least two stances"):
+        held_out(foot, stances[:1])

@@ -87,9 +87,10 @@ def test_csu_treadmill_stances_and_gap_report():
     from gaitsim.recordings import load_csu_treadmill
 
     with pytest.warns(UserWarning, match="gap of 4 samples: stance skipped"):
-        recs = load_csu_treadmill()
-    assert len(recs) == 1
-    rec = recs[0]
+        assert len(load_csu_treadmill(max_gap=3)) == 1
+    recs = load_csu_treadmill()  # gaps up to 5 samples filled: both complete stances
+    assert len(recs) == 2 and any("filled linearly" in n for n in recs[0].notes)
+    rec = recs[1]
     assert 0.6 < rec.duration_s < 0.8 and rec.body_mass_kg == 67.2
     assert rec.ankle_x_m[-1] < rec.ankle_x_m[0]  # on a treadmill the stance foot travels backwards
     assert np.all(np.diff(rec.cop_x_m[5:-5]) < 0.02)  # the COP moves with the foot, heel to toe
@@ -99,9 +100,8 @@ def test_csu_treadmill_stances_and_gap_report():
 def test_export_writes_readable_files(tmp_path):
     from gaitsim.recordings import export_all
 
-    with pytest.warns(UserWarning):
-        paths = export_all(tmp_path)
-    assert len(paths) >= 2
+    paths = export_all(tmp_path)
+    assert len(paths) >= 6
     for p in paths:
         read_recording(p)
 
