@@ -338,7 +338,7 @@ def load_rajagopal_walk(root: Path | None = None, threshold_n: float = 20.0) -> 
             sel = (t >= a) & (t <= b)
             ts = t[sel]
             ankle, heel, mt5 = (markers[f"{prefix}.{m}"][sel] for m in ("Ankle", "Heel", "MT5"))
-            sample = lambda name: np.interp(ts, tg, smooth(grf[name]))
+            sample = lambda name, at=ts: np.interp(at, tg, smooth(grf[name]))
             rec = FootRecording(
                 name=f"rajagopal_walk_{side}_{k}", body_mass_kg=round(float(mass), 1), side=side,
                 source="shared/data/opensim-rajagopal-walk-run (Rajagopal et al. 2016; motion_capture_walk.trc, grf_walk.mot)",
