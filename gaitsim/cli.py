@@ -85,7 +85,7 @@ def _fit_foot(args) -> int:
     from .recordings import read_recording
 
     recordings = [read_recording(p) for p in args.recordings]
-    foot = DrivenFoot(args.model, args.contact)
+    foot = DrivenFoot(args.model, args.contact, friction=args.friction)
     groups = [recordings] if args.joint else [[r] for r in recordings]
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -125,14 +125,14 @@ def _validate_foot(args) -> int:
         print(f"warning: {w.message}", file=sys.stderr)
     rows = []
     for model in FOOT_MODELS:
-        foot = DrivenFoot(model, args.contact)
+        foot = DrivenFoot(model, args.contact, friction=args.friction)
         for subject, stances in subjects.items():
             if len(stances) < 2:
                 print(f"note: {subject}: {len(stances)} usable stance(s), none to hold out: skipped", file=sys.stderr)
                 continue
             if not args.json:
                 print(f"[{model}] {subject}: {len(stances)} folds ...", file=sys.stderr, flush=True)
-            rows.append({"model": model, "subject": subject, "contact": args.contact,
+            rows.append({"model": model, "subject": subject, "contact": args.contact, "friction": args.friction,
                          **held_out(foot, stances, limits=not args.no_limits)})
     if args.json:
         print(json.dumps({"rows": rows}, indent=2))
@@ -205,6 +205,7 @@ def main(argv=None) -> int:
     p.add_argument("--model", default="foot_rigid2", choices=["foot_rigid2", "foot_rigid3"])
     p.add_argument("--contact", default="volumetric", choices=["impact", "volumetric"])
     p.add_argument("--limits", action="store_true", help="penalize pad compression beyond heel 10 mm, metatarsal 7 mm")
+    p.add_argument("--friction", default="coulomb", choices=["coulomb", "bristle"])
     p.add_argument("--joint", action="store_true", help="one fit across all stances (default: each stance alone)")
     p.add_argument("--out", default="out/fit-foot")
     p.set_defaults(func=_fit_foot)
@@ -212,6 +213,8 @@ def main(argv=None) -> int:
     p = sub.add_parser("validate-foot", help="leave-one-stance-out validation of every foot model on every subject")
     p.add_argument("--contact", default="volumetric", choices=["impact", "volumetric"])
     p.add_argument("--no-limits", action="store_true", help="do not penalize pad compression beyond the limits")
+    p.add_argument("--friction", default="coulomb", choices=["coulomb", "bristle"],
+                   help="bristle integrates a deflection per sphere along each stance (slower)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_validate_foot)
 

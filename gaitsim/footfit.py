@@ -11,7 +11,7 @@ Fitting (FootFit.fit) adjusts, within bounds, each sphere's stiffness, one dampi
 coefficient and small geometry: each sphere's position (within 2 cm of the start) in the frame of
 the recorded ankle marker and heel-to-metatarsal marker line. The start places the model's default
 sole level, 3 mm into the floor, at the instant of peak load.
-Not yet here (see the issue): the toe segment, bristle friction, held-out validation, heel pad.
+Not yet here (see the issue): the toe segment and the heel pad.
 """
 from __future__ import annotations
 
@@ -86,11 +86,19 @@ class FootFitResult:
 
 
 class DrivenFoot:
-    """A foot model driven through recordings, with one normal law and Coulomb friction."""
+    """A foot model driven through recordings, with one normal law and Coulomb or bristle friction.
 
-    def __init__(self, model: str = "foot_rigid2", normal: str = "volumetric", settings: dict | None = None):
+    Bristle friction has a deflection state per sphere: it is integrated along the stance (backward
+    Euler on a 1 ms grid, slip and normal force interpolated linearly between samples), starting
+    undeflected, and fed back to the C laws with the foot states."""
+
+    def __init__(self, model: str = "foot_rigid2", normal: str = "volumetric", settings: dict | None = None,
+                 friction: str = "coulomb"):
         if model not in FOOT_MODELS:
             raise ValueError(f"foot model must be one of {FOOT_MODELS}, got {model!r}")
+        if friction not in ("coulomb", "bristle"):
+            raise ValueError(f"friction must be 'coulomb' or 'bristle', got {friction!r}")
+        self.friction = friction
         self.model = load_model(model)
         self.normal = normal
         self.settings = settings or load_settings()
@@ -130,18 +138,55 @@ class DrivenFoot:
                                      **{f"{c}_y": self.base_params[f"{c}_y"] + fp.dy[c] for c in self.contacts})
         settings = {k: dict(v) for k, v in self.settings.items()}
         settings[self.normal]["c_max" if self.normal == "impact" else "a"] = fp.damping
-        settings["coulomb"]["mu_d"], settings["coulomb"]["mu_s"] = fp.mu, fp.mu + 0.1
+        for table in ("coulomb", "bristle"):
+            settings[table]["mu_d"], settings[table]["mu_s"] = fp.mu, fp.mu + 0.1
         key = "k" if self.normal == "impact" else "k_v"
-        return ContactSystem(self.model, p, self.normal, "coulomb", settings, passive_joints=False,
+        return ContactSystem(self.model, p, self.normal, self.friction, settings, passive_joints=False,
                              per_contact={c: {key: fp.stiffness[c]} for c in self.contacts})
+
+    def _bristle_states(self, system: ContactSystem, t: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Deflections z (n, ncontact) along the stance for the given foot states."""
+        from . import _sim
+
+        nc = len(self.contacts)
+        probe = system.contact_outputs(np.hstack([y, np.zeros((len(t), nc))]))
+        slip, fn = probe["slip"], probe["normal_force"]
+        b = system.settings["bristle"]
+        z = np.zeros((len(t), nc))
+        for i in range(1, len(t)):
+            sub = max(1, int(np.ceil((t[i] - t[i - 1]) / 1e-3)))
+            h = (t[i] - t[i - 1]) / sub
+            for c in range(nc):
+                zc = z[i - 1, c]
+                for k in range(1, sub + 1):
+                    w = k / sub
+                    v = (1 - w) * slip[i - 1, c] + w * slip[i, c]
+                    loaded = (1 - w) * fn[i - 1, c] + w * fn[i, c] > 0
+                    if not loaded:
+                        zc = zc / (1 + h / b["tau_release"])
+                        continue
+                    znew = zc  # backward Euler by Newton on the scalar deflection
+                    for _ in range(8):
+                        g = znew - zc - h * _sim.bristle_zdot(b, znew, v)
+                        dz = 1e-9 + 1e-6 * abs(znew)
+                        dg = 1 - h * (_sim.bristle_zdot(b, znew + dz, v) - _sim.bristle_zdot(b, znew, v)) / dz
+                        step = g / dg
+                        znew -= step
+                        if abs(step) < 1e-13:
+                            break
+                    zc = znew
+                z[i, c] = zc
+        return z
 
     def simulate(self, rec: FootRecording, fp: FootParameters, states: np.ndarray | None = None) -> dict:
         """Ground reaction, COP and per-sphere compression for the recording's motion."""
         y = foot_states(rec) if states is None else states.copy()
         system = self._system(fp)
+        if self.friction == "bristle":
+            y = np.hstack([y, self._bristle_states(system, rec.time_s, y)])
         out = system.contact_outputs(y)
         kin = self.model.contact_kinematics  # sphere centres, for the moment about the origin
-        centres = np.array([kin(s, system.params)[:, :2] for s in y])
+        centres = np.array([kin(s[: self.model.nx], system.params)[:, :2] for s in y])
         fx, fy = out["fx"].sum(axis=1), out["fy"].sum(axis=1)
         moment = (centres[:, :, 0] * out["fy"] - centres[:, :, 1] * out["fx"] + out["mz"]).sum(axis=1)
         with np.errstate(invalid="ignore", divide="ignore"):

@@ -76,7 +76,8 @@ def test_bristle_law_matches_numpy():
     for z, v in zip(rng.uniform(-6e-4, 6e-4, 400), rng.normal(0, 0.02, 400)):
         zd = _sim.bristle_zdot(b, z, v)
         assert zd == pytest.approx(np_zdot(z, v), rel=1e-12, abs=1e-18)
-        assert _sim.bristle_mu(b, z, v, zd) == pytest.approx(-(b["sigma0"] * z + b["sigma1"] * zd) - b["sigma2"] * v,
+        sigma1 = b["sigma1"] * np.exp(-((v / b["v_stribeck"]) ** 2))
+        assert _sim.bristle_mu(b, z, v, zd) == pytest.approx(-(b["sigma0"] * z + sigma1 * zd) - b["sigma2"] * v,
                                                             rel=1e-13, abs=1e-15)
 
 

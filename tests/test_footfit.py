@@ -138,3 +138,21 @@ def test_held_out_validation_on_synthetic_stances_of_one_subject():
     assert row["heldout_normal_rmse_pct_bw"] < 1.0 and row["heldout_cop_rmse_cm"] < 0.5
     with pytest.raises(ValueError, match="at least two stances"):
         held_out(foot, stances[:1])
+
+
+def test_bristle_driven_foot_sticks_then_slides():
+    """Held still, the bristles carry no load; dragged steadily, friction settles at mu_d F_n."""
+    foot = DrivenFoot("foot_rigid2", "impact", friction="bristle")
+    p = foot.base_params
+    rec = _static_recording(-(p["heel_y"] - p["heel_radius"]) - 0.002, n=60)
+    still = foot.simulate(rec, foot.defaults())
+    # The smoothing spline differentiates a constant to ~4e-8 m/s, not to zero: a trace of friction.
+    assert np.abs(still["grf_x_N"]).max() < 1e-4 * still["grf_y_N"].max()
+    rec.ankle_x_m = 1.0 + 0.2 * (rec.time_s - rec.time_s[0])  # dragged forwards at 0.2 m/s
+    dragged = foot.simulate(rec, foot.defaults())
+    mu_d = load_settings()["bristle"]["mu_d"]
+    np.testing.assert_allclose(dragged["grf_x_N"][-10:], -mu_d * dragged["grf_y_N"][-10:], rtol=1e-3)
+    # It starts from undeflected bristles (no force at once), and never exceeds static friction.
+    assert abs(dragged["grf_x_N"][0]) < 0.1 * abs(dragged["grf_x_N"][-1])
+    mu_s = load_settings()["bristle"]["mu_s"]
+    assert np.all(np.abs(dragged["grf_x_N"]) <= mu_s * dragged["grf_y_N"] * (1 + 1e-9))

@@ -40,7 +40,8 @@ gs_cap gs_sphere_cap(double R, double d);
  * Below the breakaway deflection z_ba = beta mu_d / sigma0 the bristle is a pure spring (alpha = 0),
  * which gives true stiction; between z_ba and z_ss alpha rises smoothly to 1 (LuGre).
  *   dz/dt = v (1 - alpha(z, v) |z| / z_ss)   (alpha = 0 when z and v have opposite signs)
- *   mu    = -(sigma0 z + sigma1 dz/dt) - sigma2 v   so F_t = mu F_n. */
+ *   mu    = -(sigma0 z + sigma1 exp(-(v / v_stribeck)^2) dz/dt) - sigma2 v   so F_t = mu F_n
+ * (the bristle damping fades with slip speed, else it alone would exceed static friction at onset). */
 typedef struct gs_bristle {
     double mu_s, mu_d, v_stribeck;  /* -, -, m/s */
     double sigma0;                  /* 1/m: tangential stiffness per newton of normal force */

@@ -69,7 +69,10 @@ double gs_bristle_zdot(const gs_bristle *b, double z, double v)
 
 double gs_bristle_mu(const gs_bristle *b, double z, double v, double zdot)
 {
-    return -(b->sigma0 * z + b->sigma1 * zdot) - b->sigma2 * v;
+    /* Bristle damping fades above the Stribeck velocity: undamped at onset, sigma1 zdot = sigma1 v
+       would exceed static friction for any brisk slip (Olsson et al. 1998, velocity-dependent sigma1). */
+    double r = v / b->v_stribeck;
+    return -(b->sigma0 * z + b->sigma1 * exp(-r * r) * zdot) - b->sigma2 * v;
 }
 
 /* Forces of one contact. kin: x, y, vx, vy, segment angle, angular rate (model order). */
