@@ -1,7 +1,7 @@
-"""A passive (unactuated) flight of the gait model: the `make run` job until walking exists.
+"""A passive (unactuated) flight of the gait model, without contact: a physics check of the kernels.
 
-No contact laws yet (they come with the contact-physics issue), so the model is launched into the
-air and flails under gravity. The flight is a physics check anyone can read off the figure: total
+The model is launched into the air and flails under gravity until a contact sphere first reaches
+the floor. The flight is a physics check anyone can read off the figure: total
 energy is constant and the whole-body centre of mass follows the parabola of a thrown point.
 The reference integrator here is scipy's DOP853 (non-stiff, high order, adequate without contact).
 """
@@ -80,7 +80,7 @@ def run(out_dir: str | Path = "out/passive", duration: float = 2.0, quiet: bool 
     com_v0 = (model.points(x0 + dq, params)[i_com] - model.points(x0 - dq, params)[i_com]) / (2 * h)
     parabola = com[0] + np.outer(t, com_v0) + np.outer(0.5 * t**2, [0.0, -g])
     summary = {
-        "job": "passive flight (no contact laws yet)",
+        "job": "passive flight (no contact), to first touch",
         "model": model.name,
         "duration_s": duration,
         "ended_by": "first touch of a contact sphere" if "touchdown_s" in stats else "end time",
