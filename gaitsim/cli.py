@@ -66,6 +66,23 @@ def _recordings(args) -> int:
         return 2
     import warnings
 
+    if args.action == "regions":
+        from pathlib import Path
+
+        from .recordings import LOADERS, regions_figure
+
+        with warnings.catch_warnings(record=True):
+            warnings.simplefilter("always")
+            recs = [r for loader in LOADERS.values() for r in loader(root)]
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        rows = regions_figure(recs, out / "cop_regions.png")
+        print("| recording | stance (s) | heel | mid-foot | metatarsal | toe |\n|---|---|---|---|---|---|")
+        for r in rows:
+            print(f"| {r['recording']} | {r['stance_s']:.2f} | {r['heel']:.2f} | {r['mid-foot']:.2f} | "
+                  f"{r['metatarsal']:.2f} | {r['toe']:.2f} |")
+        print(f"wrote {out / 'cop_regions.png'}")
+        return 0
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         paths = export_all(args.out, root)
@@ -196,7 +213,8 @@ def main(argv=None) -> int:
     p.set_defaults(func=lambda a: __import__("gaitsim.convergence", fromlist=["x"]).main_convergence(a))
 
     p = sub.add_parser("recordings", help="foot recordings from ../shared/data in the gaitsim format")
-    p.add_argument("action", choices=["export"])
+    p.add_argument("action", choices=["export", "regions"],
+                   help="export: write the CSVs; regions: COP share per foot region (figure and table)")
     p.add_argument("--out", default="out/recordings", help="output folder (default: out/recordings)")
     p.set_defaults(func=_recordings)
 

@@ -117,3 +117,18 @@ def test_rajagopal_walk_stances_of_both_feet():
         assert r.ankle_x_m[-1] - r.ankle_x_m[0] > 0.1  # overground: the ankle rolls forward over the foot
         assert r.cop_x_m[-1] > r.cop_x_m[0]  # heel to toe
         assert 1.0 < r.grf_y_N.max() / (9.81 * r.body_mass_kg) < 1.3
+
+
+def test_cop_regions_of_a_synthetic_roll_over():
+    """Synthetic: the COP moves steadily from 3 cm behind to 20 cm ahead of a still, flat ankle."""
+    from gaitsim.recordings import cop_regions
+
+    n = 2301
+    t = np.linspace(0, 0.7, n)
+    rec = FootRecording("roll", 70.0, "right", "synthetic", t, 0 * t, 0.08 + 0 * t, 0 * t, 0 * t, 700 + 0 * t,
+                        np.linspace(-0.03, 0.20, n))
+    shares = cop_regions(rec)
+    expected = {"heel": 5 / 23, "mid-foot": 8 / 23, "metatarsal": 6 / 23, "toe": 4 / 23}
+    for k, v in expected.items():
+        assert shares[k] == pytest.approx(v, abs=2e-3), k
+    assert sum(shares.values()) == pytest.approx(1.0)
