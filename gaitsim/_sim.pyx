@@ -45,6 +45,8 @@ cdef extern from "gaitsim_contact.h" nogil:
     gs_cap gs_sphere_cap(double R, double d)
     double gs_bristle_zdot(const gs_bristle *b, double z, double v)
     double gs_bristle_mu(const gs_bristle *b, double z, double v, double zdot)
+    void gs_bristle_along(const gs_bristle *b, int n, const double *t, const double *slip, const double *fn,
+                          double z0, double h_max, double *z)
     int gs_system_rhs(const gs_system *s, double t, const double *y, double *ydot)
     void gs_system_contact_outputs(const gs_system *s, const double *y, double *out)
     void gs_system_clearance(const gs_system *s, const double *y, double *g)
@@ -111,6 +113,23 @@ def bristle_zdot(dict p, double z, double v):
 def bristle_mu(dict p, double z, double v, double zdot):
     cdef gs_bristle b = _bristle(p)
     return gs_bristle_mu(&b, z, v, zdot)
+
+
+def bristle_along(dict p, t, slip, fn, double z0=0.0, double h_max=1e-3):
+    """Deflection history (n,) for a prescribed slip and normal-force history (see the header)."""
+    cdef gs_bristle b = _bristle(p)
+    ta, sa, fa = (np.ascontiguousarray(a, dtype=np.float64) for a in (t, slip, fn))
+    if not (ta.ndim == sa.ndim == fa.ndim == 1 and ta.shape[0] == sa.shape[0] == fa.shape[0] >= 1):
+        raise ValueError("t, slip and fn must be vectors of one length")
+    if not h_max > 0:
+        raise ValueError("h_max must be positive")
+    out = np.empty(ta.shape[0])
+    cdef const double[::1] tv = ta
+    cdef const double[::1] sv = sa
+    cdef const double[::1] fv = fa
+    cdef double[::1] ov = out
+    gs_bristle_along(&b, <int> ta.shape[0], &tv[0], &sv[0], &fv[0], z0, h_max, &ov[0])
+    return out
 
 
 cdef int _rhs(void *ctx, double t, const double *y, double *ydot) noexcept nogil:

@@ -88,9 +88,9 @@ class FootFitResult:
 class DrivenFoot:
     """A foot model driven through recordings, with one normal law and Coulomb or bristle friction.
 
-    Bristle friction has a deflection state per sphere: it is integrated along the stance (backward
-    Euler on a 1 ms grid, slip and normal force interpolated linearly between samples), starting
-    undeflected, and fed back to the C laws with the foot states."""
+    Bristle friction has a deflection state per sphere: it is integrated along the stance in C
+    (gs_bristle_along: backward Euler on a 1 ms grid, slip and normal force linear between
+    samples), starting undeflected, and fed back to the C laws with the foot states."""
 
     def __init__(self, model: str = "foot_rigid2", normal: str = "volumetric", settings: dict | None = None,
                  friction: str = "coulomb"):
@@ -152,31 +152,7 @@ class DrivenFoot:
         probe = system.contact_outputs(np.hstack([y, np.zeros((len(t), nc))]))
         slip, fn = probe["slip"], probe["normal_force"]
         b = system.settings["bristle"]
-        z = np.zeros((len(t), nc))
-        for i in range(1, len(t)):
-            sub = max(1, int(np.ceil((t[i] - t[i - 1]) / 1e-3)))
-            h = (t[i] - t[i - 1]) / sub
-            for c in range(nc):
-                zc = z[i - 1, c]
-                for k in range(1, sub + 1):
-                    w = k / sub
-                    v = (1 - w) * slip[i - 1, c] + w * slip[i, c]
-                    loaded = (1 - w) * fn[i - 1, c] + w * fn[i, c] > 0
-                    if not loaded:
-                        zc = zc / (1 + h / b["tau_release"])
-                        continue
-                    znew = zc  # backward Euler by Newton on the scalar deflection
-                    for _ in range(8):
-                        g = znew - zc - h * _sim.bristle_zdot(b, znew, v)
-                        dz = 1e-9 + 1e-6 * abs(znew)
-                        dg = 1 - h * (_sim.bristle_zdot(b, znew + dz, v) - _sim.bristle_zdot(b, znew, v)) / dz
-                        step = g / dg
-                        znew -= step
-                        if abs(step) < 1e-13:
-                            break
-                    zc = znew
-                z[i, c] = zc
-        return z
+        return np.column_stack([_sim.bristle_along(b, t, slip[:, c], fn[:, c]) for c in range(nc)])
 
     def simulate(self, rec: FootRecording, fp: FootParameters, states: np.ndarray | None = None) -> dict:
         """Ground reaction, COP and per-sphere compression for the recording's motion."""

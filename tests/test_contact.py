@@ -194,3 +194,17 @@ def test_bristle_slides_above_breakaway_at_the_coulomb_level(sled):
                             settings=s)
     ax = np.gradient(y[:, sled.nq], t)[50:]  # steady sliding: (push - mu_d m g) / m
     np.testing.assert_allclose(ax.mean(), push - s["bristle"]["mu_d"] * 9.81, rtol=2e-2)
+
+
+def test_bristle_deflection_along_a_prescribed_slip_history():
+    b = load_settings()["bristle"]
+    t = np.linspace(0, 0.5, 51)
+    steady = b["mu_d"] + (b["mu_s"] - b["mu_d"]) * np.exp(-((0.1 / b["v_stribeck"]) ** 2))
+    z = _sim.bristle_along(b, t, np.full(51, 0.1), np.full(51, 100.0))
+    assert z[-1] == pytest.approx(steady / b["sigma0"], rel=1e-6)  # sliding: the steady deflection
+    z = _sim.bristle_along(b, t, np.zeros(51), np.full(51, 100.0), z0=1e-4)
+    assert np.all(z == 1e-4)  # no slip, loaded: the bristle holds (true stiction)
+    z = _sim.bristle_along(b, t, np.zeros(51), np.zeros(51), z0=1e-4)
+    assert z[-1] < 1e-4 * 1e-6  # unloaded: released (tau_release = 1 ms)
+    with pytest.raises(ValueError, match="one length"):
+        _sim.bristle_along(b, t, np.zeros(5), np.zeros(51))

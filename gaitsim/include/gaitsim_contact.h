@@ -52,6 +52,11 @@ typedef struct gs_bristle {
 } gs_bristle;
 double gs_bristle_zdot(const gs_bristle *b, double z, double v);
 double gs_bristle_mu(const gs_bristle *b, double z, double v, double zdot);
+/* The deflection along a prescribed slip history: backward Euler on a grid of at most h_max,
+ * slip and normal force linear between the n samples at times t; z[0] = z0. Unloaded (fn <= 0),
+ * z relaxes with tau_release. For driven feet, whose motion is recorded, not simulated. */
+void gs_bristle_along(const gs_bristle *b, int n, const double *t, const double *slip, const double *fn,
+                      double z0, double h_max, double *z);
 
 typedef struct gs_contact {
     int normal;            /* enum gs_normal_law */

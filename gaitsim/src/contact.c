@@ -75,6 +75,39 @@ double gs_bristle_mu(const gs_bristle *b, double z, double v, double zdot)
     return -(b->sigma0 * z + b->sigma1 * exp(-r * r) * zdot) - b->sigma2 * v;
 }
 
+void gs_bristle_along(const gs_bristle *b, int n, const double *t, const double *slip, const double *fn,
+                      double z0, double h_max, double *z)
+{
+    if (n <= 0)
+        return;
+    z[0] = z0;
+    for (int i = 1; i < n; ++i) {
+        double span = t[i] - t[i - 1];
+        int sub = span > h_max ? (int)ceil(span / h_max) : 1;
+        double h = span / sub, zc = z[i - 1];
+        for (int k = 1; k <= sub; ++k) {
+            double w = (double)k / sub;
+            double v = (1 - w) * slip[i - 1] + w * slip[i];
+            if ((1 - w) * fn[i - 1] + w * fn[i] <= 0.0) {
+                zc /= 1.0 + h / b->tau_release;  /* backward Euler of z' = -z / tau */
+                continue;
+            }
+            double znew = zc;  /* backward Euler: Newton on g(z) = z - zc - h zdot(z) */
+            for (int it = 0; it < 20; ++it) {
+                double dz = 1e-9 + 1e-6 * fabs(znew);
+                double g = znew - zc - h * gs_bristle_zdot(b, znew, v);
+                double dg = 1.0 - h * (gs_bristle_zdot(b, znew + dz, v) - gs_bristle_zdot(b, znew, v)) / dz;
+                double step = g / dg;
+                znew -= step;
+                if (fabs(step) < 1e-15 + 1e-12 * fabs(znew))
+                    break;
+            }
+            zc = znew;
+        }
+        z[i] = zc;
+    }
+}
+
 /* Forces of one contact. kin: x, y, vx, vy, segment angle, angular rate (model order). */
 static void contact_forces(const gs_contact *c, const double *kin, double z, double *out, double *zdot)
 {
