@@ -11,7 +11,8 @@ Fitting (FootFit.fit) adjusts, within bounds, each sphere's stiffness, one dampi
 coefficient and small geometry: each sphere's position (within 2 cm of the start) in the frame of
 the recorded ankle marker and heel-to-metatarsal marker line. The start places the model's default
 sole level, 3 mm into the floor, at the instant of peak load.
-Not yet here (see the issue): the toe segment and the heel pad.
+The toe model (foot_toe) integrates its MTP angle along the stance in Python (scipy Radau), about
+a second per evaluation: correct, tested, but slow to fit. Not yet here: the heel pad.
 """
 from __future__ import annotations
 
@@ -26,7 +27,9 @@ from .contact import ContactSystem, load_settings
 from .model import load_model
 from .recordings import FootRecording
 
-FOOT_MODELS = ("foot_rigid2", "foot_rigid3")
+FOOT_MODELS = ("foot_rigid2", "foot_rigid3", "foot_toe")
+HINDFOOT = ("heel", "midfoot", "metatarsal")  # spheres on the driven segment; others ride the toes
+TOE_JOINT = {"stiffness": 20.0, "damping": 0.05}  # MTP spring-damper, N m/rad and N m s/rad (ours)
 G = 9.81
 LOADED_FRACTION = 0.1  # COP is compared where the vertical force exceeds this share of body weight
 PAD_LIMITS_M = {"heel": 0.010, "metatarsal": 0.007}  # Cavanagh 1999; shared/DESIGN.md section 4
@@ -34,18 +37,20 @@ GEOMETRY_BOUND_M = 0.02
 
 
 
-def foot_states(rec: FootRecording) -> np.ndarray:
-    """(n, 6) model states [ankle_x, ankle_y, foot_angle, and their rates] from the recording, in
-    the frame of the ground (a treadmill belt's, if the recording gives its velocity)."""
+def base_splines(rec: FootRecording):
+    """Smoothing splines of ankle x, ankle y and foot angle against time, in the frame of the ground
+    (a treadmill belt's, if the recording gives its velocity)."""
     t = rec.time_s
-    cols = []
-    for signal in (rec.ankle_x_m, rec.ankle_y_m, rec.foot_angle_rad):
-        spline = make_smoothing_spline(t, signal)  # smoothing by generalized cross-validation
-        cols.append((spline(t), spline.derivative()(t)))
-    y = np.column_stack([c[0] for c in cols] + [c[1] for c in cols])
-    y[:, 0] -= rec.ground_velocity_x_m_s * (t - t[0])
-    y[:, 3] -= rec.ground_velocity_x_m_s
-    return y
+    x = rec.ankle_x_m - rec.ground_velocity_x_m_s * (t - t[0])
+    # smoothing by generalized cross-validation
+    return [make_smoothing_spline(t, signal) for signal in (x, rec.ankle_y_m, rec.foot_angle_rad)]
+
+
+def foot_states(rec: FootRecording) -> np.ndarray:
+    """(n, 6) states [ankle_x, ankle_y, foot_angle, and their rates] of the driven hindfoot."""
+    t = rec.time_s
+    splines = base_splines(rec)
+    return np.column_stack([sp(t) for sp in splines] + [sp.derivative()(t) for sp in splines])
 
 
 @dataclass
@@ -104,6 +109,9 @@ class DrivenFoot:
         self.settings = settings or load_settings()
         self.contacts = self.model.contact_names
         self.base_params = self.model.default_parameters()
+        self.has_toes = "mtp" in self.model.coordinate_names
+        if self.has_toes and friction != "coulomb":
+            raise ValueError("the toe model is driven with Coulomb friction only (bristle states not yet)")
 
     def defaults(self) -> FootParameters:
         key = "k" if self.normal == "impact" else "k_v"
@@ -121,21 +129,26 @@ class DrivenFoot:
         y = foot_states(rec)[int(np.argmax(rec.grf_y_N))]
         phi = y[2]  # the marker line's angle when the sole is taken to be level
         c, s = np.cos(-phi), np.sin(-phi)
-        radii = np.array([self.base_params[f"{n}_radius"] for n in self.contacts])
-        default = np.array([[self.base_params[f"{n}_x"], self.base_params[f"{n}_y"]] for n in self.contacts])
+        hind = [n for n in self.contacts if n in HINDFOOT]
+        radii = np.array([self.base_params[f"{n}_radius"] for n in hind])
+        default = np.array([[self.base_params[f"{n}_x"], self.base_params[f"{n}_y"]] for n in hind])
         # Sphere positions in the marker frame that put the default sole level in the world.
         rotated = default @ np.array([[c, s], [-s, c]])
         world_y = y[1] + rotated @ np.array([np.sin(phi), np.cos(phi)])
         lift = -(world_y - radii).min() - 0.003  # move the sole down so the lowest sphere is 3 mm in
         shift = lift * np.array([np.sin(phi), np.cos(phi)])  # world vertical, in the marker frame
-        for i, n in enumerate(self.contacts):
+        for i, n in enumerate(hind):
             fp.dx[n] = float(rotated[i, 0] + shift[0] - default[i, 0])
             fp.dy[n] = float(rotated[i, 1] + shift[1] - default[i, 1])
         return fp
 
     def _system(self, fp: FootParameters) -> ContactSystem:
-        p = self.base_params.replace(**{f"{c}_x": self.base_params[f"{c}_x"] + fp.dx[c] for c in self.contacts},
-                                     **{f"{c}_y": self.base_params[f"{c}_y"] + fp.dy[c] for c in self.contacts})
+        moved = {f"{c}_x": self.base_params[f"{c}_x"] + fp.dx[c] for c in self.contacts}
+        moved.update({f"{c}_y": self.base_params[f"{c}_y"] + fp.dy[c] for c in self.contacts})
+        if self.has_toes:  # the MTP joint sits at the metatarsal sphere's centre and moves with it
+            moved["joint_x_toe"] = self.base_params["joint_x_toe"] + fp.dx["metatarsal"]
+            moved["joint_y_toe"] = self.base_params["joint_y_toe"] + fp.dy["metatarsal"]
+        p = self.base_params.replace(**moved)
         settings = {k: dict(v) for k, v in self.settings.items()}
         settings[self.normal]["c_max" if self.normal == "impact" else "a"] = fp.damping
         for table in ("coulomb", "bristle"):
@@ -154,10 +167,48 @@ class DrivenFoot:
         b = system.settings["bristle"]
         return np.column_stack([_sim.bristle_along(b, t, slip[:, c], fn[:, c]) for c in range(nc)])
 
+    def _with_toes(self, rec: FootRecording, system: ContactSystem, base: np.ndarray) -> np.ndarray:
+        """Full states (n, 8): the hindfoot as recorded, the toes integrated. The MTP row of
+        M u' = f with the hindfoot's accelerations prescribed gives the toe's angular acceleration."""
+        from scipy.integrate import solve_ivp
+
+        m, p = self.model, system.params
+        splines = base_splines(rec)
+        vel = [sp.derivative() for sp in splines]
+        acc = [sp.derivative(2) for sp in splines]
+        k_mtp = m.input_names.index("tau_mtp")
+        slots = [m.input_names.index(f"{c}_fx") for c in self.contacts]
+        i = m.coordinate_names.index("mtp")
+
+        def state(t, toe):
+            return np.array([*(sp(t) for sp in splines), toe[0], *(v(t) for v in vel), toe[1]])
+
+        def rhs(t, toe):
+            x = state(t, toe)
+            out = system.kernel.contact_outputs(x[None])[0]
+            inputs = np.zeros(m.kernel.ninput)
+            for c, slot in enumerate(slots):
+                inputs[slot:slot + 3] = out[c, 4:7]
+            inputs[k_mtp] = -TOE_JOINT["stiffness"] * toe[0] - TOE_JOINT["damping"] * toe[1]
+            mass, forcing = m.dynamics(x, inputs, p)
+            prescribed = np.array([a(t) for a in acc])
+            return [toe[1], (forcing[i] - mass[i, :i] @ prescribed) / mass[i, i]]
+
+        t = rec.time_s
+        sol = solve_ivp(rhs, (t[0], t[-1]), [0.0, 0.0], method="Radau", t_eval=t, rtol=1e-6, atol=1e-8,
+                        max_step=2e-3)
+        if sol.status != 0 or sol.y.shape[1] != len(t):
+            raise RuntimeError(f"{rec.name}: the toe did not integrate: {sol.message}")
+        full = np.empty((len(t), m.nx))
+        full[:, :i], full[:, i], full[:, i + 1: m.nx - 1], full[:, -1] = base[:, :i], sol.y[0], base[:, i:], sol.y[1]
+        return full
+
     def simulate(self, rec: FootRecording, fp: FootParameters, states: np.ndarray | None = None) -> dict:
         """Ground reaction, COP and per-sphere compression for the recording's motion."""
         y = foot_states(rec) if states is None else states.copy()
         system = self._system(fp)
+        if self.has_toes:
+            y = self._with_toes(rec, system, y)
         if self.friction == "bristle":
             y = np.hstack([y, self._bristle_states(system, rec.time_s, y)])
         out = system.contact_outputs(y)

@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-MODELS = ["gait2d", "foot_rigid2", "foot_rigid3"]  # canonical specs, committed in generated/
+MODELS = ["gait2d", "foot_rigid2", "foot_rigid3", "foot_toe"]  # canonical specs, committed in generated/
 
 
 def _pin_hash_seed() -> None:

@@ -113,10 +113,19 @@ def derive(spec: ModelSpec) -> Derivation:
             parent_frame, parent_origin = frames[seg.parent], origins[seg.parent]
             frame = parent_frame.orientnew(f"{s}_frame", "Axis", (qi[c], N.z))
             frame.set_ang_vel(parent_frame, ui[c] * N.z)
-            offset = 0 if seg.attach == "origin" else -lengths[seg.parent] * parent_frame.y
+            if seg.attach == "point":  # a joint anywhere on the parent, e.g. the toes' MTP joint
+                jx, jy = _sym(f"joint_x_{s}"), _sym(f"joint_y_{s}")
+                parent_length = spec.segment(seg.parent).length_fraction
+                parameters += [Quantity(jx.name, "m", f"{c} joint, x in the {seg.parent} frame"),
+                               Quantity(jy.name, "m", f"{c} joint, y in the {seg.parent} frame")]
+                defaults += [(jx.name, seg.joint_position[0] * parent_length, "height"),
+                             (jy.name, seg.joint_position[1] * parent_length, "height")]
+                offset = jx * parent_frame.x + jy * parent_frame.y
+            else:
+                offset = 0 if seg.attach == "origin" else -lengths[seg.parent] * parent_frame.y
             origin = parent_origin.locatenew(f"{s}_origin", offset)
             origin.v2pt_theory(parent_origin, N, parent_frame)
-            if seg.attach == "distal":
+            if seg.attach != "origin":
                 points.append((c, origin))  # the joint centre, named after its angle
             if c in spec.joint_torques:
                 tau = _sym(f"tau_{c}")

@@ -15,7 +15,7 @@ from pathlib import Path
 SPECS_DIR = Path(__file__).parent / "specs"
 
 _NAME = re.compile(r"^[a-z][a-z0-9_]*$")
-_ATTACH = ("origin", "distal")
+_ATTACH = ("origin", "distal", "point")
 
 
 class SpecError(ValueError):
@@ -33,13 +33,14 @@ class Contact:
 class Segment:
     name: str
     parent: str  # "ground" for the floating base
-    attach: str  # where on the parent the joint sits: "origin" or "distal"
+    attach: str  # where on the parent the joint sits: "origin", "distal" or "point" (joint_position)
     coordinates: tuple[str, ...]
     mass_fraction: float
     length_fraction: float
     com: tuple[float, float]
     gyration_fraction: float
     contacts: tuple[Contact, ...] = ()
+    joint_position: tuple[float, float] | None = None  # attach = "point": fractions of the parent's length
 
     @property
     def is_base(self) -> bool:
@@ -163,6 +164,7 @@ def parse_spec(raw: dict, source: str = "<memory>") -> ModelSpec:
             attach = _require(where, seg, "attach", str)
             if attach not in _ATTACH:
                 raise SpecError(f"{where}: field 'attach' must be one of {_ATTACH}, got {attach!r}")
+        joint_position = _pair(where, seg, "joint_position") if attach == "point" else None
         contacts = []
         for j, con in enumerate(seg.get("contact", [])):
             cw = f"{where}: [[segment.contact]] #{j + 1}"
@@ -176,6 +178,7 @@ def parse_spec(raw: dict, source: str = "<memory>") -> ModelSpec:
             com=_pair(where, seg, "com"),
             gyration_fraction=_positive(where, seg, "gyration_fraction"),
             contacts=tuple(contacts),
+            joint_position=joint_position,
         ))
     if not segments[0].is_base:
         raise SpecError(f"{source}: segment '{segments[0].name}': the first segment must have parent = 'ground'")

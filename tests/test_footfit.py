@@ -156,3 +156,35 @@ def test_bristle_driven_foot_sticks_then_slides():
     assert abs(dragged["grf_x_N"][0]) < 0.1 * abs(dragged["grf_x_N"][-1])
     mu_s = load_settings()["bristle"]["mu_s"]
     assert np.all(np.abs(dragged["grf_x_N"]) <= mu_s * dragged["grf_y_N"] * (1 + 1e-9))
+
+
+def test_toe_model_hangs_its_toes_on_the_mtp_spring():
+    """Foot held still in the air: the toes sag until the MTP spring holds their weight,
+    theta = -m g c / k (small angle, hand-computed), and no ground force acts."""
+    from gaitsim.footfit import TOE_JOINT
+
+    foot = DrivenFoot("foot_toe", "impact")
+    p = foot.base_params
+    rec = _static_recording(0.5, n=41)  # half a metre up
+    rec.grf_y_N = rec.grf_y_N * 0  # nothing to compare with: only the motion matters here
+    system = foot._system(foot.defaults())
+    y = foot._with_toes(rec, system, foot_states(rec))
+    theta = y[-1, foot.model.coordinate_names.index("mtp")]
+    expected = -p["m_toe"] * p["g"] * p["com_x_toe"] / TOE_JOINT["stiffness"]
+    assert theta == pytest.approx(expected, rel=0.02)
+    assert np.all(foot.simulate(rec, foot.defaults())["grf_y_N"] == 0)
+
+
+def test_toe_model_on_the_floor_carries_load_on_all_three_spheres():
+    foot = DrivenFoot("foot_toe", "impact")
+    p = foot.base_params
+    rec = _static_recording(-(p["heel_y"] - p["heel_radius"]) - 0.003, n=21)
+    sim = foot.simulate(rec, foot.defaults())
+    pen = sim["penetration_m"][-1]
+    assert pen[foot.contacts.index("heel")] == pytest.approx(0.003, abs=1e-4)
+    # The toe sphere sits 1.6 mm above the default sole, so a rigid toe would press 1.4 mm. On its
+    # soft MTP spring the toe is pushed up (dorsiflexed) and presses less, but still carries load.
+    toe = foot._with_toes(rec, foot._system(foot.defaults()), foot_states(rec))
+    assert toe[-1, foot.model.coordinate_names.index("mtp")] > 0
+    assert 0 < pen[foot.contacts.index("toe_tip")] < 0.0014
+    assert sim["grf_y_N"][-1] > 0

@@ -106,3 +106,17 @@ def test_on_demand_build_matches_the_installed_kernel(tmp_path, model, params):
     x = model.state(hip_y=1.0, hip_r=0.4, knee_l=-0.7, hip_x_rate=1.2, knee_r_rate=2.0)
     np.testing.assert_array_equal(kernel.rhs(0.0, x, model.inputs(tau_hip_r=5.0), params),
                                   model.rhs(0.0, x, model.inputs(tau_hip_r=5.0), params))
+
+
+def test_a_joint_at_a_point_of_its_parent_becomes_two_run_time_parameters(tmp_path):
+    """attach = "point" (the toes' MTP joint on the foot): joint_x_/joint_y_ parameters, scaled."""
+    from modelgen.derive import derive
+
+    d = derive(load_spec(ROOT / "modelgen" / "specs" / "foot_toe.toml"))
+    names = [q.name for q in d.parameters]
+    assert "joint_x_toe" in names and "joint_y_toe" in names
+    defaults = dict((n, m) for n, m, _ in d.parameter_defaults)
+    assert defaults["joint_x_toe"] == pytest.approx(0.4971 * 0.152)
+    path = _spec_with(tmp_path, 'attach = "distal"            # knee at (0, -length) of the thigh', 'attach = "point"')
+    with pytest.raises(SpecError, match="segment 'shank_r': missing field 'joint_position'"):
+        load_spec(path)
