@@ -57,23 +57,39 @@ def _mjcf(args) -> int:
     return 0
 
 
-def _recordings(args) -> int:
-    from .recordings import data_dir, export_all, read_recording
+def _data_root():
+    """The recordings folder, or None after saying it is missing."""
+    from .recordings import data_dir
 
     root = data_dir()
     if not root.is_dir():
         print(f"gaitsim: the recordings folder {root} does not exist (set GAITSIM_DATA)", file=sys.stderr)
-        return 2
+        return None
+    return root
+
+
+def _warnings_as_lines(fn, *args):
+    """fn(*args), with the loaders' warnings (stances skipped, gaps filled) as one-line messages."""
     import warnings
 
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        result = fn(*args)
+    for w in caught:
+        print(f"warning: {w.message}", file=sys.stderr)
+    return result
+
+
+def _recordings(args) -> int:
+    from .recordings import export_all, load_all, read_recording, regions_figure
+
+    root = _data_root()
+    if root is None:
+        return 2
     if args.action == "regions":
         from pathlib import Path
 
-        from .recordings import LOADERS, regions_figure
-
-        with warnings.catch_warnings(record=True):
-            warnings.simplefilter("always")
-            recs = [r for loader in LOADERS.values() for r in loader(root)]
+        recs = [r for stances in _warnings_as_lines(load_all, root).values() for r in stances]
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
         rows = regions_figure(recs, out / "cop_regions.png")
@@ -83,12 +99,7 @@ def _recordings(args) -> int:
                   f"{r['metatarsal']:.2f} | {r['toe']:.2f} |")
         print(f"wrote {out / 'cop_regions.png'}")
         return 0
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        paths = export_all(args.out, root)
-    for w in caught:
-        print(f"warning: {w.message}", file=sys.stderr)
-    for path in paths:
+    for path in _warnings_as_lines(export_all, args.out, root):
         rec = read_recording(path)
         print(f"{path}: {len(rec.time_s)} samples, {rec.duration_s:.3f} s, peak vertical force "
               f"{rec.grf_y_N.max() / (9.81 * rec.body_mass_kg):.2f} BW" + (f"; {'; '.join(rec.notes)}" if rec.notes else ""))
@@ -126,20 +137,13 @@ def _fit_foot(args) -> int:
 
 
 def _validate_foot(args) -> int:
-    import warnings
-
     from .footfit import FOOT_MODELS, DrivenFoot, held_out
-    from .recordings import LOADERS, data_dir
+    from .recordings import load_all
 
-    root = data_dir()
-    if not root.is_dir():
-        print(f"gaitsim: the recordings folder {root} does not exist (set GAITSIM_DATA)", file=sys.stderr)
+    root = _data_root()
+    if root is None:
         return 2
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        subjects = {name: loader(root) for name, loader in LOADERS.items()}
-    for w in caught:
-        print(f"warning: {w.message}", file=sys.stderr)
+    subjects = _warnings_as_lines(load_all, root)
     rows = []
     for model in [m for m in FOOT_MODELS if m in args.models]:
         foot = DrivenFoot(model, args.contact, friction=args.friction)

@@ -285,23 +285,29 @@ class DrivenFoot:
     def report(self, recordings, fp, fit_s=0.0, success=True, message="", states=None) -> FootFitResult:
         states = states or [foot_states(r) for r in recordings]
         sims = [self.simulate(r, fp, s) for r, s in zip(recordings, states)]
-        fy_err, fx_err, cop_err = [], [], []
-        peaks = {c: 0.0 for c in self.contacts}
-        for r, sim in zip(recordings, sims):
-            w = r.body_mass_kg * G
-            fy_err.append((sim["grf_y_N"] - r.grf_y_N) / w)
-            fx_err.append((sim["grf_x_N"] - r.grf_x_N) / w)
-            if r.cop_x_m is not None:
-                loaded = r.grf_y_N > LOADED_FRACTION * w
-                cop_err.append((sim["cop_x_m"] - r.cop_x_m)[loaded])
-            for i, c in enumerate(self.contacts):
-                peaks[c] = max(peaks[c], 1000 * float(sim["penetration_m"][:, i].max()))
-        def rms(parts):
-            values = np.concatenate(parts) if parts else np.array([])
-            values = values[np.isfinite(values)]
-            return float(np.sqrt(np.mean(values**2))) if values.size else float("nan")
-        return FootFitResult(self.model.name, self.normal, fp, [r.name for r in recordings], 100 * rms(fy_err),
-                             100 * rms(fx_err), 100 * rms(cop_err), peaks, fit_s, success, message, traces=sims)
+        errors = [stance_errors(r, sim) for r, sim in zip(recordings, sims)]
+        peaks = {c: max(1000 * float(sim["penetration_m"][:, i].max()) for sim in sims)
+                 for i, c in enumerate(self.contacts)}
+        fy, fx, cop = (pooled_rms([e[k] for e in errors]) for k in range(3))
+        return FootFitResult(self.model.name, self.normal, fp, [r.name for r in recordings], 100 * fy,
+                             100 * fx, 100 * cop, peaks, fit_s, success, message, traces=sims)
+
+
+def stance_errors(rec: FootRecording, sim: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Normal and friction force errors (body weights) and COP errors (m, loaded samples only)."""
+    w = rec.body_mass_kg * G
+    cop = np.array([])
+    if rec.cop_x_m is not None:
+        loaded = rec.grf_y_N > LOADED_FRACTION * w
+        cop = (sim["cop_x_m"] - rec.cop_x_m)[loaded]
+    return (sim["grf_y_N"] - rec.grf_y_N) / w, (sim["grf_x_N"] - rec.grf_x_N) / w, cop
+
+
+def pooled_rms(parts: list[np.ndarray]) -> float:
+    """Root mean square over the finite values of all parts (NaN if there are none)."""
+    values = np.concatenate(parts) if parts else np.array([])
+    values = values[np.isfinite(values)]
+    return float(np.sqrt(np.mean(values**2))) if values.size else float("nan")
 
 
 def held_out(foot: DrivenFoot, stances: list[FootRecording], limits: bool = True) -> dict:
@@ -309,27 +315,16 @@ def held_out(foot: DrivenFoot, stances: list[FootRecording], limits: bool = True
     the held-out samples of every fold. Needs at least two stances."""
     if len(stances) < 2:
         raise ValueError("held-out validation needs at least two stances of a subject")
-    parts = {"fy": [], "fx": [], "cop": []}
-    peaks = {c: 0.0 for c in foot.contacts}
+    errors, peaks = [], {c: 0.0 for c in foot.contacts}
     for i, test in enumerate(stances):
         fit = foot.fit([s for j, s in enumerate(stances) if j != i], limits=limits)
         rep = foot.report([test], fit.parameters)
-        sim, w = rep.traces[0], test.body_mass_kg * G
-        parts["fy"].append((sim["grf_y_N"] - test.grf_y_N) / w)
-        parts["fx"].append((sim["grf_x_N"] - test.grf_x_N) / w)
-        if test.cop_x_m is not None:
-            loaded = test.grf_y_N > LOADED_FRACTION * w
-            parts["cop"].append((sim["cop_x_m"] - test.cop_x_m)[loaded])
+        errors.append(stance_errors(test, rep.traces[0]))
         for c, v in rep.peak_compression_mm.items():
             peaks[c] = max(peaks[c], v)
-
-    def rms(values):
-        v = np.concatenate(values) if values else np.array([np.nan])
-        v = v[np.isfinite(v)]
-        return float(np.sqrt(np.mean(v**2))) if v.size else float("nan")
-
-    return {"heldout_normal_rmse_pct_bw": 100 * rms(parts["fy"]), "heldout_friction_rmse_pct_bw": 100 * rms(parts["fx"]),
-            "heldout_cop_rmse_cm": 100 * rms(parts["cop"]), "peak_heel_compression_mm": peaks.get("heel", float("nan")),
+    fy, fx, cop = (pooled_rms([e[k] for e in errors]) for k in range(3))
+    return {"heldout_normal_rmse_pct_bw": 100 * fy, "heldout_friction_rmse_pct_bw": 100 * fx,
+            "heldout_cop_rmse_cm": 100 * cop, "peak_heel_compression_mm": peaks.get("heel", float("nan")),
             "peak_meta_compression_mm": peaks.get("metatarsal", float("nan")), "folds": len(stances)}
 
 

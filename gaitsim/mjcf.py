@@ -41,8 +41,12 @@ def to_mjcf(model: Model, params) -> str:
                       f'<joint name="{pitch}" type="hinge" axis="{_AXIS}"/>']
             tip = p[f"l_{s}"]  # drawn upwards
         else:
-            pos = {"origin": lambda: _v(0.0, 0.0), "distal": lambda: _v(0.0, -p[f"l_{seg['parent']}"]),
-                   "point": lambda: _v(p[f"joint_x_{s}"], p[f"joint_y_{s}"])}[seg["attach"]]()
+            if seg["attach"] == "point":
+                pos = _v(p[f"joint_x_{s}"], p[f"joint_y_{s}"])
+            elif seg["attach"] == "distal":
+                pos = _v(0.0, -p[f"l_{seg['parent']}"])
+            else:
+                pos = _v(0.0, 0.0)
             joints = [f'<joint name="{seg["coordinates"][0]}" type="hinge" axis="{_AXIS}"/>']
             tip = -p[f"l_{s}"]
         inertia = p[f"I_{s}"]

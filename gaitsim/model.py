@@ -87,6 +87,12 @@ class Model:
         p = np.asarray(params, dtype=float)
         return float(sum(p[self.param_names.index(n)] for n in self.total_mass_param_names))
 
+    def sphere_clearances(self, x, params) -> np.ndarray:
+        """Per contact, the height of the sphere's lowest point above the floor (m); < 0 penetrates."""
+        p = np.asarray(params, dtype=float)
+        radii = p[[self.param_names.index(f"{c}_radius") for c in self.contact_names]]
+        return self.contact_kinematics(x, p)[:, 1] - radii
+
     def accelerations(self, x, inputs, params) -> np.ndarray:
         """Generalized accelerations u' (the second half of rhs)."""
         return self.rhs(0.0, x, inputs, params)[self.nq:]

@@ -23,13 +23,6 @@ DEFAULT_LAUNCH = dict(hip_x=0.0, hip_y=1.05, trunk_pitch=-0.05, hip_r=0.35, knee
                       knee_l_rate=1.5, ankle_l_rate=1.0)
 
 
-def lowest_sphere_clearance(model: Model, x, params) -> float:
-    """Height of the lowest point of any contact sphere above the floor (m); < 0 = penetrating."""
-    kin = model.contact_kinematics(x, params)
-    radii = np.array([params[f"{c}_radius"] for c in model.contact_names])
-    return float(np.min(kin[:, 1] - radii))
-
-
 def simulate_unconstrained(model: Model, x0, duration: float, params, inputs=None, rtol=1e-10,
                            atol=1e-12, n_out=201, stop_at_touchdown=False):
     """Integrate with constant inputs (no contact laws) and return (t, states (n, nx), stats).
@@ -43,7 +36,7 @@ def simulate_unconstrained(model: Model, x0, duration: float, params, inputs=Non
     events = None
     if stop_at_touchdown:
         def touchdown(t, x):
-            return lowest_sphere_clearance(model, x, params)
+            return float(model.sphere_clearances(x, params).min())
         touchdown.terminal, touchdown.direction = True, -1
         events = [touchdown]
     sol = solve_ivp(lambda t, x: model.rhs(t, x, inputs, p), (0.0, duration), np.asarray(x0, float),

@@ -218,6 +218,19 @@ def load_winter_appendix_a(root: Path | None = None) -> list[FootRecording]:
     return [rec]
 
 
+def _stances(fy: np.ndarray, threshold: float) -> list[tuple[int, int]]:
+    """[on, off) index ranges where fy exceeds threshold, only those that start and end in the data."""
+    loaded = fy > threshold
+    on, out = None, []
+    for i in range(1, len(fy)):
+        if loaded[i] and not loaded[i - 1]:
+            on = i
+        elif not loaded[i] and loaded[i - 1] and on is not None:
+            out.append((on, i))
+            on = None
+    return out
+
+
 def load_csu_treadmill(root: Path | None = None, threshold_n: float = 50.0, max_gap: int = 5) -> list[FootRecording]:
     """CSU HMC leg2d treadmill walk, right foot, 100 Hz: each complete stance (FP2 Fy above
     threshold_n, not cut by the file's ends). Ankle = lateral malleolus (RLM); foot angle from RHEE
@@ -232,15 +245,7 @@ def load_csu_treadmill(root: Path | None = None, threshold_n: float = 50.0, max_
     table = np.loadtxt(path, comments="%")
     col = {n: table[:, i] for i, n in enumerate(names)}
     t, fy = col["TimeStamp"], col["FP2.ForY"]
-    loaded = fy > threshold_n
-    stances = []  # [on, off) index ranges, only those that start and end inside the file
-    on = None
-    for i in range(1, len(t)):
-        if loaded[i] and not loaded[i - 1]:
-            on = i
-        elif not loaded[i] and loaded[i - 1] and on is not None:
-            stances.append((on, i))  # [on, i)
-            on = None
+    stances = _stances(fy, threshold_n)
     # The belt speed is not documented: the ankle marker's backward speed in mid-stance (the middle
     # third of each stance, foot flat on the belt) estimates it.
     mids = [np.gradient(col["RLM.PosX"][a:b], t[a:b])[(b - a) // 3: 2 * (b - a) // 3] for a, b in stances]
@@ -302,18 +307,6 @@ def read_mot(path: Path) -> dict[str, np.ndarray]:
     return {n: table[:, i] for i, n in enumerate(names)}
 
 
-def _stances(t, fy, threshold):
-    loaded = fy > threshold
-    on, out = None, []
-    for i in range(1, len(t)):
-        if loaded[i] and not loaded[i - 1]:
-            on = i
-        elif not loaded[i] and loaded[i - 1] and on is not None:
-            out.append((t[on], t[i - 1]))
-            on = None
-    return out
-
-
 def load_rajagopal_walk(root: Path | None = None, threshold_n: float = 20.0) -> list[FootRecording]:
     """Rajagopal et al. (2016) overground walk: every complete stance of either foot. Markers at
     100 Hz (R/L.Ankle = ankle; foot angle from R/L.Heel to R/L.MT5; OpenSim axes, x forward, y up);
@@ -326,7 +319,7 @@ def load_rajagopal_walk(root: Path | None = None, threshold_n: float = 20.0) -> 
     tg = grf["time"]
     window = max(1, int(round(0.01 / np.median(np.diff(tg)))))
     smooth = lambda v: np.convolve(v, np.ones(window) / window, mode="same")
-    right = _stances(tg, grf["ground_force_r_vy"], threshold_n)
+    right = [(tg[a], tg[b - 1]) for a, b in _stances(grf["ground_force_r_vy"], threshold_n)]
     if len(right) < 2:
         raise RecordingError(f"{folder}: fewer than two right stances; cannot estimate the body mass")
     first = (tg >= right[0][0]) & (tg <= right[0][1])
@@ -334,7 +327,8 @@ def load_rajagopal_walk(root: Path | None = None, threshold_n: float = 20.0) -> 
     out = []
     for side, prefix in (("right", "R"), ("left", "L")):
         key = "r" if side == "right" else "l"
-        for k, (a, b) in enumerate(_stances(tg, grf[f"ground_force_{key}_vy"], threshold_n), start=1):
+        for k, (on, off) in enumerate(_stances(grf[f"ground_force_{key}_vy"], threshold_n), start=1):
+            a, b = tg[on], tg[off - 1]
             sel = (t >= a) & (t <= b)
             ts = t[sel]
             ankle, heel, mt5 = (markers[f"{prefix}.{m}"][sel] for m in ("Ankle", "Heel", "MT5"))
@@ -357,14 +351,15 @@ LOADERS = {"winter-appendix-a": load_winter_appendix_a, "csu-hmc-leg2d-treadmill
            "opensim-rajagopal-walk-run": load_rajagopal_walk}
 
 
+def load_all(root: Path | None = None) -> dict[str, list[FootRecording]]:
+    """Every loader's stances, by data folder."""
+    return {folder: loader(root) for folder, loader in LOADERS.items()}
+
+
 def export_all(out_dir: str | Path, root: Path | None = None) -> list[Path]:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    written = []
-    for loader in LOADERS.values():
-        for rec in loader(root):
-            written.append(rec.write(out / f"{rec.name}.csv"))
-    return written
+    return [rec.write(out / f"{rec.name}.csv") for recs in load_all(root).values() for rec in recs]
 
 
 # --- where the centre of pressure travels: heel, mid-foot, metatarsal, toe (the seed's Fig. 9) ---
@@ -375,17 +370,20 @@ def export_all(out_dir: str | Path, root: Path | None = None) -> list[Path]:
 REGIONS = (("heel", -np.inf, 0.02), ("mid-foot", 0.02, 0.10), ("metatarsal", 0.10, 0.16), ("toe", 0.16, np.inf))
 
 
+def cop_along_foot(rec: FootRecording) -> np.ndarray:
+    """COP ahead of the ankle marker, along the foot (m): the horizontal offset divided by the
+    cosine of the foot's tilt from its flat-foot angle (the median marker-line angle in mid-stance)."""
+    if rec.cop_x_m is None:
+        raise RecordingError(f"{rec.name}: no column 'cop_x_m' to segment")
+    flat = np.median(rec.foot_angle_rad[len(rec.time_s) // 3: 2 * len(rec.time_s) // 3])
+    return (rec.cop_x_m - rec.ankle_x_m) / np.cos(rec.foot_angle_rad - flat)
+
+
 def cop_regions(rec: FootRecording, loaded_fraction: float = 0.1) -> dict[str, float]:
     """Share of the loaded stance (vertical force above loaded_fraction of body weight) that the COP
     spends in each region, by its position relative to the ankle marker along the foot."""
-    if rec.cop_x_m is None:
-        raise RecordingError(f"{rec.name}: no column 'cop_x_m' to segment")
     loaded = rec.grf_y_N > loaded_fraction * 9.81 * rec.body_mass_kg
-    # Along the foot: the horizontal offset, divided by the cosine of the foot's tilt from its
-    # flat-foot angle (the median marker-line angle in mid-stance).
-    flat = np.median(rec.foot_angle_rad[len(rec.time_s) // 3: 2 * len(rec.time_s) // 3])
-    along = (rec.cop_x_m - rec.ankle_x_m) / np.cos(rec.foot_angle_rad - flat)
-    along = along[loaded]
+    along = cop_along_foot(rec)[loaded]
     return {name: float(np.mean((along >= lo) & (along < hi))) for name, lo, hi in REGIONS}
 
 
@@ -402,8 +400,7 @@ def regions_figure(recordings: list[FootRecording], path) -> list[dict]:
     for i, r in enumerate(order):
         w = r.grf_y_N > 0.1 * 9.81 * r.body_mass_kg
         t = (r.time_s - r.time_s[0]) / r.duration_s
-        flat = np.median(r.foot_angle_rad[len(r.time_s) // 3: 2 * len(r.time_s) // 3])
-        along = (r.cop_x_m - r.ankle_x_m) / np.cos(r.foot_angle_rad - flat)
+        along = cop_along_foot(r)
         for name, lo, hi in REGIONS:
             m = w & (along >= lo) & (along < hi)
             ax.plot(t[m], along[m] * 100, ".", color=colours[name], ms=4, label=name if i == 0 else None)

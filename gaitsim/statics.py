@@ -28,13 +28,8 @@ def standing_pose(model: Model, params, trunk_pitch: float = 0.0, hip_x: float =
     for side in "rl":
         chain = ("hip", "knee")
         x[model.index("state", f"ankle_{side}")] = -(trunk_pitch + sum(joints.get(f"{j}_{side}", 0.0) for j in chain))
-    x[model.index("state", "hip_y")] = -min(_sphere_bottoms(model, x, params))
+    x[model.index("state", "hip_y")] = -min(model.sphere_clearances(x, params))
     return x
-
-
-def _sphere_bottoms(model: Model, x, params) -> np.ndarray:
-    radii = np.array([params[f"{c}_radius"] for c in model.contact_names])
-    return model.contact_kinematics(x, params)[:, 1] - radii
 
 
 class NoEquilibrium(ValueError):
@@ -52,7 +47,7 @@ def equilibrium(model: Model, x, params, contacts=None) -> Equilibrium:
     x = np.array(x, dtype=float)
     x[model.nq:] = 0.0
     if contacts is None:  # the spheres touching the floor (within 1 mm)
-        contacts = [c for c, h in zip(model.contact_names, _sphere_bottoms(model, x, params)) if abs(h) < 1e-3]
+        contacts = [c for c, h in zip(model.contact_names, model.sphere_clearances(x, params)) if abs(h) < 1e-3]
     contacts = list(contacts)
     torques = [n for n in model.input_names if n.startswith("tau_")]
     forces = [f"{c}_fy" for c in contacts]
