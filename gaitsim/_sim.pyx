@@ -43,6 +43,7 @@ cdef extern from "gaitsim_contact.h" nogil:
     double gs_impact_force(double d, double ddot, double k, double e, double c_max, double d_max)
     double gs_coulomb_mu(double v, double mu_s, double mu_d, double v_s, double v_d)
     gs_cap gs_sphere_cap(double R, double d)
+    double gs_volumetric_force(double R, double d, double ddot, double k_v, double a)
     double gs_bristle_zdot(const gs_bristle *b, double z, double v)
     double gs_bristle_mu(const gs_bristle *b, double z, double v, double zdot)
     void gs_bristle_along(const gs_bristle *b, int n, const double *t, const double *slip, const double *fn,
@@ -95,6 +96,21 @@ def sphere_cap(double radius, double depth):
     cdef gs_cap c = gs_sphere_cap(radius, depth)
     return {"volume": c.volume, "centroid_depth": c.centroid_depth, "area": c.area,
             "second_moment": c.second_moment}
+
+
+def volumetric_force(double radius, depth, rate, double k_v, double a):
+    """Volumetric normal force (N) along arrays of penetration depth (m) and rate (m/s)."""
+    cdef double[::1] d = np.ascontiguousarray(depth, dtype=np.float64)
+    cdef double[::1] r = np.ascontiguousarray(rate, dtype=np.float64)
+    if d.shape[0] != r.shape[0]:
+        raise ValueError(f"depth has {d.shape[0]} samples but rate has {r.shape[0]}")
+    out = np.empty(d.shape[0])
+    cdef double[::1] f = out
+    cdef Py_ssize_t i
+    with nogil:
+        for i in range(d.shape[0]):
+            f[i] = gs_volumetric_force(radius, d[i], r[i], k_v, a)
+    return out
 
 
 cdef gs_bristle _bristle(dict p):

@@ -168,6 +168,35 @@ def _validate_foot(args) -> int:
     return 0
 
 
+def _heel_pad(args) -> int:
+    from pathlib import Path
+
+    from . import heelpad
+
+    root = _data_root()
+    if root is None:
+        return 2
+    cal, strikes = heelpad.load_heel_strikes(root / heelpad.DATASET)
+    for h in strikes:
+        for note in h.notes:
+            print(f"warning: {h.label}: {note}", file=sys.stderr)
+    result = heelpad.fit(strikes, cal.body_weight_n)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    heelpad.figure(result, strikes, out / "heel_pad_loops.png")
+    summary = {"dataset": heelpad.DATASET, "gain_z_n_per_v": cal.gain_z_n_per_v, "body_weight_n": cal.body_weight_n,
+               "params": result.params.__dict__, "grid_best": result.grid_best.__dict__,
+               "grid_points": result.grid_points, "at_bounds": result.at_bounds(), "fit_s": result.fit_s,
+               "rows": result.rows, "heldout": result.heldout}
+    (out / "heel_pad.json").write_text(json.dumps(summary, indent=2, default=float))
+    if args.json:
+        print(json.dumps(summary, indent=2, default=float))
+    else:
+        print(heelpad.report(result))
+        print(f"wrote {out / 'heel_pad.json'} and {out / 'heel_pad_loops.png'}")
+    return 0
+
+
 def _parameters(args) -> int:
     from .model import load_model
 
@@ -243,6 +272,11 @@ def main(argv=None) -> int:
                    help="foot models to validate (foot_toe: slow, its toe is integrated in Python)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_validate_foot)
+
+    p = sub.add_parser("heel-pad", help="heel pad load-compression from in-vivo heel strikes, and a sphere fitted to it")
+    p.add_argument("--out", default="out/heel-pad", help="output folder (default: out/heel-pad)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_heel_pad)
 
     p = sub.add_parser("mjcf", help="write the model as MuJoCo MJCF (same parameters)")
     p.add_argument("--model", default="gait2d")

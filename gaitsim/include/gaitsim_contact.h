@@ -34,6 +34,10 @@ typedef struct gs_cap {
 } gs_cap;
 gs_cap gs_sphere_cap(double R, double d);
 
+/* Volumetric normal force (Gonthier 2004): f_n = max(0, k_v V(d) (1 + a ddot)); zero when d <= 0.
+ * k_v in N/m^3, a in s/m, ddot the penetration rate (positive compressing). */
+double gs_volumetric_force(double R, double d, double ddot, double k_v, double a);
+
 /* Elasto-plastic bristle friction (Dupont et al. 2002), per unit normal force.
  * z: bristle deflection (m); v: slip velocity. Steady-state friction coefficient
  * f_ss(v) = mu_d + (mu_s - mu_d) exp(-(v / v_stribeck)^2), steady deflection z_ss = f_ss / sigma0.

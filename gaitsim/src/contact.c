@@ -46,6 +46,14 @@ gs_cap gs_sphere_cap(double R, double d)
     return c;
 }
 
+double gs_volumetric_force(double R, double d, double ddot, double k_v, double a)
+{
+    if (d <= 0.0)
+        return 0.0;
+    double fn = k_v * gs_sphere_cap(R, d).volume * (1.0 + a * ddot);
+    return fn > 0.0 ? fn : 0.0;
+}
+
 static double bristle_steady(const gs_bristle *b, double v)
 {
     double r = v / b->v_stribeck;
@@ -120,14 +128,10 @@ static void contact_forces(const gs_contact *c, const double *kin, double z, dou
     } else {
         gs_cap cap = gs_sphere_cap(R, d);
         lever = (d > 0.0) ? py + cap.centroid_depth : R;  /* the volume's centroid */
-        if (d > 0.0) {
-            /* v_cn: penetration rate of the body point at the centroid = the centre's, for a sphere */
-            fn = c->k_v * cap.volume * (1.0 + c->a * ddot);
-            if (fn > 0.0)  /* separating fast enough to clip the pressure: no rolling torque either */
-                roll = -c->k_v * c->a * cap.second_moment * omega;
-            else
-                fn = 0.0;
-        }
+        /* v_cn: penetration rate of the body point at the centroid = the centre's, for a sphere */
+        fn = gs_volumetric_force(R, d, ddot, c->k_v, c->a);
+        if (fn > 0.0)  /* separating fast enough to clip the pressure: no rolling torque either */
+            roll = -c->k_v * c->a * cap.second_moment * omega;
     }
     /* Slip: velocity of the body point at the force point, omega x (0, -lever) = (omega lever, 0). */
     const double slip = vx + omega * lever;
