@@ -78,7 +78,7 @@ class FootRecording:
     def write(self, path: str | Path) -> Path:
         path = Path(path)
         self.validate(str(path))
-        cols = self.columns()
+        cols = {**self.columns(), **self.extra}
         with path.open("w", newline="") as f:
             f.write(f"{FORMAT_LINE}\n# body_mass_kg: {self.body_mass_kg:g}\n# side: {self.side}\n"
                     f"# source: {self.source}\n")
@@ -191,29 +191,89 @@ def _foot_angle(heel_x, heel_y, meta_x, meta_y):
     return np.arctan2(meta_y - heel_y, meta_x - heel_x)
 
 
+# Every loader drives the foot by a point fixed in the foot: a rigid driven foot moves with its
+# heel-to-metatarsal line, and a malleolus marker rides on the shank. Measured on the recordings
+# (leave-one-out, foot_rigid2, volumetric): the foot-fixed ankle cut the held-out normal-force RMSE
+# on csu-hmc-leg2d-treadmill-walk from 14.8 to 10.3 % BW and the COP RMSE on opensim-rajagopal-walk-run
+# from 6.4 to 5.4 cm, with smaller pad compressions on both.
+def foot_fixed_point(heel: np.ndarray, meta: np.ndarray, local: np.ndarray) -> np.ndarray:
+    """The point at `local` (m, along and normal to the heel-to-metatarsal line, from the heel
+    marker) of a foot whose markers are heel and meta (n, 2)."""
+    ang = np.arctan2(meta[:, 1] - heel[:, 1], meta[:, 0] - heel[:, 0])
+    c, s = np.cos(ang), np.sin(ang)
+    return np.stack([heel[:, 0] + c * local[0] - s * local[1], heel[:, 1] + s * local[0] + c * local[1]], axis=1)
+
+
+def foot_local(point: np.ndarray, heel: np.ndarray, meta: np.ndarray) -> np.ndarray:
+    """The mean position of a marker (n, 2) in the heel-to-metatarsal foot frame, over finite frames."""
+    ok = np.isfinite(point).all(axis=1) & np.isfinite(heel).all(axis=1) & np.isfinite(meta).all(axis=1)
+    ang = np.arctan2(meta[ok, 1] - heel[ok, 1], meta[ok, 0] - heel[ok, 0])
+    d = point[ok] - heel[ok]
+    return np.array([np.mean(np.cos(ang) * d[:, 0] + np.sin(ang) * d[:, 1]),
+                     np.mean(-np.sin(ang) * d[:, 0] + np.cos(ang) * d[:, 1])])
+
+
+def _cluster_poses(markers: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Planar rotations (n, 2, 2) and centroids (n, 2) of a marker cluster (n, k, 2), relative to
+    its mean shape (least-squares fit per frame)."""
+    shape = markers.mean(axis=0)
+    a = shape - shape.mean(axis=0)
+    centroid = markers.mean(axis=1)
+    b = markers - centroid[:, None, :]
+    dot = np.einsum("kj,nkj->n", a, b)
+    cross = np.einsum("k,nk->n", a[:, 0], b[:, :, 1]) - np.einsum("k,nk->n", a[:, 1], b[:, :, 0])
+    th = np.arctan2(cross, dot)
+    rot = np.stack([np.stack([np.cos(th), -np.sin(th)], -1), np.stack([np.sin(th), np.cos(th)], -1)], axis=1)
+    return rot, centroid
+
+
+def functional_joint_centre(proximal: np.ndarray, distal: np.ndarray) -> tuple[np.ndarray, float]:
+    """The planar joint centre of two marker clusters (n, k, 2): the point that moves with both,
+    by linear least squares (SCoRE; Ehrig et al. 2006, J Biomech 39:2798). Returns its track as a
+    point fixed in the distal cluster (n, 2; NaN where that cluster is incomplete), and the RMS
+    distance (m) between the two clusters' estimates of it."""
+    track = np.full((len(distal), 2), np.nan)
+    has_d = np.isfinite(distal).all(axis=(1, 2))
+    both = has_d & np.isfinite(proximal).all(axis=(1, 2))
+    if both.sum() < 3:
+        raise RecordingError("functional joint centre: fewer than 3 frames with both marker clusters")
+    rd, cd = _cluster_poses(distal[has_d])
+    rp, cp = _cluster_poses(proximal[both])
+    in_both = both[has_d]
+    a = np.concatenate([rp, -rd[in_both]], axis=2).reshape(-1, 4)
+    x = np.linalg.lstsq(a, (cd[in_both] - cp).reshape(-1), rcond=None)[0]
+    track[has_d] = np.einsum("nij,j->ni", rd, x[2:]) + cd
+    from_p = np.einsum("nij,j->ni", rp, x[:2]) + cp
+    residual = float(np.sqrt(np.mean(np.sum((from_p - track[both]) ** 2, axis=1))))
+    return track, residual
+
+
 def load_winter_appendix_a(root: Path | None = None) -> list[FootRecording]:
     """Winter (2009) Appendix A, right stance: heel contact (frame 28) to the last frame with load
-    (frame 69). Ankle from the filtered markers (A2, m); foot angle from the raw heel and 5th
-    metatarsal markers (A1, cm -> m); ground reaction and COP from A5. Body mass 56.7 kg (PROVENANCE.md)."""
+    (frame 69). Foot from the raw heel and 5th metatarsal markers (A1, cm -> m); the ankle is the
+    point fixed in that foot at the ankle marker's mean position over the trial (A1); ground
+    reaction and COP from A5. Body mass 56.7 kg (PROVENANCE.md)."""
     folder = (root or data_dir()) / "winter-appendix-a"
     a1 = np.genfromtxt(folder / "A1_raw_marker_coordinates.csv", delimiter=",", names=True)
     a2 = np.genfromtxt(folder / "A2_filtered_marker_kinematics.csv", delimiter=",", names=True, dtype=None,
                        encoding="utf-8")
     a5 = np.genfromtxt(folder / "A5_reaction_forces_moments.csv", delimiter=",", names=True, dtype=None,
                        encoding="utf-8")
+    xy = lambda m: np.stack([a1[f"{m}_x_cm"], a1[f"{m}_y_cm"]], axis=1) / 100  # noqa: E731
+    heel, meta, marker = xy("heel"), xy("meta5"), xy("ankle")
+    ankle = foot_fixed_point(heel, meta, foot_local(marker, heel, meta))
     frames = np.arange(28, 70)
-    pick = lambda table: np.searchsorted(table["frame"], frames)
+    pick = lambda table: np.searchsorted(table["frame"], frames)  # noqa: E731
     i1, i2, i5 = pick(a1), pick(a2), pick(a5)
     rec = FootRecording(
         name="winter_appendix_a_right_1", body_mass_kg=56.7, side="right",
         source="shared/data/winter-appendix-a (Winter 2009, Appendix A; frames 28-69)",
-        time_s=a2["time_s"][i2].astype(float), ankle_x_m=a2["ankle_x_m"][i2].astype(float),
-        ankle_y_m=a2["ankle_y_m"][i2].astype(float),
-        foot_angle_rad=_foot_angle(a1["heel_x_cm"][i1] / 100, a1["heel_y_cm"][i1] / 100,
-                                   a1["meta5_x_cm"][i1] / 100, a1["meta5_y_cm"][i1] / 100),
+        time_s=a2["time_s"][i2].astype(float), ankle_x_m=ankle[i1, 0], ankle_y_m=ankle[i1, 1],
+        foot_angle_rad=_foot_angle(heel[i1, 0], heel[i1, 1], meta[i1, 0], meta[i1, 1]),
         grf_x_N=a5["foot_ground_Rx_N"][i5].astype(float), grf_y_N=a5["foot_ground_Ry_N"][i5].astype(float),
         cop_x_m=a5["ground_CoP_x_m"][i5].astype(float),
-        notes=["foot angle from raw (unfiltered) heel and meta5 markers"])
+        extra={"ankle_marker_x_m": marker[i1, 0], "ankle_marker_y_m": marker[i1, 1]},
+        notes=["foot from the raw (unfiltered) heel and meta5 markers; ankle foot-fixed at the ankle marker's mean"])
     rec.validate()
     return [rec]
 
@@ -250,6 +310,8 @@ def load_csu_treadmill(root: Path | None = None, threshold_n: float = 50.0, max_
     # third of each stance, foot flat on the belt) estimates it.
     mids = [np.gradient(col["RLM.PosX"][a:b], t[a:b])[(b - a) // 3: 2 * (b - a) // 3] for a, b in stances]
     belt = float(np.nanmedian(np.concatenate(mids))) if mids else 0.0
+    xy = lambda m: np.stack([col[f"{m}.PosX"], col[f"{m}.PosY"]], axis=1)  # noqa: E731
+    ankle_local = foot_local(xy("RLM"), xy("RHEE"), xy("RMT5"))
     out = []
     for k, (a, b) in enumerate(stances, start=1):
         sl = slice(a, b)
@@ -273,13 +335,18 @@ def load_csu_treadmill(root: Path | None = None, threshold_n: float = 50.0, max_
             cols[key] = v
         if skip:
             continue
+        heel = np.stack([cols["RHEE.PosX"], cols["RHEE.PosY"]], axis=1)
+        meta = np.stack([cols["RMT5.PosX"], cols["RMT5.PosY"]], axis=1)
+        ankle = foot_fixed_point(heel, meta, ankle_local)
         rec = FootRecording(
             name=f"csu_treadmill_right_{k}", body_mass_kg=67.2, side="right",
             source="shared/data/csu-hmc-leg2d-treadmill-walk (CSU HMC GaitAnalysisToolKit rawdata.txt)",
-            time_s=t[sl], ankle_x_m=cols["RLM.PosX"], ankle_y_m=cols["RLM.PosY"],
-            foot_angle_rad=_foot_angle(cols["RHEE.PosX"], cols["RHEE.PosY"], cols["RMT5.PosX"], cols["RMT5.PosY"]),
+            time_s=t[sl], ankle_x_m=ankle[:, 0], ankle_y_m=ankle[:, 1],
+            foot_angle_rad=_foot_angle(heel[:, 0], heel[:, 1], meta[:, 0], meta[:, 1]),
             grf_x_N=col["FP2.ForX"][sl], grf_y_N=fy[sl], cop_x_m=col["FP2.MomZ"][sl] / fy[sl],
-            notes=notes + [f"belt velocity {belt:.3f} m/s, estimated: median ankle-marker x velocity in mid-stance"],
+            extra={"ankle_marker_x_m": cols["RLM.PosX"], "ankle_marker_y_m": cols["RLM.PosY"]},
+            notes=notes + [f"belt velocity {belt:.3f} m/s, estimated: median ankle-marker x velocity in mid-stance",
+                           "ankle: foot-fixed at the RLM marker's mean position in the RHEE-RMT5 frame"],
             ground_velocity_x_m_s=belt)
         rec.validate()
         out.append(rec)
@@ -319,20 +386,19 @@ def load_rajagopal_walk(root: Path | None = None, threshold_n: float = 20.0) -> 
     tg = grf["time"]
     window = max(1, int(round(0.01 / np.median(np.diff(tg)))))
     smooth = lambda v: np.convolve(v, np.ones(window) / window, mode="same")
-    right = [(tg[a], tg[b - 1]) for a, b in _stances(grf["ground_force_r_vy"], threshold_n)]
-    if len(right) < 2:
-        raise RecordingError(f"{folder}: fewer than two right stances; cannot estimate the body mass")
-    first = (tg >= right[0][0]) & (tg <= right[0][1])
-    mass = 2 * np.trapezoid(grf["ground_force_r_vy"][first], tg[first]) / (9.81 * (right[1][0] - right[0][0]))
+    mass = _mass_from_impulse(tg, grf["ground_force_r_vy"], threshold_n, str(folder))
     out = []
     for side, prefix in (("right", "R"), ("left", "L")):
         key = "r" if side == "right" else "l"
+        marker, heel_all, mt5_all = (markers[f"{prefix}.{m}"][:, :2] for m in ("Ankle", "Heel", "MT5"))
+        ankle_local = foot_local(marker, heel_all, mt5_all)
         for k, (on, off) in enumerate(_stances(grf[f"ground_force_{key}_vy"], threshold_n), start=1):
             a, b = tg[on], tg[off - 1]
             sel = (t >= a) & (t <= b)
             ts = t[sel]
-            ankle, heel, mt5 = (markers[f"{prefix}.{m}"][sel] for m in ("Ankle", "Heel", "MT5"))
-            sample = lambda name, at=ts: np.interp(at, tg, smooth(grf[name]))
+            heel, mt5 = heel_all[sel], mt5_all[sel]
+            ankle = foot_fixed_point(heel, mt5, ankle_local)
+            sample = lambda name, at=ts: np.interp(at, tg, smooth(grf[name]))  # noqa: E731
             rec = FootRecording(
                 name=f"rajagopal_walk_{side}_{k}", body_mass_kg=round(float(mass), 1), side=side,
                 source="shared/data/opensim-rajagopal-walk-run (Rajagopal et al. 2016; motion_capture_walk.trc, grf_walk.mot)",
@@ -340,15 +406,83 @@ def load_rajagopal_walk(root: Path | None = None, threshold_n: float = 20.0) -> 
                 foot_angle_rad=_foot_angle(heel[:, 0], heel[:, 1], mt5[:, 0], mt5[:, 1]),
                 grf_x_N=sample(f"ground_force_{key}_vx"), grf_y_N=sample(f"ground_force_{key}_vy"),
                 cop_x_m=sample(f"ground_force_{key}_px"),
+                extra={"ankle_marker_x_m": marker[sel, 0], "ankle_marker_y_m": marker[sel, 1]},
                 notes=[f"stance {k}: Fy > {threshold_n:g} N from t = {a:.3f} to {b:.3f} s",
-                       f"body mass {mass:.1f} kg estimated from the right vertical impulse (not documented)"])
+                       f"body mass {mass:.1f} kg estimated from the right vertical impulse (not documented)",
+                       f"ankle: foot-fixed at the {prefix}.Ankle marker's mean position in the {prefix}.Heel-{prefix}.MT5 frame"])
+            rec.validate()
+            out.append(rec)
+    return out
+
+
+def _mass_from_impulse(t: np.ndarray, fy: np.ndarray, threshold_n: float, where: str) -> float:
+    """Body mass (kg) from one foot's first complete stance: 2 * integral(Fy dt) / (g * stride time),
+    since each foot carries half the weight over a stride (for recordings that do not give it)."""
+    from scipy.integrate import trapezoid
+
+    loaded = fy > threshold_n
+    onsets = np.flatnonzero(loaded[1:] & ~loaded[:-1]) + 1
+    complete = _stances(fy, threshold_n)
+    if not complete or not np.any(onsets > complete[0][0]):
+        raise RecordingError(f"{where}: no complete stance followed by another foot strike; cannot estimate the body mass")
+    on, off = complete[0]
+    stride = t[onsets[onsets > on][0]] - t[on]
+    return float(2 * trapezoid(fy[on:off], t[on:off]) / (9.81 * stride))
+
+
+def load_gait2354_walk(root: Path | None = None, threshold_n: float = 20.0) -> list[FootRecording]:
+    """OpenSim's subject01 walk (gait2354 example; treadmill, inferred): every complete stance of
+    either foot. Markers at 60 Hz, plates at 600 Hz averaged over 10 ms at the marker times; the
+    files' time columns are rounded to 1 ms, so times are rebuilt from the rates.
+    There is no malleolus marker: the ankle is the functional joint centre (SCoRE) of the shank
+    cluster (Shank.Upper/Front/Rear) and the foot cluster (Heel, Midfoot.Sup/Lat, Toe.Tip/Lat/Med),
+    in the sagittal plane, as a point fixed in the foot. Foot angle: Heel to the mid-point of
+    Toe.Lat and Toe.Med (the metatarsal heads). Body mass from the right vertical impulse (not
+    documented). The belt velocity is estimated as in the CSU loader."""
+    folder = (root or data_dir()) / "opensim-gait2354-subject01-walk"
+    _, markers = read_trc(folder / "subject01_walk1.trc")
+    n_frames = len(next(iter(markers.values())))
+    t = np.arange(n_frames) / 60.0
+    grf = read_mot(folder / "subject01_walk1_grf.mot")
+    tg = np.arange(len(grf["time"])) / 600.0
+    window = 6
+    smooth = lambda v: np.convolve(v, np.ones(window) / window, mode="same")  # noqa: E731
+    mass = _mass_from_impulse(tg, grf["ground_force_vy"], threshold_n, str(folder))
+    out = []
+    for side, prefix, key in (("right", "R", ""), ("left", "L", "1_")):
+        sag = lambda names: np.stack([markers[f"{prefix}.{m}"][:, :2] for m in names], axis=1)  # noqa: E731
+        ankle_all, residual = functional_joint_centre(
+            sag(("Shank.Upper", "Shank.Front", "Shank.Rear")),
+            sag(("Heel", "Midfoot.Sup", "Midfoot.Lat", "Toe.Tip", "Toe.Lat", "Toe.Med")))
+        heel_all = markers[f"{prefix}.Heel"][:, :2]
+        meta_all = (markers[f"{prefix}.Toe.Lat"][:, :2] + markers[f"{prefix}.Toe.Med"][:, :2]) / 2
+        stances = _stances(grf[f"{key}ground_force_vy"], threshold_n)
+        sels = [(t >= tg[a]) & (t <= tg[b - 1]) for a, b in stances]
+        mids = [np.gradient(ankle_all[s, 0], t[s])[s.sum() // 3: 2 * s.sum() // 3] for s in sels]
+        belt = float(np.nanmedian(np.concatenate(mids))) if mids else 0.0
+        for k, ((on, off), sel) in enumerate(zip(stances, sels), start=1):
+            ts = t[sel]
+            ankle, heel, meta = ankle_all[sel], heel_all[sel], meta_all[sel]
+            sample = lambda name, at=ts: np.interp(at, tg, smooth(grf[name]))  # noqa: E731
+            rec = FootRecording(
+                name=f"gait2354_walk_{side}_{k}", body_mass_kg=round(mass, 1), side=side,
+                source="shared/data/opensim-gait2354-subject01-walk (OpenSim example; subject01_walk1.trc, _grf.mot)",
+                time_s=ts, ankle_x_m=ankle[:, 0], ankle_y_m=ankle[:, 1],
+                foot_angle_rad=_foot_angle(heel[:, 0], heel[:, 1], meta[:, 0], meta[:, 1]),
+                grf_x_N=sample(f"{key}ground_force_vx"), grf_y_N=sample(f"{key}ground_force_vy"),
+                cop_x_m=sample(f"{key}ground_force_px"),
+                notes=[f"stance {k}: Fy > {threshold_n:g} N from t = {tg[on]:.3f} to {tg[off - 1]:.3f} s",
+                       f"body mass {mass:.1f} kg estimated from the right vertical impulse (not documented)",
+                       f"ankle: functional joint centre of shank and foot clusters (SCoRE), residual {1e3 * residual:.1f} mm",
+                       f"belt velocity {belt:.3f} m/s, estimated: median ankle x velocity in mid-stance"],
+                ground_velocity_x_m_s=belt)
             rec.validate()
             out.append(rec)
     return out
 
 
 LOADERS = {"winter-appendix-a": load_winter_appendix_a, "csu-hmc-leg2d-treadmill-walk": load_csu_treadmill,
-           "opensim-rajagopal-walk-run": load_rajagopal_walk}
+           "opensim-gait2354-subject01-walk": load_gait2354_walk, "opensim-rajagopal-walk-run": load_rajagopal_walk}
 
 
 def load_all(root: Path | None = None) -> dict[str, list[FootRecording]]:

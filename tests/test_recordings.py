@@ -101,9 +101,13 @@ def test_export_writes_readable_files(tmp_path):
     from gaitsim.recordings import export_all
 
     paths = export_all(tmp_path)
-    assert len(paths) >= 6
+    assert len(paths) >= 8
     for p in paths:
-        read_recording(p)
+        rec = read_recording(p)
+        if "csu" in p.name or "rajagopal" in p.name or "winter" in p.name:
+            # the malleolus marker rides along as extra columns beside the foot-fixed ankle
+            gap = np.hypot(rec.extra["ankle_marker_x_m"] - rec.ankle_x_m, rec.extra["ankle_marker_y_m"] - rec.ankle_y_m)
+            assert 0.0 < np.median(gap) < 0.03, p.name
 
 
 @needs_data
@@ -117,6 +121,56 @@ def test_rajagopal_walk_stances_of_both_feet():
         assert r.ankle_x_m[-1] - r.ankle_x_m[0] > 0.1  # overground: the ankle rolls forward over the foot
         assert r.cop_x_m[-1] > r.cop_x_m[0]  # heel to toe
         assert 1.0 < r.grf_y_N.max() / (9.81 * r.body_mass_kg) < 1.3
+
+
+@needs_data
+def test_gait2354_walk_stances_with_a_functional_ankle():
+    from gaitsim.recordings import load_gait2354_walk
+
+    recs = load_gait2354_walk()
+    assert [r.side for r in recs] == ["right", "left"]  # the only complete stances in the 2.5 s
+    for r in recs:
+        assert 0.7 < r.duration_s < 0.85 and 60 < r.body_mass_kg < 90
+        assert -1.2 < r.ground_velocity_x_m_s < -1.0  # PROVENANCE.md: belt about 1.1 m/s
+        assert r.ankle_x_m[-1] < r.ankle_x_m[0]  # treadmill: the stance foot travels backwards
+        assert 0.06 < np.median(r.ankle_y_m) < 0.14  # an ankle joint height, not a marker's
+        assert 1.0 < r.grf_y_N.max() / (9.81 * r.body_mass_kg) < 1.3
+        assert any("SCoRE" in n for n in r.notes)
+
+
+def _cluster(points, angle, origin):
+    c, s = np.cos(angle), np.sin(angle)
+    return np.einsum("nij,kj->nki", np.array([[c, -s], [s, c]]).transpose(2, 0, 1), points) + origin[:, None, :]
+
+
+def test_functional_joint_centre_recovers_a_hinge():
+    """Synthetic: a shank and a foot marker cluster hinged at a known point (not a measurement)."""
+    from gaitsim.recordings import functional_joint_centre
+
+    rng = np.random.default_rng(5)
+    n = 120
+    t = np.linspace(0, 2 * np.pi, n)
+    hinge = np.stack([0.3 * t, 0.08 + 0.02 * np.sin(t)], axis=1)  # the joint centre's true track
+    shank_angle, foot_angle = 0.4 * np.sin(t), 0.4 * np.sin(t) - 0.35 * np.sin(2 * t + 0.3)
+    shank = _cluster(np.array([[0.02, 0.30], [0.06, 0.22], [-0.03, 0.18]]), shank_angle, hinge)
+    foot = _cluster(np.array([[-0.06, -0.01], [0.08, 0.0], [0.18, -0.05]]), foot_angle, hinge)
+    track, residual = functional_joint_centre(shank, foot)
+    np.testing.assert_allclose(track, hinge, atol=1e-10)
+    assert residual < 1e-10
+    noisy, residual = functional_joint_centre(shank + rng.normal(0, 0.002, shank.shape),
+                                              foot + rng.normal(0, 0.002, foot.shape))
+    assert np.sqrt(np.mean(np.sum((noisy - hinge) ** 2, axis=1))) < 0.01 and 0.001 < residual < 0.01
+
+
+def test_foot_fixed_point_moves_with_the_foot():
+    from gaitsim.recordings import foot_fixed_point, foot_local
+
+    angle = np.linspace(0.3, -0.9, 30)
+    heel = np.stack([np.linspace(0, 0.1, 30), 0.05 + 0.1 * np.maximum(0, -angle)], axis=1)
+    meta = heel + 0.18 * np.stack([np.cos(angle), np.sin(angle)], axis=1)
+    ankle = foot_fixed_point(heel, meta, np.array([0.05, 0.04]))
+    np.testing.assert_allclose(np.linalg.norm(ankle - heel, axis=1), np.hypot(0.05, 0.04), rtol=1e-12)
+    np.testing.assert_allclose(foot_local(ankle, heel, meta), [0.05, 0.04], atol=1e-14)
 
 
 def test_cop_regions_of_a_synthetic_roll_over():
