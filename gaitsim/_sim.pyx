@@ -51,6 +51,18 @@ cdef extern from "gaitsim_contact.h" nogil:
     int gs_system_rhs(const gs_system *s, double t, const double *y, double *ydot)
     void gs_system_contact_outputs(const gs_system *s, const double *y, double *out)
     void gs_system_clearance(const gs_system *s, const double *y, double *g)
+    ctypedef struct gs_driven:
+        const gs_system *system
+        int nfree
+        int free_q[64]
+        int nsample
+        const double *t
+        const double *q
+        const double *u
+        const double *a
+    int gs_driven_rhs(const gs_driven *d, double t, const double *y, double *ydot)
+    void gs_driven_clearance(const gs_driven *d, double t, const double *y, double *g)
+    void gs_driven_full_state(const gs_driven *d, double t, const double *y, double *full)
 
 cdef extern from "gaitsim_integrator.h" nogil:
     ctypedef int (*gs_rhs_fn)(void *ctx, double t, const double *y, double *ydot) noexcept nogil
@@ -154,6 +166,14 @@ cdef int _rhs(void *ctx, double t, const double *y, double *ydot) noexcept nogil
 
 cdef void _clearance(void *ctx, double t, const double *y, double *g) noexcept nogil:
     gs_system_clearance(<const gs_system *> ctx, y, g)
+
+
+cdef int _driven_rhs(void *ctx, double t, const double *y, double *ydot) noexcept nogil:
+    return gs_driven_rhs(<const gs_driven *> ctx, t, y, ydot)
+
+
+cdef void _driven_clearance(void *ctx, double t, const double *y, double *g) noexcept nogil:
+    gs_driven_clearance(<const gs_driven *> ctx, t, y, g)
 
 
 cdef class System:
@@ -299,6 +319,81 @@ cdef class System:
                  "steps": st.steps, "rejected": st.rejected, "rhs_evals": st.rhs_evals, "jacobians": st.jacobians,
                  "factorizations": st.factorizations, "events": st.events, "nout_filled": st.nout_filled}
         return y_out, stats, (ev_t[:n_logged].copy(), ev_i[:n_logged].copy(), ev_d[:n_logged].copy())
+
+
+    def integrate_driven(self, free, t_sample, q, u, a, y0, t_out, double rtol=1e-6, double atol=1e-8,
+                         double h_max=0.0, long max_steps=0, double max_wall_s=0.0, int max_events=4096):
+        """Integrate the coordinates `free` while the others follow sampled histories q, u, a
+        (nsample, nq) at times t_sample; y0 = [q_free, u_free, z]. Returns (full states (nout, ny)
+        at t_out, stats dict, events). See gs_driven in gaitsim_contact.h."""
+        fi = np.asarray(free, dtype=int)
+        nq = self.s.model.nq
+        if fi.ndim != 1 or fi.size < 1 or np.any(fi < 0) or np.any(fi >= nq) or len(set(fi.tolist())) != fi.size:
+            raise ValueError(f"free must list distinct coordinate indices in [0, {nq})")
+        ts = np.ascontiguousarray(t_sample, dtype=np.float64)
+        if ts.ndim != 1 or ts.shape[0] < 2 or np.any(np.diff(ts) <= 0):
+            raise ValueError("t_sample must hold at least 2 increasing times")
+        arrays = []
+        for name, arr in (("q", q), ("u", u), ("a", a)):
+            arr = np.ascontiguousarray(arr, dtype=np.float64)
+            if arr.shape != (ts.shape[0], nq):
+                raise ValueError(f"{name} must have shape ({ts.shape[0]}, {nq}); got {arr.shape}")
+            arrays.append(arr)
+        ny = 2 * fi.size + self.nz
+        ya = np.ascontiguousarray(y0, dtype=np.float64)
+        if ya.shape != (ny,):
+            raise ValueError(f"y0 must hold {ny} entries (free q, free u, {self.nz} bristle deflections)")
+        ta = np.ascontiguousarray(t_out, dtype=np.float64)
+        if ta.ndim != 1 or ta.shape[0] < 1:
+            raise ValueError("t_out must be a non-empty vector of output times")
+        if not (rtol > 0 and atol > 0):
+            raise ValueError(f"rtol and atol must be positive, got {rtol}, {atol}")
+        cdef gs_driven d
+        memset(&d, 0, sizeof(gs_driven))
+        cdef const double[::1] tsv = ts
+        cdef const double[:, ::1] qv = arrays[0]
+        cdef const double[:, ::1] uv = arrays[1]
+        cdef const double[:, ::1] av = arrays[2]
+        d.system = &self.s
+        d.nfree = fi.size
+        for k in range(fi.size):
+            d.free_q[k] = fi[k]
+        d.nsample = ts.shape[0]
+        d.t, d.q, d.u, d.a = &tsv[0], &qv[0, 0], &uv[0, 0], &av[0, 0]
+        reduced = np.empty((ta.shape[0], ny))
+        ev_t = np.empty(max(max_events, 1))
+        ev_i = np.empty(max(max_events, 1), dtype=np.intc)
+        ev_d = np.empty(max(max_events, 1), dtype=np.intc)
+        cdef const double[::1] yv = ya
+        cdef const double[::1] tv = ta
+        cdef double[:, ::1] rv = reduced
+        cdef double[::1] etv = ev_t
+        cdef int[::1] eiv = ev_i
+        cdef int[::1] edv = ev_d
+        cdef gs_options opt
+        cdef gs_stats st
+        opt.method = METHODS["ros34pw2"]
+        opt.rtol, opt.atol, opt.h_init, opt.h_max, opt.h_event = rtol, atol, 0.0, h_max, 0.0
+        opt.max_steps, opt.max_wall_s, opt.jacobian_max_age = max_steps, max_wall_s, 20
+        opt.restart_on_events = 1
+        cdef int nout = ta.shape[0]
+        cdef int nyc = ny
+        with nogil:
+            gs_integrate(nyc, _driven_rhs, &d, _driven_clearance, self.ncontact, tv[0],
+                         &yv[0], nout, &tv[0], &rv[0, 0], &opt, &st, max_events, &etv[0], &eiv[0], &edv[0])
+        full = np.full((ta.shape[0], self.ny), np.nan)
+        cdef double[:, ::1] fv = full
+        cdef Py_ssize_t i
+        cdef int filled = st.nout_filled
+        with nogil:
+            for i in range(filled):
+                gs_driven_full_state(&d, tv[i], &rv[i, 0], &fv[i, 0])
+        n_logged = min(st.events, max_events)
+        stats = {"status": st.status, "status_name": STATUS.get(st.status, "?"),
+                 "message": st.message.decode("utf-8", "replace"), "t_reached": st.t_reached,
+                 "steps": st.steps, "rejected": st.rejected, "rhs_evals": st.rhs_evals, "jacobians": st.jacobians,
+                 "factorizations": st.factorizations, "events": st.events, "nout_filled": st.nout_filled}
+        return full, stats, (ev_t[:n_logged].copy(), ev_i[:n_logged].copy(), ev_d[:n_logged].copy())
 
 
 def _check_contact(int i, dict c, int ninput):

@@ -254,7 +254,7 @@ def main(argv=None) -> int:
     p = sub.add_parser("fit-foot", help="fit a driven-foot model to recorded stances (gaitsim recordings format)")
     p.add_argument("recordings", nargs="+", help="recording CSV files (see `gaitsim recordings export`)")
     p.add_argument("--model", default="foot_rigid2", choices=["foot_rigid2", "foot_rigid3", "foot_toe"],
-                   help="foot_toe integrates its toe in Python: about a second per evaluation, minutes per fit")
+                   help="foot_toe integrates its toe angle in C along the stance")
     p.add_argument("--contact", default="volumetric", choices=["impact", "volumetric"])
     p.add_argument("--limits", action="store_true", help="penalize pad compression beyond heel 10 mm, metatarsal 7 mm")
     p.add_argument("--friction", default="coulomb", choices=["coulomb", "bristle"])
@@ -267,9 +267,9 @@ def main(argv=None) -> int:
     p.add_argument("--no-limits", action="store_true", help="do not penalize pad compression beyond the limits")
     p.add_argument("--friction", default="coulomb", choices=["coulomb", "bristle"],
                    help="bristle integrates a deflection per sphere along each stance")
-    p.add_argument("--models", nargs="+", default=["foot_rigid2", "foot_rigid3"],
+    p.add_argument("--models", nargs="+", default=["foot_rigid2", "foot_rigid3", "foot_toe"],
                    choices=["foot_rigid2", "foot_rigid3", "foot_toe"],
-                   help="foot models to validate (foot_toe: slow, its toe is integrated in Python)")
+                   help="foot models to validate (default: all)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_validate_foot)
 

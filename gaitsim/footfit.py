@@ -37,13 +37,24 @@ GEOMETRY_BOUND_M = 0.02
 
 
 
+_SPLINES: dict[bytes, list] = {}  # by a digest of the kinematics: a fit evaluates each stance hundreds of times
+
+
 def base_splines(rec: FootRecording):
     """Smoothing splines of ankle x, ankle y and foot angle against time, in the frame of the ground
     (a treadmill belt's, if the recording gives its velocity)."""
+    import hashlib
+
     t = rec.time_s
     x = rec.ankle_x_m - rec.ground_velocity_x_m_s * (t - t[0])
-    # smoothing by generalized cross-validation
-    return [make_smoothing_spline(t, signal) for signal in (x, rec.ankle_y_m, rec.foot_angle_rad)]
+    signals = (x, rec.ankle_y_m, rec.foot_angle_rad)
+    key = hashlib.sha1(b"".join(np.ascontiguousarray(v, dtype=float).tobytes() for v in (t, *signals))).digest()
+    if key not in _SPLINES:
+        if len(_SPLINES) > 256:
+            _SPLINES.clear()
+        # smoothing by generalized cross-validation
+        _SPLINES[key] = [make_smoothing_spline(t, signal) for signal in signals]
+    return _SPLINES[key]
 
 
 def foot_states(rec: FootRecording) -> np.ndarray:
@@ -110,8 +121,6 @@ class DrivenFoot:
         self.contacts = self.model.contact_names
         self.base_params = self.model.default_parameters()
         self.has_toes = "mtp" in self.model.coordinate_names
-        if self.has_toes and friction != "coulomb":
-            raise ValueError("the toe model is driven with Coulomb friction only (bristle states not yet)")
 
     def defaults(self) -> FootParameters:
         key = "k" if self.normal == "impact" else "k_v"
@@ -154,7 +163,8 @@ class DrivenFoot:
         for table in ("coulomb", "bristle"):
             settings[table]["mu_d"], settings[table]["mu_s"] = fp.mu, fp.mu + 0.1
         key = "k" if self.normal == "impact" else "k_v"
-        return ContactSystem(self.model, p, self.normal, self.friction, settings, passive_joints=False,
+        settings["passive_joints"] = dict(TOE_JOINT)  # the MTP spring-damper; rigid feet have no joints
+        return ContactSystem(self.model, p, self.normal, self.friction, settings, passive_joints=self.has_toes,
                              per_contact={c: {key: fp.stiffness[c]} for c in self.contacts})
 
     def _bristle_states(self, system: ContactSystem, t: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -168,39 +178,23 @@ class DrivenFoot:
         return np.column_stack([_sim.bristle_along(b, t, slip[:, c], fn[:, c]) for c in range(nc)])
 
     def _with_toes(self, rec: FootRecording, system: ContactSystem, base: np.ndarray) -> np.ndarray:
-        """Full states (n, 8): the hindfoot as recorded, the toes integrated. The MTP row of
-        M u' = f with the hindfoot's accelerations prescribed gives the toe's angular acceleration."""
-        from scipy.integrate import solve_ivp
-
-        m, p = self.model, system.params
+        """System states (n, ny) along the stance: the hindfoot as recorded, the toe angle (and any
+        bristle deflections) integrated in C by the issue-3 integrator (gs_driven: the MTP row of
+        M u' = f with the hindfoot's accelerations prescribed), starting at rest and undeflected.
+        The hindfoot's path is sampled from its smoothing splines every millisecond."""
+        m = self.model
         splines = base_splines(rec)
-        vel = [sp.derivative() for sp in splines]
-        acc = [sp.derivative(2) for sp in splines]
-        k_mtp = m.input_names.index("tau_mtp")
-        slots = [m.input_names.index(f"{c}_fx") for c in self.contacts]
-        i = m.coordinate_names.index("mtp")
-
-        def state(t, toe):
-            return np.array([*(sp(t) for sp in splines), toe[0], *(v(t) for v in vel), toe[1]])
-
-        def rhs(t, toe):
-            x = state(t, toe)
-            out = system.kernel.contact_outputs(x[None])[0]
-            inputs = np.zeros(m.kernel.ninput)
-            for c, slot in enumerate(slots):
-                inputs[slot:slot + 3] = out[c, 4:7]
-            inputs[k_mtp] = -TOE_JOINT["stiffness"] * toe[0] - TOE_JOINT["damping"] * toe[1]
-            mass, forcing = m.dynamics(x, inputs, p)
-            prescribed = np.array([a(t) for a in acc])
-            return [toe[1], (forcing[i] - mass[i, :i] @ prescribed) / mass[i, i]]
-
         t = rec.time_s
-        sol = solve_ivp(rhs, (t[0], t[-1]), [0.0, 0.0], method="Radau", t_eval=t, rtol=1e-6, atol=1e-8,
-                        max_step=2e-3)
-        if sol.status != 0 or sol.y.shape[1] != len(t):
-            raise RuntimeError(f"{rec.name}: the toe did not integrate: {sol.message}")
-        full = np.empty((len(t), m.nx))
-        full[:, :i], full[:, i], full[:, i + 1: m.nx - 1], full[:, -1] = base[:, :i], sol.y[0], base[:, i:], sol.y[1]
+        grid = np.linspace(t[0], t[-1], max(2, int(np.ceil((t[-1] - t[0]) / 1e-3)) + 1))
+        i = m.coordinate_names.index("mtp")
+        q, u, a = (np.zeros((len(grid), m.nq)) for _ in range(3))
+        for j, sp in enumerate(splines):
+            k = j if j < i else j + 1  # the spline order skips the toe
+            q[:, k], u[:, k], a[:, k] = sp(grid), sp.derivative()(grid), sp.derivative(2)(grid)
+        y0 = np.zeros(2 + system.kernel.nz)
+        full, stats, _ = system.kernel.integrate_driven([i], grid, q, u, a, y0, t, rtol=1e-6, atol=1e-8)
+        if stats["status"] != 0:
+            raise RuntimeError(f"{rec.name}: the toe did not integrate: {stats['message']}")
         return full
 
     def simulate(self, rec: FootRecording, fp: FootParameters, states: np.ndarray | None = None) -> dict:
@@ -209,7 +203,7 @@ class DrivenFoot:
         system = self._system(fp)
         if self.has_toes:
             y = self._with_toes(rec, system, y)
-        if self.friction == "bristle":
+        elif self.friction == "bristle":
             y = np.hstack([y, self._bristle_states(system, rec.time_s, y)])
         out = system.contact_outputs(y)
         kin = self.model.contact_kinematics  # sphere centres, for the moment about the origin

@@ -4,7 +4,9 @@ import pytest
 
 from gaitsim.contact import load_settings
 from gaitsim.footfit import DrivenFoot, FootParameters, foot_states
-from gaitsim.recordings import FootRecording
+from gaitsim.recordings import FootRecording, data_dir
+
+needs_data = pytest.mark.skipif(not data_dir().is_dir(), reason=f"recordings folder {data_dir()} absent (set GAITSIM_DATA)")
 
 
 def _static_recording(height, n=40):
@@ -188,3 +190,60 @@ def test_toe_model_on_the_floor_carries_load_on_all_three_spheres():
     assert toe[-1, foot.model.coordinate_names.index("mtp")] > 0
     assert 0 < pen[foot.contacts.index("toe_tip")] < 0.0014
     assert sim["grf_y_N"][-1] > 0
+
+
+@needs_data
+def test_toe_integrated_in_c_matches_an_independent_python_integration():
+    """Winter's stance: the C driven integration (gs_driven) against scipy Radau on a Python
+    right-hand side built from the model's M and f, the toe's row solved by hand."""
+    from scipy.integrate import solve_ivp
+
+    from gaitsim.footfit import TOE_JOINT, base_splines
+    from gaitsim.recordings import load_winter_appendix_a
+
+    (rec,) = load_winter_appendix_a()
+    foot = DrivenFoot("foot_toe", "volumetric")
+    fp = foot.initial_guess([rec])
+    system = foot._system(fp)
+    m, p = foot.model, system.params
+    splines = base_splines(rec)
+    i = m.coordinate_names.index("mtp")
+    slots = [m.input_names.index(f"{c}_fx") for c in foot.contacts]
+
+    def rhs(t, toe):
+        x = np.array([*(sp(t) for sp in splines), toe[0], *(sp.derivative()(t) for sp in splines), toe[1]])
+        out = system.kernel.contact_outputs(x[None])[0]
+        inputs = np.zeros(m.kernel.ninput)
+        for c, slot in enumerate(slots):
+            inputs[slot:slot + 3] = out[c, 4:7]
+        inputs[m.input_names.index("tau_mtp")] = -TOE_JOINT["stiffness"] * toe[0] - TOE_JOINT["damping"] * toe[1]
+        mass, forcing = m.dynamics(x, inputs, p)
+        prescribed = np.array([sp.derivative(2)(t) for sp in splines])
+        return [toe[1], (forcing[i] - mass[i, :i] @ prescribed) / mass[i, i]]
+
+    t = rec.time_s
+    ref = solve_ivp(rhs, (t[0], t[-1]), [0.0, 0.0], method="Radau", t_eval=t, rtol=1e-8, atol=1e-10, max_step=1e-3)
+    ours = foot._with_toes(rec, system, foot_states(rec))[:, i]
+    assert np.abs(ref.y[0]).max() > 0.05  # the toes do move in push-off
+    np.testing.assert_allclose(ours, ref.y[0], atol=2e-3)
+
+
+def test_driven_integration_rejects_bad_inputs():
+    foot = DrivenFoot("foot_toe", "volumetric", friction="bristle")
+    kernel = foot._system(foot.defaults()).kernel
+    nq = foot.model.nq
+    t = np.linspace(0, 0.1, 11)
+    q = np.zeros((11, nq))
+    y0 = np.zeros(2 + kernel.nz)  # free q, free u, one bristle deflection per sphere
+    with pytest.raises(ValueError, match="distinct coordinate indices"):
+        kernel.integrate_driven([3, 3], t, q, q, q, np.zeros(4 + kernel.nz), t)
+    with pytest.raises(ValueError, match=r"u must have shape \(11, 4\)"):
+        kernel.integrate_driven([3], t, q, q[:5], q, y0, t)
+    with pytest.raises(ValueError, match="y0 must hold 5 entries"):
+        kernel.integrate_driven([3], t, q, q, q, np.zeros(2), t)
+    with pytest.raises(ValueError, match="increasing times"):
+        kernel.integrate_driven([3], t[::-1], q, q, q, y0, t)
+    q[:, 1] = 0.5  # held half a metre up: the toe sags on its spring, every deflection stays zero
+    full, stats, _ = kernel.integrate_driven([3], t, q, 0 * q, 0 * q, y0, t)
+    assert stats["status"] == 0 and full.shape == (11, kernel.ny)
+    assert np.all(full[:, 1] == 0.5) and full[-1, 3] < 0 and np.all(full[:, foot.model.nx:] == 0)

@@ -99,4 +99,23 @@ void gs_system_contact_outputs(const gs_system *s, const double *y, double *out)
 /* Event functions: per contact, the height of the sphere's lowest point above the floor (m). */
 void gs_system_clearance(const gs_system *s, const double *y, double *g);
 
+/* A driven system: some coordinates follow a sampled history (a driven foot's hindfoot follows a
+ * recording), the others are integrated (its toe). Its state is y = [q_free, u_free, z]. The
+ * prescribed coordinates, rates and accelerations are interpolated linearly between the samples
+ * (sample them finely: 1 ms) and held beyond the ends; the free accelerations solve the free rows
+ * of M u' = f with the prescribed accelerations moved to the right-hand side. */
+typedef struct gs_driven {
+    const gs_system *system;
+    int nfree;
+    int free_q[GS_MAX_Q];          /* indices of the integrated coordinates */
+    int nsample;                   /* >= 2 */
+    const double *t;               /* nsample increasing times */
+    const double *q, *u, *a;       /* nsample x nq each (row-major); the free columns are ignored */
+} gs_driven;
+/* Returns 0, or the 1-based pivot where M_ff is not positive definite. */
+int gs_driven_rhs(const gs_driven *d, double t, const double *y, double *ydot);
+void gs_driven_clearance(const gs_driven *d, double t, const double *y, double *g);
+/* The full system state [x, z] (nx + nz) at time t. */
+void gs_driven_full_state(const gs_driven *d, double t, const double *y, double *full);
+
 #endif

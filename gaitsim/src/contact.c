@@ -172,12 +172,14 @@ static void all_contacts(const gs_system *s, const double *y, double *out, doubl
     }
 }
 
-int gs_system_rhs(const gs_system *s, double t, const double *y, double *ydot)
+/* The model inputs at y: the constant inputs, plus contact loads and passive joint torques; the
+ * bristle rates go to zdot. */
+static void system_inputs(const gs_system *s, const double *y, double *inputs, double *zdot)
 {
     const gs_model *m = s->model;
-    double out[GS_MAX_CONTACTS * GS_NCONTACT_OUT], inputs[GS_MAX_INPUTS];
+    double out[GS_MAX_CONTACTS * GS_NCONTACT_OUT];
     memcpy(inputs, s->inputs, sizeof(double) * m->ninput);
-    all_contacts(s, y, out, ydot + m->nx);
+    all_contacts(s, y, out, zdot);
     for (int c = 0; c < s->ncontact; ++c) {
         const double *o = out + c * GS_NCONTACT_OUT;
         inputs[s->contact[c].input_fx] += o[4];
@@ -191,7 +193,118 @@ int gs_system_rhs(const gs_system *s, double t, const double *y, double *ydot)
                 inputs[k] -= s->joint_stiffness * (y[i] - s->joint_rest[i]) + s->joint_damping * y[m->nq + i];
         }
     }
-    return m->rhs(t, y, inputs, s->params, ydot);
+}
+
+int gs_system_rhs(const gs_system *s, double t, const double *y, double *ydot)
+{
+    double inputs[GS_MAX_INPUTS];
+    system_inputs(s, y, inputs, ydot + s->model->nx);
+    return s->model->rhs(t, y, inputs, s->params, ydot);
+}
+
+/* The full system state at time t: prescribed coordinates interpolated linearly between samples
+ * (held at the ends), free ones from y = [q_free, u_free, z]. */
+static void driven_state(const gs_driven *d, double t, const double *y, double *full, double *accel)
+{
+    const gs_model *m = d->system->model;
+    const int nq = m->nq, n = d->nsample;
+    int lo = 0, hi = n - 1;
+    while (hi - lo > 1) {
+        int mid = (lo + hi) / 2;
+        if (d->t[mid] <= t)
+            lo = mid;
+        else
+            hi = mid;
+    }
+    double w = (t - d->t[lo]) / (d->t[hi] - d->t[lo]);
+    if (w < 0.0)
+        w = 0.0;
+    if (w > 1.0)
+        w = 1.0;
+    for (int j = 0; j < nq; ++j) {
+        full[j] = (1.0 - w) * d->q[lo * nq + j] + w * d->q[hi * nq + j];
+        full[nq + j] = (1.0 - w) * d->u[lo * nq + j] + w * d->u[hi * nq + j];
+        accel[j] = (1.0 - w) * d->a[lo * nq + j] + w * d->a[hi * nq + j];
+    }
+    for (int k = 0; k < d->nfree; ++k) {
+        full[d->free_q[k]] = y[k];
+        full[nq + d->free_q[k]] = y[d->nfree + k];
+    }
+    for (int k = 0; k < d->system->nz; ++k)
+        full[m->nx + k] = y[2 * d->nfree + k];
+}
+
+int gs_driven_rhs(const gs_driven *d, double t, const double *y, double *ydot)
+{
+    const gs_system *s = d->system;
+    const gs_model *m = s->model;
+    const int nq = m->nq, nf = d->nfree;
+    double full[2 * GS_MAX_Q + GS_MAX_CONTACTS], accel[GS_MAX_Q], inputs[GS_MAX_INPUTS];
+    double mass[GS_MAX_Q * GS_MAX_Q], forcing[GS_MAX_Q], zdot[GS_MAX_CONTACTS];
+    double a[GS_MAX_Q * GS_MAX_Q], b[GS_MAX_Q];
+    driven_state(d, t, y, full, accel);
+    system_inputs(s, full, inputs, zdot);
+    m->dynamics(full, inputs, s->params, mass, forcing);
+    /* Free rows of M u' = f with the prescribed accelerations moved to the right:
+     * M_ff u_f' = f_f - sum over prescribed j of M_fj a_j. */
+    int is_free[GS_MAX_Q] = {0};
+    for (int k = 0; k < nf; ++k)
+        is_free[d->free_q[k]] = 1;
+    for (int r = 0; r < nf; ++r) {
+        const int i = d->free_q[r];
+        b[r] = forcing[i];
+        for (int j = 0; j < nq; ++j)
+            if (!is_free[j])
+                b[r] -= mass[i * nq + j] * accel[j];
+        for (int c = 0; c < nf; ++c)
+            a[r * nf + c] = mass[i * nq + d->free_q[c]];
+    }
+    /* Cholesky of the SPD block M_ff (nf is small: the toe has one row). */
+    for (int j = 0; j < nf; ++j) {
+        double diag = a[j * nf + j];
+        for (int k = 0; k < j; ++k)
+            diag -= a[j * nf + k] * a[j * nf + k];
+        if (!(diag > 0.0))
+            return j + 1;
+        diag = sqrt(diag);
+        a[j * nf + j] = diag;
+        for (int i = j + 1; i < nf; ++i) {
+            double v = a[i * nf + j];
+            for (int k = 0; k < j; ++k)
+                v -= a[i * nf + k] * a[j * nf + k];
+            a[i * nf + j] = v / diag;
+        }
+    }
+    for (int i = 0; i < nf; ++i) {
+        for (int k = 0; k < i; ++k)
+            b[i] -= a[i * nf + k] * b[k];
+        b[i] /= a[i * nf + i];
+    }
+    for (int i = nf - 1; i >= 0; --i) {
+        for (int k = i + 1; k < nf; ++k)
+            b[i] -= a[k * nf + i] * b[k];
+        b[i] /= a[i * nf + i];
+    }
+    for (int k = 0; k < nf; ++k) {
+        ydot[k] = y[nf + k];
+        ydot[nf + k] = b[k];
+    }
+    for (int k = 0; k < s->nz; ++k)
+        ydot[2 * nf + k] = zdot[k];
+    return 0;
+}
+
+void gs_driven_clearance(const gs_driven *d, double t, const double *y, double *g)
+{
+    double full[2 * GS_MAX_Q + GS_MAX_CONTACTS], accel[GS_MAX_Q];
+    driven_state(d, t, y, full, accel);
+    gs_system_clearance(d->system, full, g);
+}
+
+void gs_driven_full_state(const gs_driven *d, double t, const double *y, double *full)
+{
+    double accel[GS_MAX_Q];
+    driven_state(d, t, y, full, accel);
 }
 
 void gs_system_contact_outputs(const gs_system *s, const double *y, double *out)
