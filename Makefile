@@ -30,13 +30,14 @@ check-generated: setup
 test: setup check-generated
 	$(PY) -m pytest
 
-# The main job on its built-in default (until walking exists: the drop test with contact).
+# The main job on its built-in default: walk ten steps (files and figures in out/walk).
 run: setup
-	$(VENV)/bin/gaitsim drop --out out/drop
+	$(VENV)/bin/gaitsim walk --out out/walk
 
 bench: setup
 	$(VENV)/bin/gaitsim bench kernels
 	$(VENV)/bin/gaitsim bench drop --out out/bench
+	$(VENV)/bin/gaitsim bench walk
 
 clean:
 	rm -rf build out *.egg-info gaitsim/*.so

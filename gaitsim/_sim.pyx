@@ -64,6 +64,32 @@ cdef extern from "gaitsim_contact.h" nogil:
     void gs_driven_clearance(const gs_driven *d, double t, const double *y, double *g)
     void gs_driven_full_state(const gs_driven *d, double t, const double *y, double *full)
 
+cdef extern from "gaitsim_walk.h" nogil:
+    ctypedef struct gs_walk:
+        gs_system system
+        double fourier[3][11]
+        double period
+        int joint_q[6]
+        int joint_input[6]
+        double kp[3]
+        double kd[3]
+        double tau_max[3]
+        int pitch_q, speed_u
+        double balance_gain, balance_rate_gain, rate_min, rate_max
+        double pitch_set0, pitch_set_min, pitch_set_max, speed_target, speed_gain, speed_tau
+        double trunk_kp, trunk_kd, swing_world
+        int contact_side[16]
+        int hip_y_q
+        double hip_min, pitch_limit
+        int nwatch
+        int watch_point[8]
+        double phase_stop
+    void gs_walk_control_at(const gs_walk *w, const double *y, double *tau, double *phase_rate, double *pitch_set)
+    int gs_walk_rhs(const gs_walk *w, double t, const double *y, double *ydot)
+    int gs_walk_nevents(const gs_walk *w)
+    void gs_walk_events(const gs_walk *w, const double *y, double *g)
+
+
 cdef extern from "gaitsim_integrator.h" nogil:
     ctypedef int (*gs_rhs_fn)(void *ctx, double t, const double *y, double *ydot) noexcept nogil
     ctypedef void (*gs_event_fn)(void *ctx, double t, const double *y, double *g) noexcept nogil
@@ -73,6 +99,7 @@ cdef extern from "gaitsim_integrator.h" nogil:
         long max_steps
         double max_wall_s
         int jacobian_max_age, restart_on_events
+        const int *terminal
     ctypedef struct gs_stats:
         long steps, rejected, rhs_evals, jacobians, factorizations, events
         int status
@@ -87,7 +114,8 @@ NORMAL_LAWS = {"impact": 0, "volumetric": 1}
 FRICTION_LAWS = {"none": 0, "coulomb": 1, "bristle": 2}
 METHODS = {"ros34pw2": 0, "rodas3": 1}
 STATUS = {0: "success", 1: "step size underflow", 2: "right-hand side failure", 3: "non-finite state",
-          4: "step limit", 5: "wall-time limit", 6: "singular iteration matrix", 7: "bad input"}
+          4: "step limit", 5: "wall-time limit", 6: "singular iteration matrix", 7: "bad input",
+          8: "stopped at a terminal event"}
 CONTACT_OUTPUTS = ("penetration", "penetration_rate", "normal_force", "tangential_force", "fx", "fy", "mz", "slip")
 
 
@@ -308,6 +336,7 @@ cdef class System:
         opt.rtol, opt.atol, opt.h_init, opt.h_max, opt.h_event = rtol, atol, h_init, h_max, h_event
         opt.max_steps, opt.max_wall_s, opt.jacobian_max_age = max_steps, max_wall_s, jacobian_max_age
         opt.restart_on_events = 1
+        opt.terminal = NULL
         cdef int nev = self.ncontact if events else 0
         cdef int nout = ta.shape[0]
         with nogil:
@@ -376,6 +405,7 @@ cdef class System:
         opt.rtol, opt.atol, opt.h_init, opt.h_max, opt.h_event = rtol, atol, 0.0, h_max, 0.0
         opt.max_steps, opt.max_wall_s, opt.jacobian_max_age = max_steps, max_wall_s, 20
         opt.restart_on_events = 1
+        opt.terminal = NULL
         cdef int nout = ta.shape[0]
         cdef int nyc = ny
         with nogil:
@@ -431,3 +461,175 @@ cdef void _set_field(gs_contact *c, str key, double v):
     elif key == "mu_d": c.mu_d = v
     elif key == "v_s": c.v_s = v
     elif key == "v_d": c.v_d = v
+
+
+cdef int _walk_rhs(void *ctx, double t, const double *y, double *ydot) noexcept nogil:
+    return gs_walk_rhs(<const gs_walk *> ctx, t, y, ydot)
+
+
+cdef void _walk_events(void *ctx, double t, const double *y, double *g) noexcept nogil:
+    gs_walk_events(<const gs_walk *> ctx, y, g)
+
+
+WALK_FIELDS = ("period", "kp", "kd", "tau_max", "balance_gain", "balance_rate_gain", "rate_min", "rate_max",
+               "pitch_set0", "pitch_set_min", "pitch_set_max", "speed_target", "speed_gain", "speed_tau",
+               "hip_min", "pitch_limit", "trunk_kp", "trunk_kd", "swing_world")
+
+
+cdef class Walk:
+    """A System with the walking controller in its right-hand side (gaitsim_walk.h);
+    state y = [model state x, bristle deflections z, phase s (cycles), speed estimate (m/s)]."""
+    cdef gs_walk w
+    cdef object _system
+    cdef readonly int ny, nevents, nx
+
+    def __cinit__(self, System system, fourier, joint_q, joint_input, int pitch_q, int speed_u, int hip_y_q,
+                  watch_points, contact_side, dict c):
+        memset(&self.w, 0, sizeof(gs_walk))
+        self._system = system  # owns the parameter and input arrays the C points at
+        self.w.system = system.s
+        cdef const gs_model *m = system.s.model
+        f = np.asarray(fourier, dtype=float)
+        if f.shape != (3, 11) or not np.all(np.isfinite(f)):
+            raise ValueError(f"fourier must be 3 x 11 finite coefficients (hip, knee, ankle), got shape {f.shape}")
+        for i in range(3):
+            for k in range(11):
+                self.w.fourier[i][k] = f[i, k]
+        jq, ji, wp = (np.asarray(v, dtype=int) for v in (joint_q, joint_input, watch_points))
+        if jq.shape != (6,) or np.any(jq < 0) or np.any(jq >= m.nq):
+            raise ValueError(f"joint_q must hold 6 coordinate indices in [0, {m.nq})")
+        if ji.shape != (6,) or np.any(ji < 0) or np.any(ji >= m.ninput):
+            raise ValueError(f"joint_input must hold 6 input indices in [0, {m.ninput})")
+        if wp.ndim != 1 or wp.size > 8 or np.any(wp < 0) or np.any(wp >= m.npoint) or m.npoint > 64:
+            raise ValueError(f"watch_points must hold at most 8 point indices in [0, {m.npoint})")
+        for q in (pitch_q, hip_y_q):
+            if not 0 <= q < m.nq:
+                raise ValueError(f"coordinate index {q} outside [0, {m.nq})")
+        if not 0 <= speed_u < m.nx:
+            raise ValueError(f"speed_u {speed_u} outside [0, {m.nx})")
+        for j in range(6):
+            self.w.joint_q[j] = jq[j]
+            self.w.joint_input[j] = ji[j]
+        self.w.nwatch = wp.size
+        for k in range(wp.size):
+            self.w.watch_point[k] = wp[k]
+        self.w.pitch_q, self.w.speed_u, self.w.hip_y_q = pitch_q, speed_u, hip_y_q
+        missing = [k for k in WALK_FIELDS if k not in c]
+        if missing:
+            raise ValueError(f"controller settings lack {', '.join(missing)}")
+        for k in ("kp", "kd", "tau_max"):
+            v = np.asarray(c[k], dtype=float)
+            if v.shape != (3,) or np.any(v < 0) or not np.all(np.isfinite(v)):
+                raise ValueError(f"{k} must hold 3 non-negative numbers (hip, knee, ankle)")
+        for i in range(3):
+            self.w.kp[i], self.w.kd[i], self.w.tau_max[i] = c["kp"][i], c["kd"][i], c["tau_max"][i]
+        for k in ("period", "speed_tau", "rate_max"):
+            if not c[k] > 0:
+                raise ValueError(f"{k} must be positive, got {c[k]}")
+        if not c["rate_min"] <= c["rate_max"] or not c["pitch_set_min"] <= c["pitch_set_max"]:
+            raise ValueError("rate_min must not exceed rate_max, nor pitch_set_min pitch_set_max")
+        self.w.period, self.w.speed_tau = c["period"], c["speed_tau"]
+        self.w.balance_gain, self.w.balance_rate_gain = c["balance_gain"], c["balance_rate_gain"]
+        self.w.rate_min, self.w.rate_max = c["rate_min"], c["rate_max"]
+        self.w.pitch_set0, self.w.pitch_set_min, self.w.pitch_set_max = c["pitch_set0"], c["pitch_set_min"], c["pitch_set_max"]
+        self.w.speed_target, self.w.speed_gain = c["speed_target"], c["speed_gain"]
+        self.w.hip_min, self.w.pitch_limit = c["hip_min"], c["pitch_limit"]
+        self.w.trunk_kp, self.w.trunk_kd, self.w.swing_world = c["trunk_kp"], c["trunk_kd"], c["swing_world"]
+        cs = np.asarray(contact_side, dtype=int)
+        if cs.shape != (m.ncontact,) or np.any((cs != 0) & (cs != 1)):
+            raise ValueError(f"contact_side must give 0 (right) or 1 (left) for each of the {m.ncontact} contacts")
+        for k in range(m.ncontact):
+            self.w.contact_side[k] = cs[k]
+        self.nx = m.nx
+        self.ny = m.nx + system.s.nz + 2
+        self.nevents = gs_walk_nevents(&self.w)
+
+    cdef object _y(self, y):
+        arr = np.ascontiguousarray(y, dtype=np.float64)
+        if arr.shape != (self.ny,):
+            raise ValueError(f"walk state must have {self.ny} entries (model state, bristle deflections, "
+                             f"phase, speed estimate); got shape {arr.shape}")
+        return arr
+
+    def rhs(self, double t, y):
+        ya = self._y(y)
+        out = np.empty(self.ny)
+        cdef const double[::1] yv = ya
+        cdef double[::1] ov = out
+        cdef int status = gs_walk_rhs(&self.w, t, &yv[0], &ov[0])
+        if status:
+            raise ArithmeticError(f"mass matrix not positive definite (pivot {status})")
+        return out
+
+    def events(self, y):
+        ya = self._y(y)
+        out = np.empty(self.nevents)
+        cdef const double[::1] yv = ya
+        cdef double[::1] ov = out
+        gs_walk_events(&self.w, &yv[0], &ov[0])
+        return out
+
+    def control(self, Y):
+        """Joint torques (n, 6), phase rate (n,) and pitch set angle (n,) along states Y (n, ny)."""
+        Ya = np.ascontiguousarray(np.atleast_2d(Y), dtype=np.float64)
+        if Ya.ndim != 2 or Ya.shape[1] != self.ny:
+            raise ValueError(f"states must have {self.ny} columns; got shape {Ya.shape}")
+        n = Ya.shape[0]
+        tau, rate, pset = np.empty((n, 6)), np.empty(n), np.empty(n)
+        cdef const double[:, ::1] yv = Ya
+        cdef double[:, ::1] tv = tau
+        cdef double[::1] rv = rate
+        cdef double[::1] pv = pset
+        cdef Py_ssize_t i, nrow = n
+        with nogil:
+            for i in range(nrow):
+                gs_walk_control_at(&self.w, &yv[i, 0], &tv[i, 0], &rv[i], &pv[i])
+        return tau, rate, pset
+
+    def integrate(self, double t0, y0, t_out, double rtol=1e-5, double atol=1e-6, double h_max=0.0,
+                  long max_steps=0, double max_wall_s=0.0, terminal=None, int max_events=4096,
+                  int jacobian_max_age=20, double h_event=0.0, double phase_stop=1e300):
+        """Integrate in C until t_out[-1] or a terminal event (status 8; the last event is the phase
+        reaching phase_stop); returns (y_out, stats, events (times, index, direction)). Rows past
+        the stop are NaN."""
+        ya = self._y(y0)
+        ta = np.ascontiguousarray(t_out, dtype=np.float64)
+        if ta.ndim != 1 or ta.shape[0] < 1:
+            raise ValueError("t_out must be a non-empty vector of output times")
+        if not (rtol > 0 and atol > 0):
+            raise ValueError(f"rtol and atol must be positive, got {rtol}, {atol}")
+        term = np.zeros(self.nevents, dtype=np.intc) if terminal is None else np.ascontiguousarray(terminal, dtype=np.intc)
+        if term.shape != (self.nevents,):
+            raise ValueError(f"terminal must flag each of the {self.nevents} events")
+        y_out = np.full((ta.shape[0], self.ny), np.nan)
+        ev_t = np.empty(max(max_events, 1))
+        ev_i = np.empty(max(max_events, 1), dtype=np.intc)
+        ev_d = np.empty(max(max_events, 1), dtype=np.intc)
+        cdef const double[::1] yv = ya
+        cdef const double[::1] tv = ta
+        cdef double[:, ::1] ov = y_out
+        cdef double[::1] etv = ev_t
+        cdef int[::1] eiv = ev_i
+        cdef int[::1] edv = ev_d
+        cdef int[::1] termv = term
+        cdef gs_options opt
+        cdef gs_stats st
+        memset(&opt, 0, sizeof(gs_options))
+        opt.method = METHODS["ros34pw2"]
+        opt.rtol, opt.atol, opt.h_max, opt.h_event = rtol, atol, h_max, h_event
+        opt.max_steps, opt.max_wall_s, opt.jacobian_max_age = max_steps, max_wall_s, jacobian_max_age
+        opt.restart_on_events = 1
+        opt.terminal = &termv[0]
+        self.w.phase_stop = phase_stop
+        cdef int nout = ta.shape[0]
+        cdef int ny = self.ny
+        cdef int nev = self.nevents
+        with nogil:
+            gs_integrate(ny, _walk_rhs, &self.w, _walk_events, nev, t0, &yv[0], nout, &tv[0], &ov[0, 0],
+                         &opt, &st, max_events, &etv[0], &eiv[0], &edv[0])
+        n_logged = min(st.events, max_events)
+        stats = {"status": st.status, "status_name": STATUS.get(st.status, "?"),
+                 "message": st.message.decode("utf-8", "replace"), "t_reached": st.t_reached,
+                 "steps": st.steps, "rejected": st.rejected, "rhs_evals": st.rhs_evals, "jacobians": st.jacobians,
+                 "factorizations": st.factorizations, "events": st.events, "nout_filled": st.nout_filled}
+        return y_out, stats, (ev_t[:n_logged].copy(), ev_i[:n_logged].copy(), ev_d[:n_logged].copy())

@@ -223,3 +223,86 @@ def work_precision_figure(r: dict, path: Path) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+# --- walking ----------------------------------------------------------------------------------
+
+def _walk_worker_init():
+    global _WALKER
+    from .walk import Walker
+
+    _WALKER = Walker()
+
+
+def _walk_once(speed_offset: float) -> tuple[bool, int]:
+    y0 = _WALKER.initial_state()
+    y0[_WALKER.model.nq] += speed_offset  # a spread of starting speeds, as a search would try
+    r = _WALKER.simulate(steps=10, y0=y0)
+    return r.fell, r.steps
+
+
+def bench_walk(repeats: int = 5, walks: int = 1000, with_peer: bool = True) -> dict:
+    """Median wall time of one ten-step walk, the wall time of `walks` of them on all cores, and one
+    walk of the same system integrated by scipy's LSODA through the Python right-hand side (the
+    peer: the controller stays in C there too, so this measures the integrator and its callbacks)."""
+    import time
+    from multiprocessing import Pool
+
+    from .walk import Walker, load_walk_settings
+
+    walker = Walker()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        result = walker.simulate(steps=10)
+        times.append(time.perf_counter() - t0)
+    cores = os.cpu_count() or 1
+    offsets = np.linspace(-0.05, 0.05, walks)
+    t0 = time.perf_counter()
+    with Pool(cores, initializer=_walk_worker_init) as pool:
+        outcomes = pool.map(_walk_once, offsets, chunksize=max(1, walks // (4 * cores)))
+    thousand = time.perf_counter() - t0
+    out = {"walk_s_median": float(np.median(times)), "walk_s_min": float(np.min(times)),
+           "thousand_s": thousand * 1000.0 / walks, "walks": walks, "walks_wall_s": thousand, "cores": cores,
+           "walks_fell": int(sum(f for f, _ in outcomes)), "simulated_s": float(result.time_s[-1]),
+           "steps": result.steps, "integrator_steps": result.stats["steps"], "rhs_evals": result.stats["rhs_evals"],
+           "machine": f"{platform.machine()}, {cores} cores", "seed_dynaflexpro_thousand_s": 8 * 3600.0}
+    # Accuracy of the timed walk: the same walk at tight tolerances, compared over the same time.
+    tight = Walker(load_walk_settings(overrides={"integration": {"rtol": 1e-8, "atol": 1e-9}}))
+    ref = tight.simulate(duration_s=float(result.time_s[-1]))
+    n = min(len(ref.time_s), len(result.time_s))
+    out["hip_x_error_m"] = float(np.max(np.abs(ref.states[:n, 0] - result.states[:n, 0])))
+    out["reference_tolerance"] = "rtol 1e-8, atol 1e-9"
+    if with_peer:
+        from scipy.integrate import solve_ivp
+
+        y0 = walker.initial_state()
+        t_eval = result.time_s[:n]
+        runs = []
+        for rtol in (3e-4, 1e-5, 1e-6, 1e-7):
+            t0 = time.perf_counter()
+            sol = solve_ivp(walker.kernel.rhs, (0.0, float(t_eval[-1])), y0, method="LSODA", rtol=rtol,
+                            atol=rtol / 10, t_eval=t_eval)
+            wall = time.perf_counter() - t0
+            err = float(np.max(np.abs(sol.y[0] - ref.states[:len(sol.t), 0]))) if sol.status == 0 else float("inf")
+            runs.append({"rtol": rtol, "wall_s": wall, "hip_x_error_m": err})
+        good = [r for r in runs if r["hip_x_error_m"] <= out["hip_x_error_m"]]
+        out.update({"peer": "scipy LSODA on the same C right-hand side (no event restarts)", "peer_runs": runs,
+                    "ratio_vs_peer": (min(r["wall_s"] for r in good) / out["walk_s_median"]) if good else None})
+    return out
+
+
+def format_walk(r: dict) -> str:
+    lines = [f"one ten-step walk ({r['simulated_s']:.2f} s simulated, {r['steps']} steps): median "
+             f"{1e3 * r['walk_s_median']:.1f} ms (least {1e3 * r['walk_s_min']:.1f} ms), "
+             f"{r['integrator_steps']} integrator steps, {r['rhs_evals']} right-hand sides; hip x within "
+             f"{1e3 * r['hip_x_error_m']:.2f} mm of a {r['reference_tolerance']} reference",
+             f"{r['walks']} walks on {r['cores']} cores: {r['walks_wall_s']:.1f} s "
+             f"(per 1000: {r['thousand_s']:.1f} s; {r['walks_fell']} fell); the seed: about 8 hours with DynaFlexPro"]
+    if "peer_runs" in r:
+        lines.append(f"peer, {r['peer']}:")
+        for p in r["peer_runs"]:
+            lines.append(f"  rtol {p['rtol']:.0e}: {1e3 * p['wall_s']:.0f} ms, hip x error {1e3 * p['hip_x_error_m']:.2f} mm")
+        ratio = r["ratio_vs_peer"]
+        lines.append(f"  ratio at equal or better error: {ratio:.1f}x" if ratio else "  the peer never reached our error")
+    return "\n".join(lines)

@@ -1,4 +1,5 @@
-"""The gaitsim command line: passive, convergence, bench (kernels, drop), mjcf, parameters."""
+"""The gaitsim command line: walk (the main job), fit-trajectories, the drop test, foot validation,
+heel pad, benchmarks, mjcf, parameters."""
 from __future__ import annotations
 
 import argparse
@@ -31,6 +32,15 @@ def _bench(args) -> int:
         (out / "bench_drop.json").write_text(json.dumps(result, indent=2))
         print(json.dumps(result, indent=2) if args.json else format_drop(result)
               + f"\nwrote {out / 'bench_drop.json'} and {out / 'work_precision.png'}")
+        return 0
+    if args.what == "walk":
+        from .bench import bench_walk, format_walk
+
+        if not args.json:
+            print(f"gaitsim bench walk: one ten-step walk {args.repeats} times, then {args.walks} on all cores ...",
+                  file=sys.stderr)
+        result = bench_walk(repeats=args.repeats, walks=args.walks)
+        print(json.dumps(result, indent=2) if args.json else format_walk(result))
         return 0
     if args.what == "kernels":
         if not args.json:
@@ -197,6 +207,43 @@ def _heel_pad(args) -> int:
     return 0
 
 
+def _walk(args) -> int:
+    from .walkjob import run_walk
+
+    print(f"gaitsim walk: {args.steps} steps of the default gait (trajectories fitted to Winter, "
+          "controllers in C) ...", file=sys.stderr, flush=True)
+    summary = run_walk(args.out, args.settings, args.trajectories, steps=args.steps, animate=not args.no_animation)
+    return 1 if summary["fell"] else 0
+
+
+def _tune_walk(args) -> int:
+    from pathlib import Path
+
+    from .walktune import settings_text, tune
+
+    print(f"gaitsim tune-walk: {args.samples} random walks, then {args.iterations} pattern-search sweeps "
+          "(minutes) ...", file=sys.stderr, flush=True)
+    result = tune(args.seed, args.samples, args.iterations, progress=lambda m: print(m, file=sys.stderr, flush=True))
+    command = f"gaitsim tune-walk --seed {args.seed} --samples {args.samples} --iterations {args.iterations}"
+    Path(args.out).write_text(settings_text(result, command))
+    print(f"score {result['score']:.3f}; wrote {args.out} (use it with gaitsim walk --settings {args.out})")
+    return 0
+
+
+def _fit_trajectories(args) -> int:
+    from .trajectories import DEFAULT_FILE, fit_trajectories
+
+    traj, report = fit_trajectories(args.source, clearance_m=args.clearance_mm / 1000.0)
+    out = args.out or DEFAULT_FILE
+    command = f"gaitsim fit-trajectories --source {args.source} --clearance-mm {args.clearance_mm:g}"
+    traj.write(out, command)
+    print(f"fitted {report['samples']} samples of {args.source}: RMS error hip {report['fit_rms_deg']['hip']:.2f}, "
+          f"knee {report['fit_rms_deg']['knee']:.2f}, ankle {report['fit_rms_deg']['ankle']:.2f} deg; swing ankle "
+          f"bump {report['swing_ankle_bump_deg']:.1f} deg for {report['swing_clearance_mm']:.1f} mm of swing clearance")
+    print(f"wrote {out}")
+    return 0
+
+
 def _parameters(args) -> int:
     from .model import load_model
 
@@ -212,7 +259,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="gaitsim", description="Predictive forward-dynamic gait simulation.")
     sub = ap.add_subparsers(dest="command", required=True)
 
-    p = sub.add_parser("drop", help="the drop test with contact (the default job until walking exists)")
+    p = sub.add_parser("drop", help="the drop test with contact")
     p.add_argument("--out", default="out/drop", help="output folder (default: out/drop)")
     p.add_argument("--contact", default="volumetric", choices=["impact", "volumetric"])
     p.add_argument("--friction", default="bristle", choices=["none", "coulomb", "bristle"])
@@ -226,7 +273,8 @@ def main(argv=None) -> int:
     p.set_defaults(func=_passive)
 
     p = sub.add_parser("bench", help="benchmarks with their peers measured in the same run")
-    p.add_argument("what", choices=["kernels", "drop"])
+    p.add_argument("what", choices=["kernels", "drop", "walk"])
+    p.add_argument("--walks", type=int, default=1000, help="walk: how many ten-step walks to run on all cores")
     p.add_argument("--repeats", type=int, default=5, help="drop: runs per point, the median is reported")
     p.add_argument("--no-pydy", action="store_true", help="drop: skip the PyDy + LSODA peer")
     p.add_argument("--out", default="out/bench", help="drop: folder for the JSON and the work-precision figure")
@@ -278,6 +326,27 @@ def main(argv=None) -> int:
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_heel_pad)
 
+    p = sub.add_parser("walk", help="the main job: walk ten steps with the default gait (make run)")
+    p.add_argument("--out", default="out/walk", help="output folder (default: out/walk)")
+    p.add_argument("--steps", type=int, default=10)
+    p.add_argument("--settings", help="walk settings file (TOML) overriding gaitsim/data/walk.toml")
+    p.add_argument("--trajectories", help="trajectory file (default: gaitsim/data/trajectories.toml)")
+    p.add_argument("--no-animation", action="store_true", help="skip the stick-figure GIF")
+    p.set_defaults(func=_walk)
+
+    p = sub.add_parser("tune-walk", help="search the walking gains and initial condition (how the defaults were found)")
+    p.add_argument("--seed", type=int, default=2)
+    p.add_argument("--samples", type=int, default=600)
+    p.add_argument("--iterations", type=int, default=10)
+    p.add_argument("--out", default="out/walk_tuned.toml", help="settings file to write")
+    p.set_defaults(func=_tune_walk)
+
+    p = sub.add_parser("fit-trajectories", help="fit the Fourier joint trajectories to Winter's angles")
+    p.add_argument("--source", default="winter-normative-gait", choices=["winter-normative-gait", "winter-appendix-a"])
+    p.add_argument("--clearance-mm", type=float, default=15.0, help="swing-foot clearance the ankle rule must reach")
+    p.add_argument("--out", help="file to write (default: the committed gaitsim/data/trajectories.toml)")
+    p.set_defaults(func=_fit_trajectories)
+
     p = sub.add_parser("mjcf", help="write the model as MuJoCo MJCF (same parameters)")
     p.add_argument("--model", default="gait2d")
     p.add_argument("--params", help="parameter file (TOML)")
@@ -296,7 +365,7 @@ def main(argv=None) -> int:
 
     try:
         return args.func(args)
-    except (ParameterFileError, FileNotFoundError, ValueError) as exc:
+    except (ParameterFileError, FileNotFoundError, ValueError) as exc:  # settings errors are ValueErrors
         print(f"gaitsim: {exc}", file=sys.stderr)
         return 2
 

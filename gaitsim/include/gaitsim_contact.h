@@ -92,6 +92,9 @@ typedef struct gs_system {
 /* Per contact, GS_NCONTACT_OUT values: */
 #define GS_NCONTACT_OUT 8  /* penetration, penetration rate, normal force, tangential force, fx, fy, mz, slip */
 
+/* The model inputs at y = [x, z]: the constant inputs plus contact loads and passive joint torques;
+ * the bristle rates go to zdot. */
+void gs_system_inputs(const gs_system *s, const double *y, double *inputs, double *zdot);
 /* Returns 0, or the model's status (mass matrix not positive definite). */
 int gs_system_rhs(const gs_system *s, double t, const double *y, double *ydot);
 /* Contact outputs (GS_NCONTACT_OUT per contact) at state y. */

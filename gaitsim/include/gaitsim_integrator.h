@@ -24,6 +24,7 @@ enum gs_status {
     GS_WALL_TIME = 5,
     GS_SINGULAR = 6,         /* iteration matrix singular at every retry */
     GS_BAD_INPUT = 7,
+    GS_STOPPED = 8,          /* a terminal event was reached (t_reached is its time) */
 };
 
 typedef struct gs_options {
@@ -36,6 +37,7 @@ typedef struct gs_options {
     double max_wall_s;      /* 0: unlimited */
     int jacobian_max_age;   /* W-method: accepted steps a Jacobian is reused (1: every step) */
     int restart_on_events;  /* locate each event and restart the step there (1) or only record (0) */
+    const int *terminal;    /* per event: stop the integration at it (nonzero); NULL: none stops it */
 } gs_options;
 
 typedef struct gs_stats {

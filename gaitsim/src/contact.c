@@ -174,7 +174,7 @@ static void all_contacts(const gs_system *s, const double *y, double *out, doubl
 
 /* The model inputs at y: the constant inputs, plus contact loads and passive joint torques; the
  * bristle rates go to zdot. */
-static void system_inputs(const gs_system *s, const double *y, double *inputs, double *zdot)
+void gs_system_inputs(const gs_system *s, const double *y, double *inputs, double *zdot)
 {
     const gs_model *m = s->model;
     double out[GS_MAX_CONTACTS * GS_NCONTACT_OUT];
@@ -198,7 +198,7 @@ static void system_inputs(const gs_system *s, const double *y, double *inputs, d
 int gs_system_rhs(const gs_system *s, double t, const double *y, double *ydot)
 {
     double inputs[GS_MAX_INPUTS];
-    system_inputs(s, y, inputs, ydot + s->model->nx);
+    gs_system_inputs(s, y, inputs, ydot + s->model->nx);
     return s->model->rhs(t, y, inputs, s->params, ydot);
 }
 
@@ -243,7 +243,7 @@ int gs_driven_rhs(const gs_driven *d, double t, const double *y, double *ydot)
     double mass[GS_MAX_Q * GS_MAX_Q], forcing[GS_MAX_Q], zdot[GS_MAX_CONTACTS];
     double a[GS_MAX_Q * GS_MAX_Q], b[GS_MAX_Q];
     driven_state(d, t, y, full, accel);
-    system_inputs(s, full, inputs, zdot);
+    gs_system_inputs(s, full, inputs, zdot);
     m->dynamics(full, inputs, s->params, mass, forcing);
     /* Free rows of M u' = f with the prescribed accelerations moved to the right:
      * M_ff u_f' = f_f - sum over prescribed j of M_fj a_j. */

@@ -507,10 +507,20 @@ int gs_integrate(int n, gs_rhs_fn f, void *ctx, gs_event_fn events, int nevents,
                 else
                     w.theta[k] = 2.0;
         }
+        int stop = -1;  /* a terminal event among those logged now */
+        if (restart && opt->terminal)
+            for (int k = 0; k < nevents && stop < 0; ++k)
+                if (opt->terminal[k] && w.theta[k] <= theta_first)
+                    stop = k;
         if (ncross > 0)
             log_events(nevents, w.theta, t, h, w.sign, st, max_events, event_t, event_index, event_dir);
         st->steps++;
         failures = 0;
+        if (stop >= 0) {
+            memcpy(y, w.ytry, sizeof(double) * n);
+            status = finish(st, GS_STOPPED, t_stop, "stopped at terminal event %g at t = %.9g s", stop);
+            break;
+        }
         if (restart) {  /* restart at the event with a small step and a fresh Jacobian */
             t = t_stop;
             memcpy(y, w.ytry, sizeof(double) * n);

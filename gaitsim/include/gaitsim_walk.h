@@ -1,0 +1,75 @@
+/* gaitsim_walk.h: the walking controller, evaluated inside the C right-hand side (hand-written).
+ *
+ * The idea is Peasgood, Kubica & McPhee (2007, J. Comput. Nonlinear Dyn. 2:65-72): joint torques
+ * track Fourier trajectories evaluated at a phase variable, not at clock time, and balance acts on
+ * the phase rate. The laws and gains below are ours (the published gains are not available):
+ *
+ *   phase s (cycles), s' = r / T with the relative rate
+ *     r = clamp(1 + k_b (p - p_set) + k_bd p', r_min, r_max),
+ *   p = forward pitch of the HAT = -trunk_pitch (rad; leaning forward is positive), so a forward
+ *   pitch beyond the set angle speeds the phase (the legs walk ahead of the trunk), backward slows it.
+ *   Velocity: v_est' = (v_hip - v_est) / tau_v, and the set angle leans further forward when slow:
+ *     p_set = clamp(p_set0 + k_v (v_target - v_est), p_set_min, p_set_max).
+ *   Joint torques (right leg at s, left at s + 1/2):
+ *     tau = clamp(K_p (theta_ref(s) - theta) + K_d (dtheta_ref/ds s' - theta'), -tau_max, tau_max).
+ *
+ * Beyond the seed (ours; the remedy of SIMBICON, Yin, Loken & van de Panne 2007, in its simplest
+ * form), both off at zero gain. With w_side = the side's share of the vertical ground force:
+ *   - the stance hips hold the HAT: tau_hip -= w_side (K_t (p - p_set) + D_t p');
+ *   - an unloaded leg's hip tracks its thigh's angle in the world, not relative to the HAT:
+ *     theta_ref_hip += c_w (1 - w_side) p (and its rate): Winter's hip angle from an upright HAT.
+ *
+ * The state is y = [x (model), z (bristle deflections), s, v_est].
+ */
+#ifndef GAITSIM_WALK_H
+#define GAITSIM_WALK_H
+
+#include "gaitsim_contact.h"
+
+#define GS_WALK_HARMONICS 5
+#define GS_WALK_NCOEF (1 + 2 * GS_WALK_HARMONICS)   /* C0, A1, B1, ..., A5, B5 */
+#define GS_WALK_MAX_WATCH 8
+
+typedef struct gs_walk {
+    gs_system system;                   /* the model with contact laws (and any passive joints) */
+    double fourier[3][GS_WALK_NCOEF];   /* hip, knee, ankle: radians over the phase in cycles */
+    double period;                      /* s per cycle at relative rate 1 */
+    int joint_q[6];                     /* coordinates of hip_r, knee_r, ankle_r, hip_l, knee_l, ankle_l */
+    int joint_input[6];                 /* their torque inputs */
+    double kp[3], kd[3], tau_max[3];    /* per joint (hip, knee, ankle): N m/rad, N m s/rad, N m */
+    int pitch_q;                        /* the trunk pitch coordinate */
+    int speed_u;                        /* state index of the forward velocity (hip_x rate) */
+    double balance_gain;                /* k_b, per rad */
+    double balance_rate_gain;           /* k_bd, per rad/s */
+    double rate_min, rate_max;          /* relative phase-rate limits */
+    double pitch_set0, pitch_set_min, pitch_set_max;  /* rad (forward lean positive) */
+    double speed_target;                /* m/s */
+    double speed_gain;                  /* k_v, rad per m/s */
+    double speed_tau;                   /* s */
+    double trunk_kp, trunk_kd;          /* K_t N m/rad, D_t N m s/rad */
+    double swing_world;                 /* c_w, 0..1 */
+    int contact_side[GS_MAX_CONTACTS];  /* 0: right foot, 1: left foot */
+    /* Falls (event functions; the walk stops where one turns negative): */
+    int hip_y_q;                        /* the hip height coordinate */
+    double hip_min;                     /* m */
+    double pitch_limit;                 /* rad, |p| beyond this is a fall */
+    int nwatch;                         /* model points that must stay above the floor (knees, ...) */
+    int watch_point[GS_WALK_MAX_WATCH];
+    double phase_stop;                  /* cycles: the last event, phase_stop - s, ends a walk of so many steps */
+} gs_walk;
+
+/* The controller at state y, given the model inputs with the contact loads in them: the six joint
+ * torques, the phase rate s' (cycles/s) and p_set. */
+void gs_walk_control(const gs_walk *w, const double *y, const double *inputs, double *tau, double *phase_rate,
+                     double *pitch_set);
+/* The same, computing the contact loads itself (for output). */
+void gs_walk_control_at(const gs_walk *w, const double *y, double *tau, double *phase_rate, double *pitch_set);
+/* y' for y = [x, z, s, v_est]; returns 0 or the model's status. */
+int gs_walk_rhs(const gs_walk *w, double t, const double *y, double *ydot);
+/* Events, in this order: per contact its clearance (touchdown falling, lift-off rising), then the
+ * fall margins: hip height above hip_min, pitch_limit - |p|, the height of each watched point; last
+ * phase_stop - s. */
+int gs_walk_nevents(const gs_walk *w);
+void gs_walk_events(const gs_walk *w, const double *y, double *g);
+
+#endif

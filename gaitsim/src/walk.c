@@ -1,0 +1,124 @@
+/* walk.c: the walking controller inside the right-hand side (equations in gaitsim_walk.h). */
+#include <math.h>
+#include <string.h>
+
+#include "gaitsim_walk.h"
+
+static double clamp(double v, double lo, double hi)
+{
+    return v < lo ? lo : (v > hi ? hi : v);
+}
+
+/* sin and cos of 2 pi k s for k = 1..GS_WALK_HARMONICS, by angle addition from k = 1 (one sincos
+ * per leg instead of one per term: the rhs runs tens of thousands of times per walk). */
+static void harmonics(double s, double *sn, double *cs)
+{
+    const double w = 2.0 * M_PI * s, s1 = sin(w), c1 = cos(w);
+    sn[0] = s1;
+    cs[0] = c1;
+    for (int k = 1; k < GS_WALK_HARMONICS; ++k) {
+        sn[k] = sn[k - 1] * c1 + cs[k - 1] * s1;
+        cs[k] = cs[k - 1] * c1 - sn[k - 1] * s1;
+    }
+}
+
+/* theta(s) and d theta / ds of one Fourier series, from the harmonics of s. */
+static void fourier(const double *c, const double *sn, const double *cs, double *theta, double *dtheta)
+{
+    double th = c[0], d = 0.0;
+    for (int k = 1; k <= GS_WALK_HARMONICS; ++k) {
+        const double a = c[2 * k - 1], b = c[2 * k];
+        th += a * sn[k - 1] + b * cs[k - 1];
+        d += 2.0 * M_PI * k * (a * cs[k - 1] - b * sn[k - 1]);
+    }
+    *theta = th;
+    *dtheta = d;
+}
+
+void gs_walk_control(const gs_walk *w, const double *y, const double *inputs, double *tau, double *phase_rate,
+                     double *pitch_set)
+{
+    const gs_system *sys = &w->system;
+    const gs_model *m = sys->model;
+    const int nq = m->nq, iz = m->nx + sys->nz;
+    const double s = y[iz], v_est = y[iz + 1];
+    const double p = -y[w->pitch_q], pdot = -y[nq + w->pitch_q];
+    const double p_set = clamp(w->pitch_set0 + w->speed_gain * (w->speed_target - v_est),
+                               w->pitch_set_min, w->pitch_set_max);
+    const double r = clamp(1.0 + w->balance_gain * (p - p_set) + w->balance_rate_gain * pdot,
+                           w->rate_min, w->rate_max);
+    const double sdot = r / w->period;
+    double load[2] = {0.0, 0.0}, share[2] = {0.0, 0.0};
+    for (int c = 0; c < sys->ncontact; ++c)
+        load[w->contact_side[c]] += inputs[sys->contact[c].input_fx + 1];
+    if (load[0] + load[1] > 1.0) {
+        share[0] = load[0] / (load[0] + load[1]);
+        share[1] = load[1] / (load[0] + load[1]);
+    }
+    const double trunk = w->trunk_kp * (p - p_set) + w->trunk_kd * pdot;
+    double sn[2][GS_WALK_HARMONICS], cs[2][GS_WALK_HARMONICS];
+    harmonics(s, sn[0], cs[0]);
+    harmonics(s + 0.5, sn[1], cs[1]);
+    for (int j = 0; j < 6; ++j) {
+        const int kind = j % 3, side = j < 3 ? 0 : 1;
+        double ref, dref;
+        fourier(w->fourier[kind], sn[side], cs[side], &ref, &dref);
+        dref *= sdot;
+        double extra = 0.0;
+        if (kind == 0) {
+            const double free = w->swing_world * (1.0 - share[side]);
+            ref += free * p;  /* Winter's hip angle is the thigh's, measured from an upright HAT */
+            dref += free * pdot;
+            extra = -share[side] * trunk;
+        }
+        const int q = w->joint_q[j];
+        const double t = w->kp[kind] * (ref - y[q]) + w->kd[kind] * (dref - y[nq + q]) + extra;
+        tau[j] = clamp(t, -w->tau_max[kind], w->tau_max[kind]);
+    }
+    *phase_rate = sdot;
+    *pitch_set = p_set;
+}
+
+void gs_walk_control_at(const gs_walk *w, const double *y, double *tau, double *phase_rate, double *pitch_set)
+{
+    double inputs[GS_MAX_INPUTS], zdot[GS_MAX_CONTACTS];
+    gs_system_inputs(&w->system, y, inputs, zdot);
+    gs_walk_control(w, y, inputs, tau, phase_rate, pitch_set);
+}
+
+int gs_walk_rhs(const gs_walk *w, double t, const double *y, double *ydot)
+{
+    const gs_system *s = &w->system;
+    const gs_model *m = s->model;
+    const int iz = m->nx + s->nz;
+    double inputs[GS_MAX_INPUTS], tau[6], sdot, p_set;
+    gs_system_inputs(s, y, inputs, ydot + m->nx);
+    gs_walk_control(w, y, inputs, tau, &sdot, &p_set);
+    for (int j = 0; j < 6; ++j)
+        inputs[w->joint_input[j]] += tau[j];
+    int rc = m->rhs(t, y, inputs, s->params, ydot);
+    ydot[iz] = sdot;
+    ydot[iz + 1] = (y[w->speed_u] - y[iz + 1]) / w->speed_tau;
+    return rc;
+}
+
+int gs_walk_nevents(const gs_walk *w)
+{
+    return w->system.ncontact + 3 + w->nwatch;
+}
+
+void gs_walk_events(const gs_walk *w, const double *y, double *g)
+{
+    const gs_model *m = w->system.model;
+    const int nc = w->system.ncontact;
+    gs_system_clearance(&w->system, y, g);
+    g[nc] = y[w->hip_y_q] - w->hip_min;
+    g[nc + 1] = w->pitch_limit - fabs(y[w->pitch_q]);
+    if (w->nwatch > 0) {
+        double pts[2 * 64];
+        m->points(y, w->system.params, pts);
+        for (int k = 0; k < w->nwatch; ++k)
+            g[nc + 2 + k] = pts[2 * w->watch_point[k] + 1];
+    }
+    g[nc + 2 + w->nwatch] = w->phase_stop - y[m->nx + w->system.nz];
+}

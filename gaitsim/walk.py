@@ -1,0 +1,306 @@
+"""Multi-step walking: the gait model on its own contact forces, its joints tracking Fourier
+trajectories at a phase variable, balance on the phase rate, speed on the lean (gaitsim_walk.h).
+
+One call integrates the whole walk in C; heel strikes, toe-offs and falls are integrator events
+(falls stop it). Settings live in data/walk.toml; a user file overrides any of its fields.
+"""
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import _sim
+from .contact import ContactSystem, load_settings
+from .model import load_model
+from .trajectories import JOINTS, Trajectories, load_trajectories
+
+DEFAULTS_FILE = Path(__file__).parent / "data" / "walk.toml"
+SIDES = ("r", "l")
+
+
+class WalkSettingsError(ValueError):
+    """A walk settings file or value is malformed; the message names the file and the field."""
+
+
+def _check(settings: dict, where: str) -> None:
+    def num(table, key, positive=False, nonneg=False):
+        v = settings[table][key]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise WalkSettingsError(f"{where}: field '{table}.{key}' must be a finite number, got {v!r}")
+        if positive and v <= 0:
+            raise WalkSettingsError(f"{where}: field '{table}.{key}' must be positive, got {v!r}")
+        if nonneg and v < 0:
+            raise WalkSettingsError(f"{where}: field '{table}.{key}' must not be negative, got {v!r}")
+
+    for key in ("kp", "kd", "tau_max"):
+        v = settings["joints"][key]
+        if not (isinstance(v, list) and len(v) == 3 and all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                                            and math.isfinite(x) and x >= 0 for x in v)):
+            raise WalkSettingsError(f"{where}: field 'joints.{key}' must be 3 non-negative numbers "
+                                    f"(hip, knee, ankle), got {v!r}")
+    for key in ("gain", "rate_gain"):
+        num("balance", key)
+    for key in ("rate_min", "rate_max"):
+        num("balance", key, positive=True)
+    if settings["balance"]["rate_min"] > settings["balance"]["rate_max"]:
+        raise WalkSettingsError(f"{where}: field 'balance.rate_min' exceeds 'balance.rate_max'")
+    for key in ("speed_target", "pitch_set0", "gain", "pitch_set_min", "pitch_set_max"):
+        num("velocity", key)
+    num("velocity", "tau", positive=True)
+    if settings["velocity"]["pitch_set_min"] > settings["velocity"]["pitch_set_max"]:
+        raise WalkSettingsError(f"{where}: field 'velocity.pitch_set_min' exceeds 'velocity.pitch_set_max'")
+    for key in ("kp", "kd"):
+        num("trunk", key, nonneg=True)
+    num("trunk", "swing_world", nonneg=True)
+    num("fall", "hip_min", positive=True)
+    num("fall", "pitch_limit", positive=True)
+    if not isinstance(settings["fall"]["watch"], list):
+        raise WalkSettingsError(f"{where}: field 'fall.watch' must be a list of model point names")
+    num("initial", "speed")
+    num("initial", "penetration", nonneg=True)
+    num("initial", "trunk_pitch_rate")
+    for key in ("rtol", "atol"):
+        num("integration", key, positive=True)
+    for key in ("h_max", "max_wall_s"):
+        num("integration", key, nonneg=True)
+    num("integration", "jacobian_max_age", positive=True)
+    num("integration", "h_event", nonneg=True)
+    if settings["contact"]["normal"] not in ("impact", "volumetric"):
+        raise WalkSettingsError(f"{where}: field 'contact.normal' must be 'impact' or 'volumetric'")
+    if settings["contact"]["friction"] not in ("none", "coulomb", "bristle"):
+        raise WalkSettingsError(f"{where}: field 'contact.friction' must be 'none', 'coulomb' or 'bristle'")
+
+
+def load_walk_settings(path: str | Path | None = None, overrides: dict | None = None) -> dict:
+    """The defaults, updated with a user file's tables and then `overrides` ({table: {field: v}})."""
+    settings = tomllib.loads(DEFAULTS_FILE.read_text())
+    where = str(DEFAULTS_FILE)
+    layers = []
+    if path is not None:
+        where = str(path)
+        try:
+            layers.append(tomllib.loads(Path(path).read_text()))
+        except OSError as exc:
+            raise WalkSettingsError(f"{path}: cannot read walk settings: {exc.strerror}") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise WalkSettingsError(f"{path}: not valid TOML: {exc}") from None
+    if overrides:
+        layers.append(overrides)
+    for layer in layers:
+        for table, values in layer.items():
+            if table not in settings or not isinstance(values, dict):
+                raise WalkSettingsError(f"{where}: unknown table [{table}]; expected {sorted(settings)}")
+            for key, value in values.items():
+                if key not in settings[table]:
+                    raise WalkSettingsError(f"{where}: [{table}]: unknown field '{key}'; expected {sorted(settings[table])}")
+                settings[table][key] = value
+    _check(settings, where)
+    return settings
+
+
+@dataclass
+class WalkResult:
+    time_s: np.ndarray
+    states: np.ndarray              # (n, ny): model state, bristle deflections, phase, speed estimate
+    state_names: tuple
+    torques_Nm: np.ndarray          # (n, 6): hip, knee, ankle right, then left
+    phase_rate: np.ndarray          # cycles/s
+    pitch_set: np.ndarray           # rad forward
+    grf: dict                       # per side: fx, fy (N), cop_x (m)
+    compression_mm: dict            # per contact sphere (n,)
+    heel_strikes: list              # (time, side)
+    toe_offs: list                  # (time, side)
+    fell: bool
+    fall_reason: str
+    stats: dict
+    body_mass_kg: float
+    wall_s: float = 0.0
+    notes: list = field(default_factory=list)
+
+    @property
+    def steps(self) -> int:
+        return len(self.heel_strikes)
+
+    def distance_m(self) -> float:
+        return float(self.states[-1, 0] - self.states[0, 0])
+
+    def speed_m_s(self) -> float:
+        d = self.time_s[-1] - self.time_s[0]
+        return self.distance_m() / d if d > 0 else float("nan")
+
+
+class Walker:
+    """The walking system: the gait model, contact laws, the trajectories and the C controller."""
+
+    def __init__(self, settings: dict | None = None, trajectories: Trajectories | None = None, params=None,
+                 contact_settings: dict | None = None):
+        self.settings = copy.deepcopy(settings) if settings is not None else load_walk_settings()
+        self.traj = trajectories or load_trajectories()
+        self.model = load_model("gait2d")
+        m = self.model
+        self.params = m.default_parameters() if params is None else params
+        c = self.settings["contact"]
+        self.system = ContactSystem(m, self.params, c["normal"], c["friction"], contact_settings or load_settings(),
+                                    passive_joints=False)
+        fourier = np.array([self.traj.series[j].vector() for j in JOINTS])
+        names = [f"{j}_{s}" for s in SIDES for j in JOINTS]
+        joint_q = [m.coordinate_names.index(n) for n in names]
+        joint_input = [m.input_names.index(f"tau_{n}") for n in names]
+        point_names = list(m.point_names)
+        for p in self.settings["fall"]["watch"]:
+            if p not in point_names:
+                raise WalkSettingsError(f"walk settings: field 'fall.watch' names {p!r}, not a point of the model "
+                                        f"({', '.join(point_names)})")
+        watch = [point_names.index(p) for p in self.settings["fall"]["watch"]]
+        j, b, v, f = (self.settings[k] for k in ("joints", "balance", "velocity", "fall"))
+        ctrl = {"period": self.traj.period_s, "kp": j["kp"], "kd": j["kd"], "tau_max": j["tau_max"],
+                "balance_gain": b["gain"], "balance_rate_gain": b["rate_gain"], "rate_min": b["rate_min"],
+                "rate_max": b["rate_max"], "pitch_set0": v["pitch_set0"], "pitch_set_min": v["pitch_set_min"],
+                "pitch_set_max": v["pitch_set_max"], "speed_target": v["speed_target"], "speed_gain": v["gain"],
+                "speed_tau": v["tau"], "hip_min": f["hip_min"], "pitch_limit": f["pitch_limit"],
+                "trunk_kp": self.settings["trunk"]["kp"], "trunk_kd": self.settings["trunk"]["kd"],
+                "swing_world": self.settings["trunk"]["swing_world"]}
+        contact_side = [0 if c.endswith("_r") else 1 for c in m.contact_names]
+        self.kernel = _sim.Walk(self.system.kernel, fourier, joint_q, joint_input,
+                                m.coordinate_names.index("trunk_pitch"), m.nq + m.coordinate_names.index("hip_x"),
+                                m.coordinate_names.index("hip_y"), watch, contact_side, ctrl)
+        self.joint_names = tuple(names)
+        self.watch = tuple(self.settings["fall"]["watch"])
+        self.state_names = self.system.state_names + ("phase", "speed_estimate")
+
+    def event_names(self) -> list[str]:
+        return ([f"clearance {c}" for c in self.model.contact_names] + ["hip below hip_min", "HAT pitch beyond its limit"]
+                + [f"{p} touched the floor" for p in self.watch] + ["the phase reached the last step"])
+
+    def initial_state(self) -> np.ndarray:
+        """At right heel contact: joints on the trajectories, HAT at the set lean, lowest sphere
+        `penetration` into the floor, forward at `speed`."""
+        m, ini = self.model, self.settings["initial"]
+        pitch = -self.settings["velocity"]["pitch_set0"]
+        values = {"trunk_pitch": pitch, "hip_y": 1.0}
+        rates = {"hip_x": ini["speed"], "trunk_pitch": ini["trunk_pitch_rate"]}
+        for side, name in (("right", "r"), ("left", "l")):
+            ang = self.traj.angles(0.0, side)
+            dang = self.traj.angles(0.0, side, derivative=1)
+            for jn in JOINTS:
+                values[f"{jn}_{name}"] = float(ang[jn])
+                rates[f"{jn}_{name}"] = float(dang[jn]) / self.traj.period_s
+        x = m.state(**values)
+        for k, val in rates.items():
+            x[m.nq + m.coordinate_names.index(k)] = val
+        x[m.coordinate_names.index("hip_y")] -= m.sphere_clearances(x, self.params).min() + ini["penetration"]
+        y = np.zeros(self.kernel.ny)
+        y[:m.nx] = x
+        y[-1] = ini["speed"]  # speed estimate; phase 0
+        return y
+
+    def simulate(self, steps: int = 10, duration_s: float | None = None, y0=None, dt_out: float = 0.005) -> WalkResult:
+        """Walk until `steps` heel strikes after the start (or for `duration_s`), or a fall.
+
+        A walk of so many steps stops at the phase where its last heel strike is due (steps / 2
+        cycles, plus a tenth); if that strike has not come yet, it goes on half a cycle at a time
+        (at most `steps` cycles in all), so no time is spent past the last step."""
+        import time
+
+        m = self.model
+        y = self.initial_state() if y0 is None else np.asarray(y0, dtype=float)
+        y_start = y.copy()
+        nc = len(m.contact_names)
+        names = self.event_names()
+        terminal = np.ones(self.kernel.nevents, dtype=int)
+        terminal[:nc] = 0
+        ig = self.settings["integration"]
+        t_max = duration_s if duration_s is not None else steps * self.traj.period_s * 2.0
+        phase_stop = 1e300 if duration_s is not None else steps / 2 + 0.1
+        t0_wall = time.perf_counter()
+        t_start, times, rows, events, stats = 0.0, [], [], ([], [], []), {}
+        while True:
+            t_out = t_start + np.arange(0.0, t_max - t_start + 1e-12, dt_out)
+            Y, stats, (ev_t, ev_i, ev_d) = self.kernel.integrate(
+                t_start, y, t_out, rtol=ig["rtol"], atol=ig["atol"], h_max=ig["h_max"], max_wall_s=ig["max_wall_s"],
+                terminal=terminal, jacobian_max_age=ig["jacobian_max_age"], h_event=ig["h_event"],
+                phase_stop=phase_stop)
+            n = stats["nout_filled"]
+            skip = 1 if times else 0  # a continuation repeats its start row
+            times.append(t_out[skip:n])
+            rows.append(Y[skip:n])
+            for store, new in zip(events, (ev_t, ev_i, ev_d)):
+                store.extend(new.tolist())
+            stopped_by_phase = stats["status"] == 8 and int(ev_i[-1]) == self.kernel.nevents - 1
+            strikes, _ = _steps(m.contact_names, *events, y_start, self.system)
+            if not stopped_by_phase or len(strikes) >= steps or n == 0 or t_out[n - 1] >= t_max - 1e-9:
+                break
+            # the last strike is late: go on from the last output row, half a cycle further
+            t_start, y = float(t_out[n - 1]), Y[n - 1].copy()
+            phase_stop += 0.5
+        wall = time.perf_counter() - t0_wall
+        ev_t, ev_i, ev_d = (np.array(e) for e in events)
+        phase_event = self.kernel.nevents - 1
+        fell, reason = False, ""
+        if stats["status"] == 8 and int(ev_i[-1]) != phase_event:
+            fell = True
+            reason = f"{names[int(ev_i[-1])]} at t = {stats['t_reached']:.3f} s"
+        elif stats["status"] not in (0, 8):
+            fell = True
+            reason = f"integration failed: {stats['message']}"
+        keep_events = ev_i != phase_event
+        heel_strikes, toe_offs = _steps(m.contact_names, ev_t[keep_events], ev_i[keep_events], ev_d[keep_events],
+                                        y_start, self.system)
+        t = np.concatenate(times) if times else np.zeros(0)
+        Y = np.concatenate(rows) if rows else np.zeros((0, self.kernel.ny))
+        t_cut = t[-1] if len(t) else 0.0
+        if not fell and duration_s is None and len(heel_strikes) >= steps:
+            t_cut = heel_strikes[steps - 1][0]
+        heel_strikes = [h for h in heel_strikes if h[0] <= t_cut + 1e-12]
+        toe_offs = [h for h in toe_offs if h[0] <= t_cut + 1e-12]
+        keep = t <= t_cut + 1e-12
+        return self._result(t[keep], Y[keep], heel_strikes, toe_offs, fell, reason, stats, wall)
+
+    def _result(self, t, Y, heel_strikes, toe_offs, fell, reason, stats, wall) -> WalkResult:
+        m = self.model
+        tau, rate, pset = self.kernel.control(Y) if len(t) else (np.zeros((0, 6)), np.zeros(0), np.zeros(0))
+        out = self.system.contact_outputs(Y[:, :self.system.ny]) if len(t) else None
+        grf, comp = {}, {}
+        p = np.asarray(self.params, dtype=float)
+        kin = np.array([m.contact_kinematics(y[:m.nx], p) for y in Y]) if len(t) else np.zeros((0, 4, 6))
+        for s in SIDES:
+            idx = [m.contact_names.index(f"{c}_{s}") for c in ("heel", "metatarsal")]
+            if out is None:
+                grf[s] = {"fx": np.zeros(0), "fy": np.zeros(0), "cop_x": np.zeros(0)}
+                continue
+            fx, fy = out["fx"][:, idx].sum(axis=1), out["fy"][:, idx].sum(axis=1)
+            moment = (kin[:, idx, 0] * out["fy"][:, idx] - kin[:, idx, 1] * out["fx"][:, idx] + out["mz"][:, idx]).sum(axis=1)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                cop = np.where(fy > 1.0, moment / fy, np.nan)
+            grf[s] = {"fx": fx, "fy": fy, "cop_x": cop}
+        for i, c in enumerate(m.contact_names):
+            comp[c] = 1e3 * np.maximum(out["penetration"][:, i], 0.0) if out is not None else np.zeros(0)
+        return WalkResult(t, Y, self.state_names, tau, rate, pset, grf, comp, heel_strikes, toe_offs, fell, reason,
+                          stats, m.body_mass(self.params), wall)
+
+
+def _steps(contact_names, ev_t, ev_i, ev_d, y0, system):
+    """Heel strikes (a foot touching down after being fully off the floor) and toe-offs (a foot
+    leaving the floor entirely), from the contact events; (time, side) each."""
+    touching = {i: system.clearance(y0[:system.ny])[i] < 0 for i in range(len(contact_names))}
+    foot = {s: [i for i, c in enumerate(contact_names) if c.endswith(f"_{s}")] for s in SIDES}
+    down = {s: any(touching[i] for i in foot[s]) for s in SIDES}
+    strikes, offs = [], []
+    for t, k, d in zip(ev_t, ev_i, ev_d):
+        k = int(k)
+        if k >= len(contact_names):
+            continue
+        touching[k] = d < 0
+        for s in SIDES:
+            now = any(touching[i] for i in foot[s])
+            if now and not down[s]:
+                strikes.append((float(t), s))
+            elif down[s] and not now:
+                offs.append((float(t), s))
+            down[s] = now
+    return strikes, offs

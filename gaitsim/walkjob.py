@@ -1,0 +1,249 @@
+"""The main job: `gaitsim walk` (and `make run`) simulates the default gait for ten steps and writes
+the time series, a JSON summary, the figures against Winter's data and a stick-figure animation."""
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .cost import cost_of_walk
+from .trajectories import JOINTS, load_reference
+from .walk import SIDES, WalkResult, Walker
+
+G = 9.81
+SUMMARY_KEYS = ("fell", "steps", "distance_m", "speed_m_s", "cadence_steps_min", "stride_length_m",
+                "cost_of_transport_J_kg_m", "peak_grf_y_bw", "peak_heel_compression_mm", "peak_meta_compression_mm")
+
+
+def load_winter_kinetics(root: Path | None = None) -> dict:
+    """Winter's normal-cadence ground reactions (N/kg) and joint moments (N m/kg, converted to our
+    torque signs: hip flexion +, knee extension +, ankle dorsiflexion +) over one cycle."""
+    from .recordings import data_dir
+
+    path = (Path(root) if root is not None else data_dir()) / "winter-normative-gait" / "Winter_normal.csv"
+    rows = [r.split(",") for r in path.read_text(encoding="utf-8-sig").splitlines()[6:] if r.strip(", ")]
+    a = np.array([[float(r[k]) for k in (1, 7, 8, 9, 10, 11)] for r in rows])
+    # Winter: hip and knee moments extensor-positive, ankle plantarflexor-positive.
+    return {"phase": a[:, 0] / 100.0, "grf_x_n_kg": a[:, 1], "grf_y_n_kg": a[:, 2],
+            "torque_n_kg": {"hip": -a[:, 3], "knee": a[:, 4], "ankle": -a[:, 5]}}
+
+
+def winter_reference_values() -> dict:
+    """Winter's normal-cadence figures for the summary (winter-normative-gait and DESIGN.md)."""
+    ref = load_reference("winter-normative-gait")
+    kin = load_winter_kinetics()
+    cadence = 120.0 / ref.period_s
+    return {"speed_m_s": ref.speed_m_s, "cadence_steps_min": cadence, "stride_length_m": ref.speed_m_s * ref.period_s,
+            "peak_grf_y_bw": float(kin["grf_y_n_kg"].max() / G)}
+
+
+def summarize(walker: Walker, result: WalkResult) -> dict:
+    strikes = [t for t, _ in result.heel_strikes]
+    cadence = stride = float("nan")
+    if len(strikes) >= 3:
+        step_time = (strikes[-1] - strikes[0]) / (len(strikes) - 1)
+        cadence = 60.0 / step_time
+        stride = result.speed_m_s() * 2 * step_time
+    w = result.body_mass_kg * G
+    heel = [c for c in walker.model.contact_names if c.startswith("heel")]
+    meta = [c for c in walker.model.contact_names if c.startswith("metatarsal")]
+    peak_grf = max(float(np.max(result.grf[s]["fy"], initial=0.0)) for s in SIDES) / w
+    margaria = cost_of_walk(result, "margaria")
+    effort = cost_of_walk(result, "torque_squared")
+    summary = {
+        "fell": bool(result.fell), "steps": int(result.steps), "distance_m": result.distance_m(),
+        "speed_m_s": result.speed_m_s(), "cadence_steps_min": cadence, "stride_length_m": stride,
+        "cost_of_transport_J_kg_m": margaria["cost_of_transport_J_kg_m"], "peak_grf_y_bw": peak_grf,
+        "peak_heel_compression_mm": max(float(np.max(result.compression_mm[c], initial=0.0)) for c in heel),
+        "peak_meta_compression_mm": max(float(np.max(result.compression_mm[c], initial=0.0)) for c in meta),
+        "fall_reason": result.fall_reason, "duration_s": float(result.time_s[-1]) if len(result.time_s) else 0.0,
+        "cost_of_transport": margaria["cost_of_transport"], "cost_model": "margaria (DESIGN.md section 4)",
+        "positive_work_J": margaria["positive_work_J"], "negative_work_J": margaria["negative_work_J"],
+        "torque_squared_per_kg_m": effort["cost_of_transport_J_kg_m"],
+        "heel_strikes": [[round(t, 4), s] for t, s in result.heel_strikes],
+        "wall_s": result.wall_s, "integrator": {k: result.stats[k] for k in ("steps", "rejected", "rhs_evals", "status_name")},
+    }
+    return summary
+
+
+def write_timeseries(result: WalkResult, out: Path) -> tuple[Path, Path]:
+    npz = out / "walk_timeseries.npz"
+    cols = {"time_s": result.time_s}
+    for k, name in enumerate(result.state_names):
+        cols[name] = result.states[:, k]
+    for k, j in enumerate(f"{j}_{s}" for s in SIDES for j in JOINTS):
+        cols[f"tau_{j}_Nm"] = result.torques_Nm[:, k]
+    cols["phase_rate_per_s"] = result.phase_rate
+    cols["pitch_set_rad"] = result.pitch_set
+    for s in SIDES:
+        cols[f"grf_x_{s}_N"] = result.grf[s]["fx"]
+        cols[f"grf_y_{s}_N"] = result.grf[s]["fy"]
+        cols[f"cop_x_{s}_m"] = result.grf[s]["cop_x"]
+    for c, v in result.compression_mm.items():
+        cols[f"compression_{c}_mm"] = v
+    np.savez_compressed(npz, **cols)
+    path = out / "walk_timeseries.csv"
+    with path.open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(list(cols))
+        for row in zip(*cols.values()):
+            w.writerow([f"{v:.7g}" for v in row])
+    return npz, path
+
+
+def _strides(result: WalkResult, side: str = "r"):
+    """Index ranges of complete strides of one side (heel strike to heel strike)."""
+    t = result.time_s
+    hs = [tt for tt, s in result.heel_strikes if s == side]
+    return [(int(np.searchsorted(t, a)), int(np.searchsorted(t, b))) for a, b in zip(hs, hs[1:])]
+
+
+def _normalized(values, a, b, n=101):
+    x = np.linspace(0, 1, b - a)
+    return np.interp(np.linspace(0, 1, n), x, values[a:b])
+
+
+def figures(walker: Walker, result: WalkResult, out: Path) -> list[Path]:
+    from .plots import save, use_agg
+
+    plt = use_agg()
+    ref = load_reference("winter-normative-gait")
+    kin = load_winter_kinetics()
+    strides = _strides(result, "r")
+    names = list(result.state_names)
+    mass = result.body_mass_kg
+    pct = np.linspace(0, 100, 101)
+    paths = []
+
+    fig, axes = plt.subplots(2, 3, figsize=(14, 7))
+    for k, j in enumerate(JOINTS):
+        ang, tq = axes[0, k], axes[1, k]
+        col = names.index(f"{j}_r")
+        for i, (a, b) in enumerate(strides):
+            ang.plot(pct, np.degrees(_normalized(result.states[:, col], a, b)), color="tab:red", alpha=0.35,
+                     label="simulated (each stride)" if i == 0 else None)
+            tq.plot(pct, _normalized(result.torques_Nm[:, k], a, b), color="tab:red", alpha=0.35,
+                    label="simulated" if i == 0 else None)
+        ang.plot(100 * ref.phase, np.degrees(ref.angles[j]), "k", lw=2, label="Winter (normal cadence)")
+        ang.plot(pct, np.degrees(walker.traj.series[j](pct / 100)), "k:", lw=1, label="tracked trajectory")
+        tq.plot(100 * kin["phase"], kin["torque_n_kg"][j] * mass, "k", lw=2, label=f"Winter x {mass:.0f} kg")
+        ang.set(title=f"right {j} angle", xlabel="% gait cycle", ylabel="deg")
+        tq.set(title=f"right {j} torque", xlabel="% gait cycle", ylabel="N m")
+    axes[0, 0].legend(fontsize=7)
+    axes[1, 0].legend(fontsize=7)
+    fig.suptitle("Joint angles and torques against Winter (seed Fig. 2); our signs: knee flexion negative", fontsize=10)
+    path = out / "joint_angles_torques.png"
+    save(fig, path)
+    paths.append(path)
+
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4))
+    w = mass * G
+    for i, (a, b) in enumerate(strides):
+        axes[0].plot(pct, _normalized(result.grf["r"]["fy"], a, b) / w, color="tab:red", alpha=0.35,
+                     label="simulated (each stride)" if i == 0 else None)
+        axes[1].plot(pct, _normalized(result.grf["r"]["fx"], a, b) / w, color="tab:red", alpha=0.35)
+    axes[0].plot(100 * kin["phase"], kin["grf_y_n_kg"] / G, "k", lw=2, label="Winter (normal cadence)")
+    axes[1].plot(100 * kin["phase"], kin["grf_x_n_kg"] / G, "k", lw=2)
+    axes[0].set(title="right vertical ground reaction", xlabel="% gait cycle", ylabel="body weights")
+    axes[1].set(title="right horizontal ground reaction", xlabel="% gait cycle", ylabel="body weights")
+    axes[0].legend(fontsize=8)
+    fig.suptitle("Ground reactions against Winter (seed Fig. 3)", fontsize=10)
+    path = out / "ground_reactions.png"
+    save(fig, path)
+    paths.append(path)
+
+    fig, axes = plt.subplots(3, 1, figsize=(10, 7), sharex=True)
+    t = result.time_s
+    axes[0].plot(t, -np.degrees(result.states[:, names.index("trunk_pitch")]), label="HAT forward pitch")
+    axes[0].plot(t, np.degrees(result.pitch_set), "--", label="set angle")
+    axes[0].set(ylabel="deg")
+    axes[0].legend(fontsize=8)
+    axes[1].plot(t, result.phase_rate * walker.traj.period_s)
+    axes[1].set(ylabel="relative phase rate")
+    axes[2].plot(t, result.states[:, names.index("hip_x_rate")], label="hip forward velocity")
+    axes[2].plot(t, result.states[:, names.index("speed_estimate")], label="speed estimate")
+    axes[2].set(xlabel="time (s)", ylabel="m/s")
+    axes[2].legend(fontsize=8)
+    for tt, s in result.heel_strikes:
+        for ax in axes:
+            ax.axvline(tt, color="tab:red" if s == "r" else "tab:blue", lw=0.5, alpha=0.5)
+    fig.suptitle("Controller: pitch, phase rate and speed (heel strikes: red right, blue left)"
+                 + (f" — FELL: {result.fall_reason}" if result.fell else ""), fontsize=10)
+    path = out / "controller.png"
+    save(fig, path)
+    paths.append(path)
+    return paths
+
+
+def animation(walker: Walker, result: WalkResult, path: Path, fps: int = 20) -> Path:
+    from matplotlib.animation import FuncAnimation, PillowWriter
+
+    from .plots import draw_stick_figure, use_agg
+
+    plt = use_agg()
+    m = walker.model
+    t = result.time_s
+    stride = max(1, int(round(1.0 / (fps * (t[1] - t[0]))))) if len(t) > 1 else 1
+    frames = np.arange(0, len(t), stride)
+    fig, ax = plt.subplots(figsize=(8, 3.2))
+    x_all = result.states[:, 0]
+
+    def draw(i):
+        ax.clear()
+        ax.axhline(0, color="0.5", lw=1)
+        draw_stick_figure(ax, m, result.states[i, :m.nx], walker.params)
+        ax.set_xlim(x_all[i] - 1.2, x_all[i] + 1.2)
+        ax.set_ylim(-0.05, 1.9)
+        ax.set_aspect("equal")
+        ax.set_title(f"t = {t[i]:.2f} s", fontsize=9)
+        return []
+
+    anim = FuncAnimation(fig, draw, frames=frames, blit=False)
+    anim.save(path, writer=PillowWriter(fps=fps))
+    plt.close(fig)
+    return path
+
+
+def format_summary(summary: dict, winter: dict) -> str:
+    rows = [("fell", "no" if not summary["fell"] else f"YES: {summary['fall_reason']}", ""),
+            ("steps", f"{summary['steps']}", ""),
+            ("distance", f"{summary['distance_m']:.2f} m", ""),
+            ("speed", f"{summary['speed_m_s']:.3f} m/s", f"{winter['speed_m_s']:.3f} m/s"),
+            ("cadence", f"{summary['cadence_steps_min']:.1f} steps/min", f"{winter['cadence_steps_min']:.1f} steps/min"),
+            ("stride length", f"{summary['stride_length_m']:.3f} m", f"{winter['stride_length_m']:.3f} m"),
+            ("cost of transport", f"{summary['cost_of_transport_J_kg_m']:.2f} J/(kg m) "
+                                  f"({summary['cost_of_transport']:.3f})", ""),
+            ("peak vertical GRF", f"{summary['peak_grf_y_bw']:.2f} BW", f"{winter['peak_grf_y_bw']:.2f} BW"),
+            ("peak heel compression", f"{summary['peak_heel_compression_mm']:.1f} mm", "7-10 mm (DESIGN.md)"),
+            ("peak metatarsal compression", f"{summary['peak_meta_compression_mm']:.1f} mm", "about 7 mm (DESIGN.md)"),
+            ("wall time", f"{summary['wall_s'] * 1e3:.0f} ms", "")]
+    width = max(len(r[0]) for r in rows)
+    lines = [f"{'':<{width}}  {'gaitsim':<34} Winter (normal cadence)"]
+    lines += [f"{name:<{width}}  {ours:<34} {theirs}" for name, ours, theirs in rows]
+    return "\n".join(lines)
+
+
+def run_walk(out_dir: str | Path = "out/walk", settings_path=None, trajectories_path=None, steps: int = 10,
+             animate: bool = True) -> dict:
+    from .trajectories import load_trajectories
+    from .walk import load_walk_settings
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    walker = Walker(load_walk_settings(settings_path), load_trajectories(trajectories_path))
+    result = walker.simulate(steps=steps)
+    summary = summarize(walker, result)
+    files = list(write_timeseries(result, out))
+    winter = winter_reference_values()
+    (out / "walk_summary.json").write_text(json.dumps({**summary, "winter": winter}, indent=2,
+                                                      default=lambda v: None if isinstance(v, float) and math.isnan(v) else v))
+    files.append(out / "walk_summary.json")
+    files += figures(walker, result, out)
+    if animate and len(result.time_s) > 1:
+        files.append(animation(walker, result, out / "walk.gif"))
+    print(format_summary(summary, winter))
+    print("wrote " + ", ".join(str(f) for f in files))
+    return summary
