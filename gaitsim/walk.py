@@ -178,11 +178,13 @@ class Walker:
                 + [f"{p} touched the floor" for p in self.watch] + ["the phase reached the last step"])
 
     def initial_state(self) -> np.ndarray:
-        """At right heel contact: joints on the trajectories, HAT at the set lean, lowest sphere
-        `penetration` into the floor, forward at `speed`."""
+        """At right heel contact (phase 0): joints on the trajectories, the whole body pitched so that
+        the leading right heel and the trailing left foot touch together (DESIGN.md section 7), the
+        lowest spheres `penetration` into the floor, forward at `speed`."""
+        from scipy.optimize import brentq
+
         m, ini = self.model, self.settings["initial"]
-        pitch = -self.settings["velocity"]["pitch_set0"]
-        values = {"trunk_pitch": pitch, "hip_y": 1.0}
+        values = {"hip_y": 1.0}
         rates = {"hip_x": ini["speed"], "trunk_pitch": ini["trunk_pitch_rate"]}
         for side, name in (("right", "r"), ("left", "l")):
             ang = self.traj.angles(0.0, side)
@@ -193,6 +195,16 @@ class Walker:
         x = m.state(**values)
         for k, val in rates.items():
             x[m.nq + m.coordinate_names.index(k)] = val
+        pitch = m.coordinate_names.index("trunk_pitch")
+        heel_r = m.contact_names.index("heel_r")
+        left = [m.contact_names.index(c) for c in ("heel_l", "metatarsal_l")]
+
+        def gap(angle):  # the leading heel's height above the trailing foot's lowest sphere
+            x[pitch] = angle
+            c = m.sphere_clearances(x, self.params)
+            return c[heel_r] - c[left].min()
+
+        x[pitch] = brentq(gap, -0.5, 0.5, xtol=1e-10)
         x[m.coordinate_names.index("hip_y")] -= m.sphere_clearances(x, self.params).min() + ini["penetration"]
         y = np.zeros(self.kernel.ny)
         y[:m.nx] = x

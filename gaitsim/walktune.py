@@ -82,6 +82,8 @@ def tune(seed: int = 2, samples: int = 600, iterations: int = 10, processes: int
 
 
 def settings_text(result: dict, command: str) -> str:
+    # The defaults in data/walk.toml are this file's values copied over (the search reads every
+    # other field from data/walk.toml, so the same command gives the same file).
     """The result as a walk settings file (tables that override data/walk.toml)."""
     lines = [f"# Found by: {command} (score {result['score']:.3f})", ""]
     for table, values in result["overrides"].items():
