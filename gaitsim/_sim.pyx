@@ -105,6 +105,7 @@ cdef extern from "gaitsim_integrator.h" nogil:
         int status
         double t_reached
         int nout_filled
+        int stop_event
         char message[256]
     int gs_integrate(int n, gs_rhs_fn f, void *ctx, gs_event_fn events, int nevents, double t0,
                      const double *y0, int nout, const double *t_out, double *y_out, const gs_options *opt,
@@ -483,8 +484,8 @@ cdef class Walk:
     cdef object _system
     cdef readonly int ny, nevents, nx
 
-    def __cinit__(self, System system, fourier, joint_q, joint_input, int pitch_q, int speed_u, int hip_y_q,
-                  watch_points, contact_side, dict c):
+    def __cinit__(self, System system not None, fourier, joint_q, joint_input, int pitch_q, int speed_u,
+                  int hip_y_q, watch_points, contact_side, dict c not None):
         memset(&self.w, 0, sizeof(gs_walk))
         self._system = system  # owns the parameter and input arrays the C points at
         self.w.system = system.s
@@ -502,9 +503,9 @@ cdef class Walk:
             raise ValueError(f"joint_input must hold 6 input indices in [0, {m.ninput})")
         if wp.ndim != 1 or wp.size > 8 or np.any(wp < 0) or np.any(wp >= m.npoint) or m.npoint > 64:
             raise ValueError(f"watch_points must hold at most 8 point indices in [0, {m.npoint})")
-        for q in (pitch_q, hip_y_q):
+        for name, q in (("pitch_q", pitch_q), ("hip_y_q", hip_y_q)):
             if not 0 <= q < m.nq:
-                raise ValueError(f"coordinate index {q} outside [0, {m.nq})")
+                raise ValueError(f"{name} = {q} is outside the coordinate indices [0, {m.nq})")
         if not 0 <= speed_u < m.nx:
             raise ValueError(f"speed_u {speed_u} outside [0, {m.nx})")
         for j in range(6):
@@ -517,6 +518,12 @@ cdef class Walk:
         missing = [k for k in WALK_FIELDS if k not in c]
         if missing:
             raise ValueError(f"controller settings lack {', '.join(missing)}")
+        for k in WALK_FIELDS:
+            if k in ("kp", "kd", "tau_max"):
+                continue
+            v = c[k]
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
+                raise ValueError(f"controller setting {k} must be a finite number, got {v!r}")
         for k in ("kp", "kd", "tau_max"):
             v = np.asarray(c[k], dtype=float)
             if v.shape != (3,) or np.any(v < 0) or not np.all(np.isfinite(v)):
@@ -526,8 +533,10 @@ cdef class Walk:
         for k in ("period", "speed_tau", "rate_max"):
             if not c[k] > 0:
                 raise ValueError(f"{k} must be positive, got {c[k]}")
-        if not c["rate_min"] <= c["rate_max"] or not c["pitch_set_min"] <= c["pitch_set_max"]:
-            raise ValueError("rate_min must not exceed rate_max, nor pitch_set_min pitch_set_max")
+        if not c["rate_min"] <= c["rate_max"]:
+            raise ValueError(f"rate_min {c['rate_min']} exceeds rate_max {c['rate_max']}")
+        if not c["pitch_set_min"] <= c["pitch_set_max"]:
+            raise ValueError(f"pitch_set_min {c['pitch_set_min']} exceeds pitch_set_max {c['pitch_set_max']}")
         self.w.period, self.w.speed_tau = c["period"], c["speed_tau"]
         self.w.balance_gain, self.w.balance_rate_gain = c["balance_gain"], c["balance_rate_gain"]
         self.w.rate_min, self.w.rate_max = c["rate_min"], c["rate_max"]
@@ -540,6 +549,7 @@ cdef class Walk:
             raise ValueError(f"contact_side must give 0 (right) or 1 (left) for each of the {m.ncontact} contacts")
         for k in range(m.ncontact):
             self.w.contact_side[k] = cs[k]
+        self.w.phase_stop = 1e300
         self.nx = m.nx
         self.ny = m.nx + system.s.nz + 2
         self.nevents = gs_walk_nevents(&self.w)
@@ -627,9 +637,11 @@ cdef class Walk:
         with nogil:
             gs_integrate(ny, _walk_rhs, &self.w, _walk_events, nev, t0, &yv[0], nout, &tv[0], &ov[0, 0],
                          &opt, &st, max_events, &etv[0], &eiv[0], &edv[0])
+        self.w.phase_stop = 1e300  # events() outside a run: no phase stop
         n_logged = min(st.events, max_events)
         stats = {"status": st.status, "status_name": STATUS.get(st.status, "?"),
                  "message": st.message.decode("utf-8", "replace"), "t_reached": st.t_reached,
                  "steps": st.steps, "rejected": st.rejected, "rhs_evals": st.rhs_evals, "jacobians": st.jacobians,
-                 "factorizations": st.factorizations, "events": st.events, "nout_filled": st.nout_filled}
+                 "factorizations": st.factorizations, "events": st.events, "nout_filled": st.nout_filled,
+                 "stop_event": st.stop_event}
         return y_out, stats, (ev_t[:n_logged].copy(), ev_i[:n_logged].copy(), ev_d[:n_logged].copy())

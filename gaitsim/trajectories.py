@@ -12,7 +12,7 @@ swing foot, so Winter's swing ankle can scuff. The ankle target gets a dorsiflex
 A sin^2(pi (s - s_to) / (1 - s_to)) over the swing (toe-off phase s_to to the next heel contact),
 and A is the smallest multiple of `amplitude_step_deg` that gives the swing foot's spheres
 `clearance_m` above the stance foot's lowest sphere through mid-swing (the middle 80 % of the
-swing), checked with the model's own kinematics at the mean trunk pitch. Heel contact itself is
+swing), checked with the model's own kinematics with the HAT upright (trunk_pitch 0). Heel contact itself is
 untouched (the bump is zero there).
 """
 from __future__ import annotations

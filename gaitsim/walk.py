@@ -215,56 +215,70 @@ class Walker:
         """Walk until `steps` heel strikes after the start (or for `duration_s`), or a fall.
 
         A walk of so many steps stops at the phase where its last heel strike is due (steps / 2
-        cycles, plus a tenth); if that strike has not come yet, it goes on half a cycle at a time
-        (at most `steps` cycles in all), so no time is spent past the last step."""
+        cycles after the starting phase, plus a tenth); if that strike has not come yet, it goes on
+        half a cycle at a time, for at most 2 `steps` periods in all, so no time is spent past the
+        last step."""
         import time
 
+        if not (isinstance(steps, int) and steps >= 1):
+            raise ValueError(f"steps must be a positive whole number, got {steps!r}")
+        if not dt_out > 0:
+            raise ValueError(f"dt_out must be positive, got {dt_out!r}")
+        if duration_s is not None and not duration_s > dt_out:
+            raise ValueError(f"duration_s must exceed dt_out ({dt_out} s), got {duration_s!r}")
         m = self.model
         y = self.initial_state() if y0 is None else np.asarray(y0, dtype=float)
         y_start = y.copy()
         nc = len(m.contact_names)
         names = self.event_names()
+        phase_event = self.kernel.nevents - 1
         terminal = np.ones(self.kernel.nevents, dtype=int)
         terminal[:nc] = 0
         ig = self.settings["integration"]
         t_max = duration_s if duration_s is not None else steps * self.traj.period_s * 2.0
-        phase_stop = 1e300 if duration_s is not None else steps / 2 + 0.1
+        phase_stop = 1e300 if duration_s is not None else float(y[-2]) + steps / 2 + 0.1
         t0_wall = time.perf_counter()
-        t_start, times, rows, events, stats = 0.0, [], [], ([], [], []), {}
+        t_start, times, rows, events = 0.0, [], [], [[], [], []]
+        totals = dict.fromkeys(("steps", "rejected", "rhs_evals", "jacobians", "factorizations"), 0)
         while True:
             t_out = t_start + np.arange(0.0, t_max - t_start + 1e-12, dt_out)
             Y, stats, (ev_t, ev_i, ev_d) = self.kernel.integrate(
                 t_start, y, t_out, rtol=ig["rtol"], atol=ig["atol"], h_max=ig["h_max"], max_wall_s=ig["max_wall_s"],
                 terminal=terminal, jacobian_max_age=ig["jacobian_max_age"], h_event=ig["h_event"],
                 phase_stop=phase_stop)
+            for k in totals:
+                totals[k] += stats[k]
             n = stats["nout_filled"]
             skip = 1 if times else 0  # a continuation repeats its start row
             times.append(t_out[skip:n])
             rows.append(Y[skip:n])
             for store, new in zip(events, (ev_t, ev_i, ev_d)):
                 store.extend(new.tolist())
-            stopped_by_phase = stats["status"] == 8 and int(ev_i[-1]) == self.kernel.nevents - 1
+            stopped_by_phase = stats["status"] == 8 and stats["stop_event"] == phase_event
             strikes, _ = _steps(m.contact_names, *events, y_start, self.system)
             if not stopped_by_phase or len(strikes) >= steps or n == 0 or t_out[n - 1] >= t_max - 1e-9:
                 break
-            # the last strike is late: go on from the last output row, half a cycle further
+            # The last strike is late: go on from the last output row (just before the stop), half a
+            # cycle further. Events after that row are found again, so drop them here.
             t_start, y = float(t_out[n - 1]), Y[n - 1].copy()
+            keep = [i for i, t in enumerate(events[0]) if t <= t_start]
+            events = [[e[i] for i in keep] for e in events]
             phase_stop += 0.5
+        stats.update(totals)
         wall = time.perf_counter() - t0_wall
         ev_t, ev_i, ev_d = (np.array(e) for e in events)
-        phase_event = self.kernel.nevents - 1
         fell, reason = False, ""
-        if stats["status"] == 8 and int(ev_i[-1]) != phase_event:
+        if stats["status"] == 8 and stats["stop_event"] != phase_event:
             fell = True
-            reason = f"{names[int(ev_i[-1])]} at t = {stats['t_reached']:.3f} s"
+            reason = f"{names[stats['stop_event']]} at t = {stats['t_reached']:.3f} s"
         elif stats["status"] not in (0, 8):
             fell = True
             reason = f"integration failed: {stats['message']}"
-        keep_events = ev_i != phase_event
+        keep_events = ev_i != phase_event if len(ev_i) else np.zeros(0, dtype=bool)
         heel_strikes, toe_offs = _steps(m.contact_names, ev_t[keep_events], ev_i[keep_events], ev_d[keep_events],
                                         y_start, self.system)
-        t = np.concatenate(times) if times else np.zeros(0)
-        Y = np.concatenate(rows) if rows else np.zeros((0, self.kernel.ny))
+        t = np.concatenate(times)
+        Y = np.concatenate(rows)
         t_cut = t[-1] if len(t) else 0.0
         if not fell and duration_s is None and len(heel_strikes) >= steps:
             t_cut = heel_strikes[steps - 1][0]

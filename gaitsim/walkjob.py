@@ -106,12 +106,19 @@ def _normalized(values, a, b, n=101):
     return np.interp(np.linspace(0, 1, n), x, values[a:b])
 
 
-def figures(walker: Walker, result: WalkResult, out: Path) -> list[Path]:
+def winter_available() -> bool:
+    from .recordings import data_dir
+
+    return (data_dir() / "winter-normative-gait" / "Winter_normal.csv").is_file()
+
+
+def figures(walker: Walker, result: WalkResult, out: Path, reference: bool = True) -> list[Path]:
+    """The figures; with reference=False (no ../shared/data) without Winter's curves."""
     from .plots import save, use_agg
 
     plt = use_agg()
-    ref = load_reference("winter-normative-gait")
-    kin = load_winter_kinetics()
+    ref = load_reference("winter-normative-gait") if reference else None
+    kin = load_winter_kinetics() if reference else None
     strides = _strides(result, "r")
     names = list(result.state_names)
     mass = result.body_mass_kg
@@ -127,9 +134,10 @@ def figures(walker: Walker, result: WalkResult, out: Path) -> list[Path]:
                      label="simulated (each stride)" if i == 0 else None)
             tq.plot(pct, _normalized(result.torques_Nm[:, k], a, b), color="tab:red", alpha=0.35,
                     label="simulated" if i == 0 else None)
-        ang.plot(100 * ref.phase, np.degrees(ref.angles[j]), "k", lw=2, label="Winter (normal cadence)")
+        if reference:
+            ang.plot(100 * ref.phase, np.degrees(ref.angles[j]), "k", lw=2, label="Winter (normal cadence)")
+            tq.plot(100 * kin["phase"], kin["torque_n_kg"][j] * mass, "k", lw=2, label=f"Winter x {mass:.0f} kg")
         ang.plot(pct, np.degrees(walker.traj.series[j](pct / 100)), "k:", lw=1, label="tracked trajectory")
-        tq.plot(100 * kin["phase"], kin["torque_n_kg"][j] * mass, "k", lw=2, label=f"Winter x {mass:.0f} kg")
         ang.set(title=f"right {j} angle", xlabel="% gait cycle", ylabel="deg")
         tq.set(title=f"right {j} torque", xlabel="% gait cycle", ylabel="N m")
     axes[0, 0].legend(fontsize=7)
@@ -145,8 +153,9 @@ def figures(walker: Walker, result: WalkResult, out: Path) -> list[Path]:
         axes[0].plot(pct, _normalized(result.grf["r"]["fy"], a, b) / w, color="tab:red", alpha=0.35,
                      label="simulated (each stride)" if i == 0 else None)
         axes[1].plot(pct, _normalized(result.grf["r"]["fx"], a, b) / w, color="tab:red", alpha=0.35)
-    axes[0].plot(100 * kin["phase"], kin["grf_y_n_kg"] / G, "k", lw=2, label="Winter (normal cadence)")
-    axes[1].plot(100 * kin["phase"], kin["grf_x_n_kg"] / G, "k", lw=2)
+    if reference:
+        axes[0].plot(100 * kin["phase"], kin["grf_y_n_kg"] / G, "k", lw=2, label="Winter (normal cadence)")
+        axes[1].plot(100 * kin["phase"], kin["grf_x_n_kg"] / G, "k", lw=2)
     axes[0].set(title="right vertical ground reaction", xlabel="% gait cycle", ylabel="body weights")
     axes[1].set(title="right horizontal ground reaction", xlabel="% gait cycle", ylabel="body weights")
     axes[0].legend(fontsize=8)
@@ -207,16 +216,20 @@ def animation(walker: Walker, result: WalkResult, path: Path, fps: int = 20) -> 
     return path
 
 
+def _ref(winter: dict, key: str, fmt: str) -> str:
+    return fmt.format(winter[key]) if key in winter else "(no ../shared/data)"
+
+
 def format_summary(summary: dict, winter: dict) -> str:
     rows = [("fell", "no" if not summary["fell"] else f"YES: {summary['fall_reason']}", ""),
             ("steps", f"{summary['steps']}", ""),
             ("distance", f"{summary['distance_m']:.2f} m", ""),
-            ("speed", f"{summary['speed_m_s']:.3f} m/s", f"{winter['speed_m_s']:.3f} m/s"),
-            ("cadence", f"{summary['cadence_steps_min']:.1f} steps/min", f"{winter['cadence_steps_min']:.1f} steps/min"),
-            ("stride length", f"{summary['stride_length_m']:.3f} m", f"{winter['stride_length_m']:.3f} m"),
+            ("speed", f"{summary['speed_m_s']:.3f} m/s", _ref(winter, "speed_m_s", "{:.3f} m/s")),
+            ("cadence", f"{summary['cadence_steps_min']:.1f} steps/min", _ref(winter, "cadence_steps_min", "{:.1f} steps/min")),
+            ("stride length", f"{summary['stride_length_m']:.3f} m", _ref(winter, "stride_length_m", "{:.3f} m")),
             ("cost of transport", f"{summary['cost_of_transport_J_kg_m']:.2f} J/(kg m) "
                                   f"({summary['cost_of_transport']:.3f})", ""),
-            ("peak vertical GRF", f"{summary['peak_grf_y_bw']:.2f} BW", f"{winter['peak_grf_y_bw']:.2f} BW"),
+            ("peak vertical GRF", f"{summary['peak_grf_y_bw']:.2f} BW", _ref(winter, "peak_grf_y_bw", "{:.2f} BW")),
             ("peak heel compression", f"{summary['peak_heel_compression_mm']:.1f} mm", "7-10 mm (DESIGN.md)"),
             ("peak metatarsal compression", f"{summary['peak_meta_compression_mm']:.1f} mm", "about 7 mm (DESIGN.md)"),
             ("wall time", f"{summary['wall_s'] * 1e3:.0f} ms", "")]
@@ -224,6 +237,19 @@ def format_summary(summary: dict, winter: dict) -> str:
     lines = [f"{'':<{width}}  {'gaitsim':<34} Winter (normal cadence)"]
     lines += [f"{name:<{width}}  {ours:<34} {theirs}" for name, ours, theirs in rows]
     return "\n".join(lines)
+
+
+def _finite(v):
+    """JSON has no NaN: undefined figures (a cadence of fewer than three strikes) become null."""
+    if isinstance(v, dict):
+        return {k: _finite(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_finite(x) for x in v]
+    if isinstance(v, (float, np.floating)):
+        return float(v) if math.isfinite(v) else None
+    if isinstance(v, np.integer):
+        return int(v)
+    return v
 
 
 def run_walk(out_dir: str | Path = "out/walk", settings_path=None, trajectories_path=None, steps: int = 10,
@@ -237,11 +263,13 @@ def run_walk(out_dir: str | Path = "out/walk", settings_path=None, trajectories_
     result = walker.simulate(steps=steps)
     summary = summarize(walker, result)
     files = list(write_timeseries(result, out))
-    winter = winter_reference_values()
-    (out / "walk_summary.json").write_text(json.dumps({**summary, "winter": winter}, indent=2,
-                                                      default=lambda v: None if isinstance(v, float) and math.isnan(v) else v))
+    reference = winter_available()
+    if not reference:
+        print("note: winter-normative-gait not found (set GAITSIM_DATA): figures and summary without Winter's values")
+    winter = winter_reference_values() if reference else {}
+    (out / "walk_summary.json").write_text(json.dumps(_finite({**summary, "winter": winter}), indent=2, allow_nan=False))
     files.append(out / "walk_summary.json")
-    files += figures(walker, result, out)
+    files += figures(walker, result, out, reference)
     if animate and len(result.time_s) > 1:
         files.append(animation(walker, result, out / "walk.gif"))
     print(format_summary(summary, winter))

@@ -210,3 +210,19 @@ def test_cli_walk_with_a_bad_settings_file_fails_cleanly(tmp_path, capsys):
     assert main(["walk", "--settings", str(bad), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
     assert "bad.toml" in err and "joints.kd" in err
+
+
+def test_a_walk_that_starts_fallen_stops_at_once():
+    r = Walker(load_walk_settings(overrides={"fall": {"hip_min": 5.0}})).simulate(steps=10)
+    assert r.fell and r.fall_reason.startswith("hip below hip_min at t = 0.000") and len(r.time_s) == 1
+
+
+def test_walk_kernel_refuses_bad_arguments(walker):
+    from gaitsim import _sim
+
+    with pytest.raises(TypeError):
+        _sim.Walk(None, np.zeros((3, 11)), range(6), range(6), 2, 9, 1, [], [0, 0, 1, 1], {})
+    with pytest.raises(ValueError, match="steps must be a positive whole number"):
+        walker.simulate(steps=0)
+    with pytest.raises(ValueError, match="dt_out must be positive"):
+        walker.simulate(dt_out=0.0)

@@ -37,7 +37,7 @@ typedef struct gs_options {
     double max_wall_s;      /* 0: unlimited */
     int jacobian_max_age;   /* W-method: accepted steps a Jacobian is reused (1: every step) */
     int restart_on_events;  /* locate each event and restart the step there (1) or only record (0) */
-    const int *terminal;    /* per event: stop the integration at it (nonzero); NULL: none stops it */
+    const int *terminal;    /* per event: stop where it falls through zero (nonzero); NULL: none stops */
 } gs_options;
 
 typedef struct gs_stats {
@@ -45,6 +45,7 @@ typedef struct gs_stats {
     int status;             /* enum gs_status */
     double t_reached;
     int nout_filled;        /* output rows written (the rest are NaN on failure) */
+    int stop_event;         /* the terminal event that stopped it (GS_STOPPED), else -1 */
     char message[256];
 } gs_stats;
 

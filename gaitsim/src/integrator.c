@@ -219,6 +219,7 @@ int gs_integrate(int n, gs_rhs_fn f, void *ctx, gs_event_fn events, int nevents,
                  int max_events, double *event_t, int *event_index, int *event_dir)
 {
     memset(st, 0, sizeof(*st));
+    st->stop_event = -1;
     if (n <= 0 || nout <= 0 || !f || !y0 || !t_out || !y_out || !(opt->rtol > 0.0) || !(opt->atol > 0.0) ||
         opt->method < 0 || opt->method >= (int)(sizeof TABLEAUS / sizeof TABLEAUS[0]) ||
         (nevents > 0 && !events) || nevents < 0 || (max_events > 0 && !(event_t && event_index && event_dir)))
@@ -284,6 +285,16 @@ int gs_integrate(int n, gs_rhs_fn f, void *ctx, gs_event_fn events, int nevents,
         events(ctx, t, y, w.gprev);
         for (int k = 0; k < nevents; ++k)
             w.sign[k] = w.gprev[k] >= 0.0 ? 1 : -1;
+        for (int k = 0; k < nevents && opt->terminal; ++k)
+            if (opt->terminal[k] && !(w.gprev[k] > 0.0)) {  /* already past it: stop before starting */
+                memcpy(y_out, y, sizeof(double) * n);
+                st->nout_filled = t_out[0] <= t ? 1 : 0;
+                st->stop_event = k;
+                finish(st, GS_STOPPED, t, "terminal event %g is not positive at the start, t = %.9g s", k);
+                free(block);
+                free(iblock);
+                return st->status;
+            }
     }
     while (out_i < nout && t_out[out_i] <= t) {
         memcpy(y_out + (size_t)out_i * n, y, sizeof(double) * n);
@@ -507,17 +518,18 @@ int gs_integrate(int n, gs_rhs_fn f, void *ctx, gs_event_fn events, int nevents,
                 else
                     w.theta[k] = 2.0;
         }
-        int stop = -1;  /* a terminal event among those logged now */
-        if (restart && opt->terminal)
+        int stop = -1;  /* a terminal event falling through zero at the first crossing */
+        if (ncross > 0 && opt->terminal)
             for (int k = 0; k < nevents && stop < 0; ++k)
-                if (opt->terminal[k] && w.theta[k] <= theta_first)
+                if (opt->terminal[k] && w.theta[k] <= theta_first && w.sign[k] > 0)
                     stop = k;
         if (ncross > 0)
             log_events(nevents, w.theta, t, h, w.sign, st, max_events, event_t, event_index, event_dir);
         st->steps++;
         failures = 0;
         if (stop >= 0) {
-            memcpy(y, w.ytry, sizeof(double) * n);
+            memcpy(y, restart ? w.ytry : w.ynew, sizeof(double) * n);
+            st->stop_event = stop;
             status = finish(st, GS_STOPPED, t_stop, "stopped at terminal event %g at t = %.9g s", stop);
             break;
         }
@@ -559,9 +571,11 @@ int gs_integrate(int n, gs_rhs_fn f, void *ctx, gs_event_fn events, int nevents,
     st->nout_filled = out_i;
     if (status == GS_SUCCESS)
         finish(st, GS_SUCCESS, t, NULL, 0);
-    if (st->events > max_events && status == GS_SUCCESS)
-        snprintf(st->message, sizeof st->message, "integrated to t = %.9g s; %ld events, only the first %d logged",
-                 t, st->events, max_events);
+    if (st->events > max_events) {
+        size_t used = strlen(st->message);
+        snprintf(st->message + used, sizeof st->message - used, "; %ld events, only the first %d logged",
+                 st->events, max_events);
+    }
     free(block);
     free(iblock);
     return st->status;
