@@ -189,6 +189,26 @@ def bristle_along(dict p, t, slip, fn, double z0=0.0, double h_max=1e-3):
     return out
 
 
+def _event_buffers(int max_events):
+    """Room for the integrator's event log: times, event indices, directions."""
+    n = max(max_events, 1)
+    return np.empty(n), np.empty(n, dtype=np.intc), np.empty(n, dtype=np.intc)
+
+
+def _logged_events(ev_t, ev_i, ev_d, long events, int max_events):
+    """The logged part of the event buffers (at most max_events), as fresh arrays."""
+    n = max(0, min(events, max_events))
+    return ev_t[:n].copy(), ev_i[:n].copy(), ev_d[:n].copy()
+
+
+cdef dict _stats(const gs_stats *st):
+    return {"status": st.status, "status_name": STATUS.get(st.status, "?"),
+            "message": st.message.decode("utf-8", "replace"), "t_reached": st.t_reached,
+            "steps": st.steps, "rejected": st.rejected, "rhs_evals": st.rhs_evals, "jacobians": st.jacobians,
+            "factorizations": st.factorizations, "events": st.events, "nout_filled": st.nout_filled,
+            "stop_event": st.stop_event}
+
+
 cdef int _rhs(void *ctx, double t, const double *y, double *ydot) noexcept nogil:
     return gs_system_rhs(<const gs_system *> ctx, t, y, ydot)
 
@@ -322,9 +342,7 @@ cdef class System:
         if method not in METHODS:
             raise ValueError(f"method must be one of {sorted(METHODS)}, got {method!r}")
         y_out = np.empty((ta.shape[0], self.ny))
-        ev_t = np.empty(max(max_events, 1))
-        ev_i = np.empty(max(max_events, 1), dtype=np.intc)
-        ev_d = np.empty(max(max_events, 1), dtype=np.intc)
+        ev_t, ev_i, ev_d = _event_buffers(max_events)
         cdef const double[::1] yv = ya
         cdef const double[::1] tv = ta
         cdef double[:, ::1] ov = y_out
@@ -343,12 +361,7 @@ cdef class System:
         with nogil:
             gs_integrate(self.ny, _rhs, &self.s, _clearance, nev, t0, &yv[0], nout, &tv[0], &ov[0, 0],
                          &opt, &st, max_events, &etv[0], &eiv[0], &edv[0])
-        n_logged = min(st.events, max_events)
-        stats = {"status": st.status, "status_name": STATUS.get(st.status, "?"),
-                 "message": st.message.decode("utf-8", "replace"), "t_reached": st.t_reached,
-                 "steps": st.steps, "rejected": st.rejected, "rhs_evals": st.rhs_evals, "jacobians": st.jacobians,
-                 "factorizations": st.factorizations, "events": st.events, "nout_filled": st.nout_filled}
-        return y_out, stats, (ev_t[:n_logged].copy(), ev_i[:n_logged].copy(), ev_d[:n_logged].copy())
+        return y_out, _stats(&st), _logged_events(ev_t, ev_i, ev_d, st.events, max_events)
 
 
     def integrate_driven(self, free, t_sample, q, u, a, y0, t_out, double rtol=1e-6, double atol=1e-8,
@@ -391,9 +404,7 @@ cdef class System:
         d.nsample = ts.shape[0]
         d.t, d.q, d.u, d.a = &tsv[0], &qv[0, 0], &uv[0, 0], &av[0, 0]
         reduced = np.empty((ta.shape[0], ny))
-        ev_t = np.empty(max(max_events, 1))
-        ev_i = np.empty(max(max_events, 1), dtype=np.intc)
-        ev_d = np.empty(max(max_events, 1), dtype=np.intc)
+        ev_t, ev_i, ev_d = _event_buffers(max_events)
         cdef const double[::1] yv = ya
         cdef const double[::1] tv = ta
         cdef double[:, ::1] rv = reduced
@@ -419,12 +430,7 @@ cdef class System:
         with nogil:
             for i in range(filled):
                 gs_driven_full_state(&d, tv[i], &rv[i, 0], &fv[i, 0])
-        n_logged = min(st.events, max_events)
-        stats = {"status": st.status, "status_name": STATUS.get(st.status, "?"),
-                 "message": st.message.decode("utf-8", "replace"), "t_reached": st.t_reached,
-                 "steps": st.steps, "rejected": st.rejected, "rhs_evals": st.rhs_evals, "jacobians": st.jacobians,
-                 "factorizations": st.factorizations, "events": st.events, "nout_filled": st.nout_filled}
-        return full, stats, (ev_t[:n_logged].copy(), ev_i[:n_logged].copy(), ev_d[:n_logged].copy())
+        return full, _stats(&st), _logged_events(ev_t, ev_i, ev_d, st.events, max_events)
 
 
 def _check_contact(int i, dict c, int ninput):
@@ -612,9 +618,7 @@ cdef class Walk:
         if term.shape != (self.nevents,):
             raise ValueError(f"terminal must flag each of the {self.nevents} events")
         y_out = np.full((ta.shape[0], self.ny), np.nan)
-        ev_t = np.empty(max(max_events, 1))
-        ev_i = np.empty(max(max_events, 1), dtype=np.intc)
-        ev_d = np.empty(max(max_events, 1), dtype=np.intc)
+        ev_t, ev_i, ev_d = _event_buffers(max_events)
         cdef const double[::1] yv = ya
         cdef const double[::1] tv = ta
         cdef double[:, ::1] ov = y_out
@@ -638,10 +642,4 @@ cdef class Walk:
             gs_integrate(ny, _walk_rhs, &self.w, _walk_events, nev, t0, &yv[0], nout, &tv[0], &ov[0, 0],
                          &opt, &st, max_events, &etv[0], &eiv[0], &edv[0])
         self.w.phase_stop = 1e300  # events() outside a run: no phase stop
-        n_logged = min(st.events, max_events)
-        stats = {"status": st.status, "status_name": STATUS.get(st.status, "?"),
-                 "message": st.message.decode("utf-8", "replace"), "t_reached": st.t_reached,
-                 "steps": st.steps, "rejected": st.rejected, "rhs_evals": st.rhs_evals, "jacobians": st.jacobians,
-                 "factorizations": st.factorizations, "events": st.events, "nout_filled": st.nout_filled,
-                 "stop_event": st.stop_event}
-        return y_out, stats, (ev_t[:n_logged].copy(), ev_i[:n_logged].copy(), ev_d[:n_logged].copy())
+        return y_out, _stats(&st), _logged_events(ev_t, ev_i, ev_d, st.events, max_events)

@@ -16,6 +16,7 @@ import numpy as np
 
 from . import _sim
 from .model import Model
+from .tomlfiles import overlay, read_toml
 
 DEFAULTS_FILE = Path(__file__).parent / "data" / "contact.toml"
 NORMAL_LAWS = ("impact", "volumetric")
@@ -40,22 +41,7 @@ def load_settings(path: str | Path | None = None) -> dict:
     where = str(DEFAULTS_FILE)
     if path is not None:
         where = str(path)
-        try:
-            user = tomllib.loads(Path(path).read_text())
-        except OSError as exc:
-            raise ContactSettingsError(f"{path}: cannot read contact settings: {exc.strerror}") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise ContactSettingsError(f"{path}: not valid TOML: {exc}") from None
-        for table, values in user.items():
-            if table not in settings:
-                raise ContactSettingsError(f"{path}: unknown table [{table}]; expected {sorted(settings)}")
-            if not isinstance(values, dict):
-                raise ContactSettingsError(f"{path}: [{table}] must be a table")
-            for key in values:
-                if key not in settings[table]:
-                    raise ContactSettingsError(f"{path}: [{table}]: unknown field '{key}'; "
-                                               f"expected {sorted(settings[table])}")
-            settings[table].update(values)
+        overlay(settings, read_toml(path, ContactSettingsError, "contact settings"), where, ContactSettingsError)
     validate_settings(settings, where)
     return settings
 
@@ -143,3 +129,21 @@ class ContactSystem:
         """Per output name (penetration, normal_force, ...), an (n, ncontact) array."""
         out = self.kernel.contact_outputs(Y)
         return {name: out[:, :, k] for k, name in enumerate(_sim.CONTACT_OUTPUTS)}
+
+    def ground_reaction(self, Y, outputs: dict, contacts=None, min_load_n: float = 0.0) -> dict[str, np.ndarray]:
+        """The summed ground reaction fx, fy (N) of the named contacts (default: all) at states Y,
+        given their `outputs` (contact_outputs(Y)), and its centre of pressure cop_x (m): where on
+        the floor (y = 0) the contact forces, acting at the sphere centres with their moments, have
+        the same moment. NaN while fy <= min_load_n."""
+        m = self.model
+        idx = [m.contact_names.index(c) for c in (contacts or m.contact_names)]
+        Y = np.atleast_2d(Y)
+        centres = np.zeros((len(Y), len(m.contact_names), 2))
+        for i, y in enumerate(Y):
+            centres[i] = m.contact_kinematics(y[:m.nx], self.params)[:, :2]
+        fx, fy, mz = (outputs[k][:, idx] for k in ("fx", "fy", "mz"))
+        moment = (centres[:, idx, 0] * fy - centres[:, idx, 1] * fx + mz).sum(axis=1)
+        total_y = fy.sum(axis=1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            cop = np.where(total_y > min_load_n, moment / total_y, np.nan)
+        return {"fx": fx.sum(axis=1), "fy": total_y, "cop_x": cop}

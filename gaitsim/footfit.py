@@ -206,14 +206,9 @@ class DrivenFoot:
         elif self.friction == "bristle":
             y = np.hstack([y, self._bristle_states(system, rec.time_s, y)])
         out = system.contact_outputs(y)
-        kin = self.model.contact_kinematics  # sphere centres, for the moment about the origin
-        centres = np.array([kin(s[: self.model.nx], system.params)[:, :2] for s in y])
-        fx, fy = out["fx"].sum(axis=1), out["fy"].sum(axis=1)
-        moment = (centres[:, :, 0] * out["fy"] - centres[:, :, 1] * out["fx"] + out["mz"]).sum(axis=1)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            cop = np.where(fy > 0, moment / fy, np.nan)
-        cop = cop + rec.ground_velocity_x_m_s * (rec.time_s - rec.time_s[0])  # back to the recording's frame
-        return {"grf_x_N": fx, "grf_y_N": fy, "cop_x_m": cop, "penetration_m": out["penetration"]}
+        grf = system.ground_reaction(y, out)
+        cop = grf["cop_x"] + rec.ground_velocity_x_m_s * (rec.time_s - rec.time_s[0])  # back to the recording's frame
+        return {"grf_x_N": grf["fx"], "grf_y_N": grf["fy"], "cop_x_m": cop, "penetration_m": out["penetration"]}
 
     def residuals(self, rec, sim, limits: bool) -> np.ndarray:
         weight = rec.body_mass_kg * G

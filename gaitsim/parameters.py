@@ -14,10 +14,11 @@ A parameter file (TOML) may set the subject and override single parameters by na
 from __future__ import annotations
 
 import math
-import tomllib
 from pathlib import Path
 
 import numpy as np
+
+from .tomlfiles import read_toml
 
 _POSITIVE = ("m_", "l_", "I_", "g")  # masses, lengths, inertias and gravity must be > 0
 
@@ -94,12 +95,7 @@ def anthropometric(metadata: dict, body_mass_kg: float | None = None, height_m: 
 def load_parameter_file(metadata: dict, path: str | Path) -> Parameters:
     """Read a parameter file (see module docstring); every error names the file and the field."""
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except OSError as exc:
-        raise ParameterFileError(f"{path}: cannot read parameter file: {exc.strerror}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ParameterFileError(f"{path}: not valid TOML: {exc}") from None
+    data = read_toml(path, ParameterFileError, "parameter file")
     unknown = set(data) - {"subject", "parameters"}
     if unknown:
         raise ParameterFileError(f"{path}: unknown table(s) {sorted(unknown)}; expected [subject] and [parameters]")

@@ -450,10 +450,10 @@ def load_gait2354_walk(root: Path | None = None, threshold_n: float = 20.0) -> l
     mass = _mass_from_impulse(tg, grf["ground_force_vy"], threshold_n, str(folder))
     out = []
     for side, prefix, key in (("right", "R", ""), ("left", "L", "1_")):
-        sag = lambda names: np.stack([markers[f"{prefix}.{m}"][:, :2] for m in names], axis=1)  # noqa: E731
-        ankle_all, residual = functional_joint_centre(
-            sag(("Shank.Upper", "Shank.Front", "Shank.Rear")),
-            sag(("Heel", "Midfoot.Sup", "Midfoot.Lat", "Toe.Tip", "Toe.Lat", "Toe.Med")))
+        shank, foot = (np.stack([markers[f"{prefix}.{m}"][:, :2] for m in names], axis=1)  # sagittal x, y
+                       for names in (("Shank.Upper", "Shank.Front", "Shank.Rear"),
+                                     ("Heel", "Midfoot.Sup", "Midfoot.Lat", "Toe.Tip", "Toe.Lat", "Toe.Med")))
+        ankle_all, residual = functional_joint_centre(shank, foot)
         heel_all = markers[f"{prefix}.Heel"][:, :2]
         meta_all = (markers[f"{prefix}.Toe.Lat"][:, :2] + markers[f"{prefix}.Toe.Med"][:, :2]) / 2
         stances = _stances(grf[f"{key}ground_force_vy"], threshold_n)

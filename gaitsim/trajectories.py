@@ -17,14 +17,13 @@ untouched (the bump is zero there).
 """
 from __future__ import annotations
 
-import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from .recordings import RecordingError, data_dir
+from .tomlfiles import finite_number, read_toml
 
 JOINTS = ("hip", "knee", "ankle")
 HARMONICS = 5
@@ -164,22 +163,12 @@ class Trajectories:
 def load_trajectories(path: str | Path | None = None) -> Trajectories:
     """Read a trajectory file (default: the committed fit); every problem names the file and field."""
     path = Path(path) if path is not None else DEFAULT_FILE
-    try:
-        data = tomllib.loads(path.read_text())
-    except OSError as exc:
-        raise TrajectoryFileError(f"{path}: cannot read trajectories: {exc.strerror}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise TrajectoryFileError(f"{path}: not valid TOML: {exc}") from None
+    data = read_toml(path, TrajectoryFileError, "trajectories")
 
     def number(table, key, where, positive=False):
         if key not in table:
             raise TrajectoryFileError(f"{path}: missing field '{where}{key}'")
-        v = table[key]
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise TrajectoryFileError(f"{path}: field '{where}{key}' must be a finite number, got {v!r}")
-        if positive and v <= 0:
-            raise TrajectoryFileError(f"{path}: field '{where}{key}' must be positive, got {v!r}")
-        return float(v)
+        return finite_number(table[key], str(path), f"{where}{key}", TrajectoryFileError, positive)
 
     series = {}
     for j in JOINTS:
@@ -193,8 +182,7 @@ def load_trajectories(path: str | Path | None = None) -> Trajectories:
             if not isinstance(v, list) or len(v) != HARMONICS:
                 raise TrajectoryFileError(f"{path}: field '{j}.{key}' must be a list of {HARMONICS} numbers, got {v!r}")
             for i, x in enumerate(v):
-                if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
-                    raise TrajectoryFileError(f"{path}: field '{j}.{key}[{i}]' must be a finite number, got {x!r}")
+                finite_number(x, str(path), f"{j}.{key}[{i}]", TrajectoryFileError)
             ab.append(np.array(v, dtype=float))
         series[j] = FourierSeries(c0, *ab)
     toe_off = number(data, "toe_off_phase", "")

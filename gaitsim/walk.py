@@ -17,6 +17,7 @@ import numpy as np
 from . import _sim
 from .contact import ContactSystem, load_settings
 from .model import load_model
+from .tomlfiles import finite_number, overlay, read_toml
 from .trajectories import JOINTS, Trajectories, load_trajectories
 
 DEFAULTS_FILE = Path(__file__).parent / "data" / "walk.toml"
@@ -29,13 +30,7 @@ class WalkSettingsError(ValueError):
 
 def _check(settings: dict, where: str) -> None:
     def num(table, key, positive=False, nonneg=False):
-        v = settings[table][key]
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise WalkSettingsError(f"{where}: field '{table}.{key}' must be a finite number, got {v!r}")
-        if positive and v <= 0:
-            raise WalkSettingsError(f"{where}: field '{table}.{key}' must be positive, got {v!r}")
-        if nonneg and v < 0:
-            raise WalkSettingsError(f"{where}: field '{table}.{key}' must not be negative, got {v!r}")
+        finite_number(settings[table][key], where, f"{table}.{key}", WalkSettingsError, positive, nonneg)
 
     for key in ("kp", "kd", "tau_max"):
         v = settings["joints"][key]
@@ -80,25 +75,11 @@ def load_walk_settings(path: str | Path | None = None, overrides: dict | None = 
     """The defaults, updated with a user file's tables and then `overrides` ({table: {field: v}})."""
     settings = tomllib.loads(DEFAULTS_FILE.read_text())
     where = str(DEFAULTS_FILE)
-    layers = []
     if path is not None:
         where = str(path)
-        try:
-            layers.append(tomllib.loads(Path(path).read_text()))
-        except OSError as exc:
-            raise WalkSettingsError(f"{path}: cannot read walk settings: {exc.strerror}") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise WalkSettingsError(f"{path}: not valid TOML: {exc}") from None
+        overlay(settings, read_toml(path, WalkSettingsError, "walk settings"), where, WalkSettingsError)
     if overrides:
-        layers.append(overrides)
-    for layer in layers:
-        for table, values in layer.items():
-            if table not in settings or not isinstance(values, dict):
-                raise WalkSettingsError(f"{where}: unknown table [{table}]; expected {sorted(settings)}")
-            for key, value in values.items():
-                if key not in settings[table]:
-                    raise WalkSettingsError(f"{where}: [{table}]: unknown field '{key}'; expected {sorted(settings[table])}")
-                settings[table][key] = value
+        overlay(settings, overrides, where, WalkSettingsError)
     _check(settings, where)
     return settings
 
@@ -289,23 +270,12 @@ class Walker:
 
     def _result(self, t, Y, heel_strikes, toe_offs, fell, reason, stats, wall) -> WalkResult:
         m = self.model
-        tau, rate, pset = self.kernel.control(Y) if len(t) else (np.zeros((0, 6)), np.zeros(0), np.zeros(0))
-        out = self.system.contact_outputs(Y[:, :self.system.ny]) if len(t) else None
-        grf, comp = {}, {}
-        p = np.asarray(self.params, dtype=float)
-        kin = np.array([m.contact_kinematics(y[:m.nx], p) for y in Y]) if len(t) else np.zeros((0, 4, 6))
-        for s in SIDES:
-            idx = [m.contact_names.index(f"{c}_{s}") for c in ("heel", "metatarsal")]
-            if out is None:
-                grf[s] = {"fx": np.zeros(0), "fy": np.zeros(0), "cop_x": np.zeros(0)}
-                continue
-            fx, fy = out["fx"][:, idx].sum(axis=1), out["fy"][:, idx].sum(axis=1)
-            moment = (kin[:, idx, 0] * out["fy"][:, idx] - kin[:, idx, 1] * out["fx"][:, idx] + out["mz"][:, idx]).sum(axis=1)
-            with np.errstate(invalid="ignore", divide="ignore"):
-                cop = np.where(fy > 1.0, moment / fy, np.nan)
-            grf[s] = {"fx": fx, "fy": fy, "cop_x": cop}
-        for i, c in enumerate(m.contact_names):
-            comp[c] = 1e3 * np.maximum(out["penetration"][:, i], 0.0) if out is not None else np.zeros(0)
+        tau, rate, pset = self.kernel.control(Y)
+        system_states = Y[:, :self.system.ny]
+        out = self.system.contact_outputs(system_states)
+        grf = {s: self.system.ground_reaction(system_states, out, [c for c in m.contact_names if c.endswith(f"_{s}")],
+                                              min_load_n=1.0) for s in SIDES}
+        comp = {c: 1e3 * np.maximum(out["penetration"][:, i], 0.0) for i, c in enumerate(m.contact_names)}
         return WalkResult(t, Y, self.state_names, tau, rate, pset, grf, comp, heel_strikes, toe_offs, fell, reason,
                           stats, m.body_mass(self.params), wall)
 

@@ -62,7 +62,7 @@ def _airborne(walker, pitch_forward=0.0, speed=1.3, phase=0.2):
     """A state high above the floor (no contact), on the trajectories at `phase`."""
     m = walker.model
     y = np.zeros(walker.kernel.ny)
-    for side, name, shift in (("right", "r", 0.0), ("left", "l", 0.0)):
+    for side, name in (("right", "r"), ("left", "l")):
         ang = walker.traj.angles(phase, side)
         for j in ("hip", "knee", "ankle"):
             y[m.coordinate_names.index(f"{j}_{name}")] = float(ang[j])
