@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
 # Re-install (and so re-compile) when the build definition or any compiled source changes.
-BUILD_INPUTS := pyproject.toml $(wildcard gaitsim/*.pyx gaitsim/include/*.h gaitsim/src/*.c) \
+BUILD_INPUTS := pyproject.toml tools/setup.sh $(wildcard gaitsim/*.pyx gaitsim/include/*.h gaitsim/src/*.c) \
                 $(wildcard generated/*/*.c) $(wildcard generated/*/*.h)
 STAMP  := $(VENV)/.installed
 
@@ -11,11 +11,10 @@ STAMP  := $(VENV)/.installed
 
 setup: $(STAMP)
 
+# tools/setup.sh prints two lines (what it installs, how long it took) or the failing step; pip's
+# own output goes to .venv/setup.log.
 $(STAMP): $(BUILD_INPUTS)
-	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet "setuptools>=77" "Cython>=3.0.11" wheel
-	$(PY) -m pip install --quiet --no-build-isolation -e ".[generate,test,bench]"
+	@bash tools/setup.sh $(PYTHON) $(VENV) generate,test,bench
 	@touch $(STAMP)
 
 # Regenerate the committed C from modelgen/specs, then rebuild the extensions.

@@ -30,7 +30,7 @@ def sled(tmp_path_factory):
     from pathlib import Path
 
     from gaitsim._kernels import Kernel
-    from gaitsim.model import Model
+    from gaitsim.core.model import Model
     from modelgen.build import compile_model, import_extension
     from modelgen.derive import derive
     from modelgen.emit import emit

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from gaitsim import _sim
-from gaitsim.contact import ContactSettingsError, ContactSystem, load_settings
+from gaitsim.core.contact import ContactSettingsError, ContactSystem, load_settings
 
 # --- plain numpy versions of shared/DESIGN.md section 4, written independently of src/contact.c ---
 

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from gaitsim.statics import NoEquilibrium, equilibrium, standing_pose
+from gaitsim.core.statics import NoEquilibrium, equilibrium, standing_pose
 
 from .conftest import random_states
 

@@ -2,9 +2,10 @@
 import numpy as np
 import pytest
 
-from gaitsim.contact import load_settings
-from gaitsim.footfit import DrivenFoot, FootParameters, foot_states
-from gaitsim.recordings import FootRecording, data_dir
+from gaitsim.core.contact import load_settings
+from gaitsim.foot.fit import DrivenFoot, FootParameters, foot_states
+from gaitsim.core.datafolder import data_dir
+from gaitsim.foot.recording import FootRecording
 
 needs_data = pytest.mark.skipif(not data_dir().is_dir(), reason=f"recordings folder {data_dir()} absent (set GAITSIM_DATA)")
 
@@ -117,14 +118,14 @@ def test_on_a_treadmill_the_slip_is_against_the_belt(tmp_path):
     assert np.abs(belt["grf_x_N"][5:-5]).max() < 1e-3
     # and the header survives a round trip
     rec.write(tmp_path / "t.csv")
-    from gaitsim.recordings import read_recording
+    from gaitsim.foot.recording import read_recording
 
     assert read_recording(tmp_path / "t.csv").ground_velocity_x_m_s == -1.1
 
 
 def test_held_out_validation_on_synthetic_stances_of_one_subject():
     """Three synthetic stances of one made-up foot: fitted on two, the third is predicted."""
-    from gaitsim.footfit import held_out
+    from gaitsim.foot.fit import held_out
 
     foot = DrivenFoot("foot_rigid2", "impact")
     truth = _truth(foot)
@@ -163,7 +164,7 @@ def test_bristle_driven_foot_sticks_then_slides():
 def test_toe_model_hangs_its_toes_on_the_mtp_spring():
     """Foot held still in the air: the toes sag until the MTP spring holds their weight,
     theta = -m g c / k (small angle, hand-computed), and no ground force acts."""
-    from gaitsim.footfit import TOE_JOINT
+    from gaitsim.foot.fit import TOE_JOINT
 
     foot = DrivenFoot("foot_toe", "impact")
     p = foot.base_params
@@ -198,8 +199,8 @@ def test_toe_integrated_in_c_matches_an_independent_python_integration():
     right-hand side built from the model's M and f, the toe's row solved by hand."""
     from scipy.integrate import solve_ivp
 
-    from gaitsim.footfit import TOE_JOINT, base_splines
-    from gaitsim.recordings import load_winter_appendix_a
+    from gaitsim.foot.fit import TOE_JOINT, base_splines
+    from gaitsim.foot.datasets import load_winter_appendix_a
 
     (rec,) = load_winter_appendix_a()
     foot = DrivenFoot("foot_toe", "volumetric")

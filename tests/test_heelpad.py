@@ -4,9 +4,9 @@ import shutil
 import numpy as np
 import pytest
 
-from gaitsim import heelpad
+from gaitsim.foot import heelpad
 from gaitsim._sim import volumetric_force
-from gaitsim.recordings import RecordingError, data_dir
+from gaitsim.core.datafolder import RecordingError, data_dir
 
 ROOT = data_dir() / heelpad.DATASET
 needs_data = pytest.mark.skipif(not ROOT.is_dir(), reason=f"{ROOT} absent (set GAITSIM_DATA)")

@@ -4,9 +4,9 @@ import tracemalloc
 import numpy as np
 import pytest
 
-from gaitsim.contact import ContactSystem
-from gaitsim.drop import drop_system, output_times, relative_error, signals
-from gaitsim.simulate import BACKENDS, simulate
+from gaitsim.core.contact import ContactSystem
+from gaitsim.studies.drop import drop_system, output_times, relative_error, signals
+from gaitsim.core.simulate import BACKENDS, simulate
 
 
 @pytest.fixture(scope="module")
@@ -140,7 +140,7 @@ def test_every_backend_runs_the_same_system(drop, drop_reference, backend):
 
 
 def test_the_make_run_job_writes_its_files_and_comes_to_rest_on_its_feet(tmp_path):
-    from gaitsim.drop import run_job
+    from gaitsim.studies.drop import run_job
 
     summary = run_job(tmp_path, quiet=True)
     for name in ("trajectory.npz", "summary.json", "drop.png"):
@@ -152,7 +152,7 @@ def test_the_make_run_job_writes_its_files_and_comes_to_rest_on_its_feet(tmp_pat
 
 
 def test_convergence_table_rows_have_the_published_keys():
-    from gaitsim.convergence import markdown, run_convergence
+    from gaitsim.studies.convergence import markdown, run_convergence
 
     result = run_convergence(contacts=("impact",), backends=("gaitsim", "scipy-lsoda"), tolerances=(1e-5, 1e-7),
                              duration=0.5, progress=False)

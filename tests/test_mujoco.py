@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from gaitsim.mjcf import to_mjcf
+from gaitsim.core.mjcf import to_mjcf
 
 from .conftest import random_states
 

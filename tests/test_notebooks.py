@@ -11,7 +11,7 @@ nbclient = pytest.importorskip("nbclient", reason="notebook tests need the [test
 def test_notebook_runs(path, tmp_path, monkeypatch):
     import nbformat
 
-    from gaitsim.recordings import data_dir
+    from gaitsim.core.datafolder import data_dir
 
     if not data_dir().is_dir():
         pytest.skip(f"recordings folder {data_dir()} absent (set GAITSIM_DATA)")

@@ -2,7 +2,8 @@
 import numpy as np
 import pytest
 
-from gaitsim.recordings import FORMAT_LINE, FootRecording, RecordingError, data_dir, read_recording
+from gaitsim.core.datafolder import RecordingError, data_dir
+from gaitsim.foot.recording import FORMAT_LINE, FootRecording, read_recording
 
 DATA = data_dir()
 needs_data = pytest.mark.skipif(not DATA.is_dir(), reason=f"recordings folder {DATA} absent (set GAITSIM_DATA)")
@@ -73,7 +74,7 @@ def test_extra_columns_are_kept_and_cop_is_optional(tmp_path):
 
 @needs_data
 def test_winter_appendix_a_stance():
-    from gaitsim.recordings import load_winter_appendix_a
+    from gaitsim.foot.datasets import load_winter_appendix_a
 
     (rec,) = load_winter_appendix_a()
     assert len(rec.time_s) == 42 and rec.body_mass_kg == 56.7
@@ -84,7 +85,7 @@ def test_winter_appendix_a_stance():
 
 @needs_data
 def test_csu_treadmill_stances_and_gap_report():
-    from gaitsim.recordings import load_csu_treadmill
+    from gaitsim.foot.datasets import load_csu_treadmill
 
     with pytest.warns(UserWarning, match="gap of 4 samples: stance skipped"):
         assert len(load_csu_treadmill(max_gap=3)) == 1
@@ -98,7 +99,7 @@ def test_csu_treadmill_stances_and_gap_report():
 
 @needs_data
 def test_export_writes_readable_files(tmp_path):
-    from gaitsim.recordings import export_all
+    from gaitsim.foot.datasets import export_all
 
     paths = export_all(tmp_path)
     assert len(paths) >= 8
@@ -112,7 +113,7 @@ def test_export_writes_readable_files(tmp_path):
 
 @needs_data
 def test_rajagopal_walk_stances_of_both_feet():
-    from gaitsim.recordings import load_rajagopal_walk
+    from gaitsim.foot.datasets import load_rajagopal_walk
 
     recs = load_rajagopal_walk()
     assert [r.side for r in recs] == ["right", "right", "left"]  # PROVENANCE.md: two right, one left contact
@@ -125,7 +126,7 @@ def test_rajagopal_walk_stances_of_both_feet():
 
 @needs_data
 def test_gait2354_walk_stances_with_a_functional_ankle():
-    from gaitsim.recordings import load_gait2354_walk
+    from gaitsim.foot.datasets import load_gait2354_walk
 
     recs = load_gait2354_walk()
     assert [r.side for r in recs] == ["right", "left"]  # the only complete stances in the 2.5 s
@@ -145,7 +146,7 @@ def _cluster(points, angle, origin):
 
 def test_functional_joint_centre_recovers_a_hinge():
     """Synthetic: a shank and a foot marker cluster hinged at a known point (not a measurement)."""
-    from gaitsim.recordings import functional_joint_centre
+    from gaitsim.foot.datasets import functional_joint_centre
 
     rng = np.random.default_rng(5)
     n = 120
@@ -163,7 +164,7 @@ def test_functional_joint_centre_recovers_a_hinge():
 
 
 def test_foot_fixed_point_moves_with_the_foot():
-    from gaitsim.recordings import foot_fixed_point, foot_local
+    from gaitsim.foot.datasets import foot_fixed_point, foot_local
 
     angle = np.linspace(0.3, -0.9, 30)
     heel = np.stack([np.linspace(0, 0.1, 30), 0.05 + 0.1 * np.maximum(0, -angle)], axis=1)
@@ -175,7 +176,7 @@ def test_foot_fixed_point_moves_with_the_foot():
 
 def test_cop_regions_of_a_synthetic_roll_over():
     """Synthetic: the COP moves steadily from 3 cm behind to 20 cm ahead of a still, flat ankle."""
-    from gaitsim.recordings import cop_regions
+    from gaitsim.foot.regions import cop_regions
 
     n = 2301
     t = np.linspace(0, 0.7, n)

@@ -2,11 +2,11 @@
 import numpy as np
 import pytest
 
-from gaitsim import cost
-from gaitsim.recordings import data_dir
-from gaitsim.trajectories import (FourierSeries, TrajectoryFileError, fit_trajectories, load_reference,
+from gaitsim.walking import cost
+from gaitsim.core.datafolder import data_dir
+from gaitsim.walking.trajectories import (FourierSeries, TrajectoryFileError, fit_trajectories, load_reference,
                                   load_trajectories)
-from gaitsim.walk import Walker, WalkSettingsError, load_walk_settings
+from gaitsim.walking.walker import Walker, WalkSettingsError, load_walk_settings
 
 needs_data = pytest.mark.skipif(not data_dir().is_dir(), reason=f"recordings folder {data_dir()} absent")
 
@@ -140,7 +140,7 @@ def test_a_fall_is_detected_and_stops_the_walk():
 
 
 def test_walk_summary_has_the_issue_keys(walker, default_walk):
-    from gaitsim.walkjob import SUMMARY_KEYS, summarize
+    from gaitsim.walking.job import SUMMARY_KEYS, summarize
 
     s = summarize(walker, default_walk)
     assert set(SUMMARY_KEYS) <= set(s)
@@ -194,7 +194,7 @@ def test_malformed_walk_settings_name_the_field(tmp_path, text, message):
     (lambda s: s.replace("C0 = ", "C0 = 'x' #", 1), "field 'hip.C0' must be a finite number"),
 ])
 def test_malformed_trajectory_file_names_the_field(tmp_path, edit, message):
-    from gaitsim.trajectories import DEFAULT_FILE
+    from gaitsim.walking.trajectories import DEFAULT_FILE
 
     path = tmp_path / "traj.toml"
     path.write_text(edit(DEFAULT_FILE.read_text()))

@@ -23,9 +23,9 @@ import numpy as np
 from scipy.interpolate import make_smoothing_spline
 from scipy.optimize import least_squares
 
-from .contact import ContactSystem, load_settings
-from .model import load_model
-from .recordings import FootRecording
+from ..core.contact import ContactSystem, load_settings
+from ..core.model import load_model
+from .recording import FootRecording
 
 FOOT_MODELS = ("foot_rigid2", "foot_rigid3", "foot_toe")
 HINDFOOT = ("heel", "midfoot", "metatarsal")  # spheres on the driven segment; others ride the toes
@@ -169,7 +169,7 @@ class DrivenFoot:
 
     def _bristle_states(self, system: ContactSystem, t: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Deflections z (n, ncontact) along the stance for the given foot states."""
-        from . import _sim
+        from .. import _sim
 
         nc = len(self.contacts)
         probe = system.contact_outputs(np.hstack([y, np.zeros((len(t), nc))]))
@@ -179,8 +179,9 @@ class DrivenFoot:
 
     def _with_toes(self, rec: FootRecording, system: ContactSystem, base: np.ndarray) -> np.ndarray:
         """System states (n, ny) along the stance: the hindfoot as recorded, the toe angle (and any
-        bristle deflections) integrated in C by the issue-3 integrator (gs_driven: the MTP row of
-        M u' = f with the hindfoot's accelerations prescribed), starting at rest and undeflected.
+        bristle deflections) integrated in C by our Rosenbrock-W integrator in its driven mode
+        (gs_driven: the MTP row of M u' = f with the hindfoot's accelerations prescribed), starting
+        at rest and undeflected.
         The hindfoot's path is sampled from its smoothing splines every millisecond."""
         m = self.model
         splines = base_splines(rec)
@@ -318,7 +319,7 @@ def held_out(foot: DrivenFoot, stances: list[FootRecording], limits: bool = True
 
 
 def figure(result: FootFitResult, recordings: list[FootRecording], path) -> None:
-    from .plots import save, use_agg
+    from ..plots import save, use_agg
 
     plt = use_agg()
     fig, axes = plt.subplots(3, len(recordings), figsize=(5 * len(recordings), 8), squeeze=False, sharex="col")

@@ -22,12 +22,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .recordings import RecordingError, data_dir
-from .tomlfiles import finite_number, read_toml
+from ..core.datafolder import RecordingError, data_dir
+from ..core.tomlfiles import finite_number, read_toml
 
 JOINTS = ("hip", "knee", "ankle")
 HARMONICS = 5
-DEFAULT_FILE = Path(__file__).parent / "data" / "trajectories.toml"
+DEFAULT_FILE = Path(__file__).resolve().parent.parent / "data" / "trajectories.toml"
 SOURCES = ("winter-normative-gait", "winter-appendix-a")
 
 
@@ -220,7 +220,7 @@ def fit_trajectories(source: str = "winter-normative-gait", model=None, params=N
                      trunk_pitch: float = 0.0, root: Path | None = None) -> tuple[Trajectories, dict]:
     """Fourier fit of the reference gait with the swing-phase ankle rule; returns the trajectories
     and a report (fit RMS per joint in degrees, the bump amplitude, the clearance reached)."""
-    from .model import load_model
+    from ..core.model import load_model
 
     ref = load_reference(source, root)
     model = model or load_model("gait2d")

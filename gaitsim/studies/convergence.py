@@ -7,7 +7,7 @@ from pathlib import Path
 
 from .drop import (DURATION_S, REFERENCE_RTOL, SEED_TABLE_1, SIGNALS, TOLERANCES, drop_system, output_times,
                    reference_run, relative_error, signals)
-from .simulate import simulate
+from ..core.simulate import simulate
 
 DEFAULT_BACKENDS = ("gaitsim", "cvode", "scipy-bdf", "scipy-lsoda")
 
@@ -62,7 +62,7 @@ def markdown(result: dict) -> str:
 
 
 def figure(result: dict, path: Path) -> None:
-    from .plots import use_agg
+    from ..plots import use_agg
 
     plt = use_agg()
     t = result["t"]

@@ -10,7 +10,7 @@ from functools import cached_property
 
 import numpy as np
 
-from ._kernels import Kernel
+from .._kernels import Kernel
 from .parameters import Parameters, anthropometric, load_parameter_file
 
 

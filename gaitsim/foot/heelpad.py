@@ -40,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .recordings import RecordingError, data_dir
+from ..core.datafolder import RecordingError, data_dir
 
 DATASET = "baines-heel-strike"
 F_PLATE_HZ = 3000.0
@@ -321,7 +321,7 @@ class PadParameters:
 
     def force(self, compression_m, rate_m_s) -> np.ndarray:
         """The C volumetric law (the one simulations use), driven through a compression history."""
-        from ._sim import volumetric_force
+        from .._sim import volumetric_force
         return volumetric_force(self.radius, compression_m, rate_m_s, self.k_v, self.a)
 
 
@@ -467,7 +467,7 @@ def report(result: HeelPadFit) -> str:
 
 def figure(result: HeelPadFit, strikes: list[HeelStrike], path) -> None:
     """Load against compression (the seed's Fig. 4) and load against time, recorded and simulated."""
-    from .plots import save, use_agg
+    from ..plots import save, use_agg
 
     use_agg()
     import matplotlib.pyplot as plt

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from .model import Model, load_model
+from ..core.model import Model, load_model
 
 # A mid-stride pose (right leg forward, left knee bent), thrown forward and up. Ours, documented.
 DEFAULT_LAUNCH = dict(hip_x=0.0, hip_y=1.05, trunk_pitch=-0.05, hip_r=0.35, knee_r=-0.15, ankle_r=0.1,
@@ -52,7 +52,7 @@ def simulate_unconstrained(model: Model, x0, duration: float, params, inputs=Non
 
 def run(out_dir: str | Path = "out/passive", duration: float = 2.0, quiet: bool = False) -> dict:
     """Simulate the default launch, write trajectory.npz, summary.json and passive_flight.png."""
-    from .plots import draw_stick_figure, plot_angles, save, use_agg
+    from ..plots import draw_stick_figure, plot_angles, save, use_agg
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

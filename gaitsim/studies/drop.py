@@ -14,10 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .contact import ContactSystem, load_settings
-from .model import Model, load_model
-from .simulate import simulate
-from .statics import standing_pose
+from ..core.contact import ContactSystem, load_settings
+from ..core.model import Model, load_model
+from ..core.simulate import simulate
+from ..core.statics import standing_pose
 
 DROP_HEIGHT_M = 0.05
 DURATION_S = 10.0
@@ -74,7 +74,7 @@ def reference_run(system, y0, t, rtol=REFERENCE_RTOL, backend="gaitsim"):
 def run_job(out_dir: str | Path = "out/drop", normal: str = "volumetric", friction: str = "bristle",
             rtol: float = 1e-6, quiet: bool = False) -> dict:
     """The `make run` job until walking exists: the drop test with contact, files and a figure."""
-    from .plots import draw_stick_figure, plot_angles, save, use_agg
+    from ..plots import draw_stick_figure, plot_angles, save, use_agg
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

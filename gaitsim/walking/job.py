@@ -11,7 +11,7 @@ import numpy as np
 
 from .cost import cost_of_walk
 from .trajectories import JOINTS, load_reference
-from .walk import SIDES, WalkResult, Walker
+from .walker import SIDES, WalkResult, Walker
 
 G = 9.81
 SUMMARY_KEYS = ("fell", "steps", "distance_m", "speed_m_s", "cadence_steps_min", "stride_length_m",
@@ -21,7 +21,7 @@ SUMMARY_KEYS = ("fell", "steps", "distance_m", "speed_m_s", "cadence_steps_min",
 def load_winter_kinetics(root: Path | None = None) -> dict:
     """Winter's normal-cadence ground reactions (N/kg) and joint moments (N m/kg, converted to our
     torque signs: hip flexion +, knee extension +, ankle dorsiflexion +) over one cycle."""
-    from .recordings import data_dir
+    from ..core.datafolder import data_dir
 
     path = (Path(root) if root is not None else data_dir()) / "winter-normative-gait" / "Winter_normal.csv"
     rows = [r.split(",") for r in path.read_text(encoding="utf-8-sig").splitlines()[6:] if r.strip(", ")]
@@ -107,14 +107,14 @@ def _normalized(values, a, b, n=101):
 
 
 def winter_available() -> bool:
-    from .recordings import data_dir
+    from ..core.datafolder import data_dir
 
     return (data_dir() / "winter-normative-gait" / "Winter_normal.csv").is_file()
 
 
 def figures(walker: Walker, result: WalkResult, out: Path, reference: bool = True) -> list[Path]:
     """The figures; with reference=False (no ../shared/data) without Winter's curves."""
-    from .plots import save, use_agg
+    from ..plots import save, use_agg
 
     plt = use_agg()
     ref = load_reference("winter-normative-gait") if reference else None
@@ -190,7 +190,7 @@ def figures(walker: Walker, result: WalkResult, out: Path, reference: bool = Tru
 def animation(walker: Walker, result: WalkResult, path: Path, fps: int = 20) -> Path:
     from matplotlib.animation import FuncAnimation, PillowWriter
 
-    from .plots import draw_stick_figure, use_agg
+    from ..plots import draw_stick_figure, use_agg
 
     plt = use_agg()
     m = walker.model
@@ -255,7 +255,7 @@ def _finite(v):
 def run_walk(out_dir: str | Path = "out/walk", settings_path=None, trajectories_path=None, steps: int = 10,
              animate: bool = True) -> dict:
     from .trajectories import load_trajectories
-    from .walk import load_walk_settings
+    from .walker import load_walk_settings
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

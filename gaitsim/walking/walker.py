@@ -14,13 +14,13 @@ from pathlib import Path
 
 import numpy as np
 
-from . import _sim
-from .contact import ContactSystem, load_settings
-from .model import load_model
-from .tomlfiles import finite_number, overlay, read_toml
+from .. import _sim
+from ..core.contact import ContactSystem, load_settings
+from ..core.model import load_model
+from ..core.tomlfiles import finite_number, overlay, read_toml
 from .trajectories import JOINTS, Trajectories, load_trajectories
 
-DEFAULTS_FILE = Path(__file__).parent / "data" / "walk.toml"
+DEFAULTS_FILE = Path(__file__).resolve().parent.parent / "data" / "walk.toml"
 SIDES = ("r", "l")
 
 

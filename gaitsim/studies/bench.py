@@ -11,9 +11,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .model import load_model
+from ..core.model import load_model
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]  # the checkout: generated/ and modelgen/
 
 
 def _bench_state(model):
@@ -132,7 +132,7 @@ def bench_drop(repeats: int = 5, with_pydy: bool = True, tolerances=RACE_TOLERAN
     import tracemalloc
 
     from .drop import drop_system, output_times, reference_run, signals
-    from .simulate import simulate
+    from ..core.simulate import simulate
 
     system, y0 = drop_system(normal="impact", friction="coulomb")
     t = output_times()
@@ -207,7 +207,7 @@ def format_drop(r: dict) -> str:
 
 
 def work_precision_figure(r: dict, path: Path) -> None:
-    from .plots import use_agg
+    from ..plots import use_agg
 
     plt = use_agg()
     fig, ax = plt.subplots(figsize=(7, 5))
@@ -229,7 +229,7 @@ def work_precision_figure(r: dict, path: Path) -> None:
 
 def _walk_worker_init():
     global _WALKER
-    from .walk import Walker
+    from ..walking.walker import Walker
 
     _WALKER = Walker()
 
@@ -248,7 +248,7 @@ def bench_walk(repeats: int = 5, walks: int = 1000, with_peer: bool = True) -> d
     import time
     from multiprocessing import Pool
 
-    from .walk import Walker, load_walk_settings
+    from ..walking.walker import Walker, load_walk_settings
 
     walker = Walker()
     times = []

@@ -14,11 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
-from . import _sim
+from .. import _sim
 from .model import Model
 from .tomlfiles import overlay, read_toml
 
-DEFAULTS_FILE = Path(__file__).parent / "data" / "contact.toml"
+DEFAULTS_FILE = Path(__file__).resolve().parent.parent / "data" / "contact.toml"
 NORMAL_LAWS = ("impact", "volumetric")
 FRICTION_LAWS = ("none", "coulomb", "bristle")
 _REQUIRED = {

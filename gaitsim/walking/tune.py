@@ -34,7 +34,7 @@ def overrides(x) -> dict:
 
 
 def _score(args) -> float:
-    from .walk import Walker, load_walk_settings
+    from .walker import Walker, load_walk_settings
 
     x, dv = args
     x = np.array(x, dtype=float)

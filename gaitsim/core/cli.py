@@ -1,0 +1,46 @@
+"""Engine commands: the model as MuJoCo MJCF, and its parameter vector with units."""
+from __future__ import annotations
+
+TITLE = "engine (gaitsim/core): the model itself"
+
+
+def _mjcf(args) -> int:
+    from .mjcf import to_mjcf
+    from .model import load_model
+
+    model = load_model(args.model)
+    params = model.load_parameters(args.params) if args.params else model.default_parameters()
+    text = to_mjcf(model, params)
+    if args.out:
+        with open(args.out, "w") as f:
+            f.write(text)
+        print(f"wrote {args.out}")
+    else:
+        print(text)
+    return 0
+
+
+def _parameters(args) -> int:
+    from .model import load_model
+
+    model = load_model(args.model)
+    params = model.load_parameters(args.params) if args.params else model.default_parameters(args.mass, args.height)
+    print(f"# {model.name} parameters: {params.source}")
+    for name, unit, value in zip(params.names, params.units, params.values):
+        print(f"{name:<22} {value:>12.6g}  {unit}")
+    return 0
+
+
+def add_commands(sub) -> None:
+    p = sub.add_parser("mjcf", help="write the model as MuJoCo MJCF (same parameters)")
+    p.add_argument("--model", default="gait2d")
+    p.add_argument("--params", help="parameter file (TOML)")
+    p.add_argument("--out", help="output file (default: stdout)")
+    p.set_defaults(func=_mjcf)
+
+    p = sub.add_parser("parameters", help="print a model's parameters with units")
+    p.add_argument("--model", default="gait2d")
+    p.add_argument("--params", help="parameter file (TOML)")
+    p.add_argument("--mass", type=float, help="body mass, kg (default 75)")
+    p.add_argument("--height", type=float, help="height, m (default 1.8)")
+    p.set_defaults(func=_parameters)

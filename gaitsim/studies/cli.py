@@ -1,0 +1,99 @@
+"""Study commands: the drop test, passive flight, the seed's Table 1 and the benchmarks."""
+from __future__ import annotations
+
+import json
+import sys
+
+TITLE = "studies (gaitsim/studies): drop test, passive flight, Table 1, benchmarks"
+
+
+def _drop(args) -> int:
+    from .drop import run_job
+
+    run_job(args.out, args.contact, args.friction, args.rtol)
+    return 0
+
+
+def _convergence(args) -> int:
+    from .convergence import main_convergence
+
+    return main_convergence(args)
+
+
+def _passive(args) -> int:
+    from .passive import run
+
+    run(args.out, duration=args.duration)
+    return 0
+
+
+def _bench(args) -> int:
+    from .bench import bench_kernels, format_kernels
+
+    if args.what == "drop":
+        from pathlib import Path
+
+        from .bench import bench_drop, format_drop, work_precision_figure
+
+        if not args.json:
+            print("gaitsim bench drop: the drop test with every backend at 6 tolerances, median of "
+                  f"{args.repeats} runs, and PyDy + LSODA (a few minutes)...", file=sys.stderr)
+        result = bench_drop(repeats=args.repeats, with_pydy=not args.no_pydy, progress=not args.json)
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        work_precision_figure(result, out / "work_precision.png")
+        (out / "bench_drop.json").write_text(json.dumps(result, indent=2))
+        print(json.dumps(result, indent=2) if args.json else format_drop(result)
+              + f"\nwrote {out / 'bench_drop.json'} and {out / 'work_precision.png'}")
+        return 0
+    if args.what == "walk":
+        from .bench import bench_walk, format_walk
+
+        if not args.json:
+            print(f"gaitsim bench walk: one ten-step walk {args.repeats} times, then {args.walks} on all cores ...",
+                  file=sys.stderr)
+        result = bench_walk(repeats=args.repeats, walks=args.walks)
+        print(json.dumps(result, indent=2) if args.json else format_walk(result))
+        return 0
+    if args.what == "kernels":
+        if not args.json:
+            print("gaitsim bench kernels: timing the C kernels, then deriving, emitting and compiling "
+                  "ours and PyDy's (about 15 s)...", file=sys.stderr)
+        result = bench_kernels(with_generation=not args.no_generation, symbolic_solve_s=args.symbolic_solve)
+        print(json.dumps(result, indent=2) if args.json else format_kernels(result))
+    return 0
+
+
+def add_commands(sub) -> None:
+    p = sub.add_parser("drop", help="the drop test with contact")
+    p.add_argument("--out", default="out/drop", help="output folder (default: out/drop)")
+    p.add_argument("--contact", default="volumetric", choices=["impact", "volumetric"])
+    p.add_argument("--friction", default="bristle", choices=["none", "coulomb", "bristle"])
+    p.add_argument("--rtol", type=float, default=1e-6)
+    p.set_defaults(func=_drop)
+
+    p = sub.add_parser("passive", help="passive flight of the gait model without contact")
+    p.add_argument("--out", default="out/passive", help="output folder (default: out/passive)")
+    p.add_argument("--duration", type=float, default=2.0, help="longest flight, s (ends at first touch)")
+    p.set_defaults(func=_passive)
+
+    p = sub.add_parser("bench", help="benchmarks with their peers measured in the same run")
+    p.add_argument("what", choices=["kernels", "drop", "walk"])
+    p.add_argument("--walks", type=int, default=1000, help="walk: how many ten-step walks to run on all cores")
+    p.add_argument("--repeats", type=int, default=5, help="drop: runs per point, the median is reported")
+    p.add_argument("--no-pydy", action="store_true", help="drop: skip the PyDy + LSODA peer")
+    p.add_argument("--out", default="out/bench", help="drop: folder for the JSON and the work-precision figure")
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p.add_argument("--no-generation", action="store_true", help="kernel timings only (no sympy or PyDy needed)")
+    p.add_argument("--symbolic-solve", type=float, default=0.0, metavar="SECONDS",
+                   help="also try a fully symbolic M^-1 f with sympy for at most SECONDS (default: skip)")
+    p.set_defaults(func=_bench)
+
+    p = sub.add_parser("convergence", help="the seed's Table 1: drop test at 1e-5, 1e-7, 1e-9 for every backend")
+    p.add_argument("--contact", nargs="+", default=["impact", "volumetric"], choices=["impact", "volumetric"])
+    p.add_argument("--backends", nargs="+", default=["gaitsim", "cvode", "scipy-bdf", "scipy-lsoda"],
+                   choices=["gaitsim", "gaitsim-rodas3", "cvode", "scipy-bdf", "scipy-lsoda", "scipy-radau"])
+    p.add_argument("--duration", type=float, default=10.0, help="simulated seconds (default 10, as the seed)")
+    p.add_argument("--out", default="out/convergence", help="output folder for the JSON and the figure")
+    p.add_argument("--json", action="store_true", help="print JSON instead of Markdown")
+    p.set_defaults(func=_convergence)
