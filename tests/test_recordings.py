@@ -44,32 +44,66 @@ def _rows(changes=None):
     return rows
 
 
+# Data row r (0-based) of a file written by _write with GOOD_HEADER stands at line r + 6.
 @pytest.mark.parametrize("header, columns, rows, message", [
     (GOOD_HEADER, [c for c in COLUMNS if c != "grf_y_N"], [r[:5] + r[6:] for r in _rows()], "missing column 'grf_y_N'"),
-    (GOOD_HEADER, COLUMNS, _rows({(4, "time_s"): 0.01}), "column 'time_s' must increase, but does not at data row 5"),
-    (GOOD_HEADER, COLUMNS, _rows({(3, "ankle_y_m"): "nan"}), "column 'ankle_y_m' has 1 NaN or infinite value"),
+    (GOOD_HEADER, COLUMNS, _rows({(4, "time_s"): 0.01}), "line 10: column 'time_s' must increase, but goes from 0.03 to 0.01"),
+    (GOOD_HEADER, COLUMNS, _rows({(3, "ankle_y_m"): "nan"}), "line 9: column 'ankle_y_m' is blank, NaN or infinite"),
+    (GOOD_HEADER, COLUMNS, _rows({(3, "ankle_y_m"): ""}), "line 9: column 'ankle_y_m' is blank"),
     (GOOD_HEADER, COLUMNS, _rows({(3, "grf_y_N"): 600000.0}), "column 'grf_y_N' peaks at 6e\\+05 N"),
     (GOOD_HEADER, COLUMNS, [r[:1] + [10.0 * (r[0] * 100 + 1), 8.0] + r[3:] for r in _rows()], "column 'ankle_x_m' .* cm or mm"),
     (GOOD_HEADER, COLUMNS, _rows({(2, "foot_angle_rad"): 25.0}), "column 'foot_angle_rad' exceeds pi: degrees"),
-    (GOOD_HEADER, COLUMNS, _rows({(2, "grf_x_N"): "ten"}), "column 'grf_x_N', data row 3: 'ten' is not a number"),
+    (GOOD_HEADER, COLUMNS, _rows({(2, "grf_x_N"): "ten"}), "line 8: column 'grf_x_N': 'ten' is not a number"),
+    (GOOD_HEADER, COLUMNS, _rows({(2, "cop_x_m"): ""}), "line 8: column 'cop_x_m' is blank or not finite under load"),
+    (GOOD_HEADER, COLUMNS[:-1] + ["cop_x_m"], _rows(), "line 5: column\\(s\\) 'cop_x_m' appear more than once"),
+    (GOOD_HEADER, COLUMNS, [r + [1.0] for r in _rows()], "line 6: 9 fields, the header row has 8"),
     (GOOD_HEADER[:1] + ["# side: right"], COLUMNS, _rows(), "missing header line '# body_mass_kg"),
-    (["# some other csv"] + GOOD_HEADER[1:], COLUMNS, _rows(), "first line must be"),
+    (["# some other csv"] + GOOD_HEADER[1:], COLUMNS, _rows(), "line 1: the first line must be"),
     (GOOD_HEADER[:1] + ["# body_mass_kg: 7000", "# side: right"], COLUMNS, _rows(), "not a plausible body mass"),
 ])
-def test_malformed_recordings_name_the_file_and_the_column(tmp_path, header, columns, rows, message):
+def test_malformed_recordings_name_the_file_the_line_and_the_column(tmp_path, header, columns, rows, message):
     path = _write(tmp_path, header, columns, rows)
     with pytest.raises(RecordingError, match=message) as info:
         read_recording(path)
     assert str(path) in str(info.value)
 
 
-def test_extra_columns_are_kept_and_cop_is_optional(tmp_path):
+def test_blank_cop_is_accepted_where_the_vertical_force_cannot_define_it(tmp_path):
+    # Synthetic rows: light load (under 0.2 body weights of 70 kg, 137 N) at both ends of the stance.
+    rows = _rows({(0, "grf_y_N"): 30.0, (0, "cop_x_m"): "", (9, "grf_y_N"): 100.0, (9, "cop_x_m"): ""})
+    rec = read_recording(_write(tmp_path, GOOD_HEADER, COLUMNS, rows))
+    assert np.isnan(rec.cop_x_m[[0, 9]]).all() and np.isfinite(rec.cop_x_m[1:9]).all()
+    back = read_recording(rec.write(tmp_path / "again.csv"))  # written blank again, read the same
+    np.testing.assert_array_equal(np.isnan(back.cop_x_m), np.isnan(rec.cop_x_m))
+
+
+def test_a_file_with_a_bom_and_a_binary_file(tmp_path):
     path = _write(tmp_path, GOOD_HEADER, COLUMNS, _rows())
-    rec = read_recording(path)
-    assert "marker_extra" in rec.extra and rec.cop_x_m is not None
-    no_cop = [c for c in COLUMNS if c != "cop_x_m"]
-    rec = read_recording(_write(tmp_path, GOOD_HEADER, no_cop, [r[:6] + r[7:] for r in _rows()]))
-    assert rec.cop_x_m is None
+    path.write_bytes(b"\xef\xbb\xbf" + path.read_bytes())
+    assert read_recording(path).body_mass_kg == 70.0
+    path.write_bytes(b"\x89PNG\r\n\x1a\n\xff\xfe")
+    with pytest.raises(RecordingError, match="bad.csv: not UTF-8 text"):
+        read_recording(path)
+
+
+def test_subject_header_groups_stances_and_folders_expand(tmp_path):
+    from gaitsim.foot.recording import by_subject, read_recordings
+
+    for name, subject in (("a", "S01"), ("b", "S01"), ("c", "")):
+        header = GOOD_HEADER + ([f"# subject: {subject}"] if subject else [])
+        _write(tmp_path, header, COLUMNS, _rows()).rename(tmp_path / f"{name}.csv")
+    (tmp_path / "notes.txt").write_text("not a recording")
+    recs = read_recordings([tmp_path])
+    assert [r.name for r in recs] == ["a", "b", "c"]
+    groups = by_subject(recs)
+    assert list(groups) == ["S01", "c"] and [r.name for r in groups["S01"]] == ["a", "b"]
+    assert read_recording(recs[0].write(tmp_path / "out.csv")).subject == "S01"
+    with pytest.raises(RecordingError, match="no such file or folder"):
+        read_recordings([tmp_path / "missing"])
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    with pytest.raises(RecordingError, match="empty: folder holds no recordings"):
+        read_recordings([empty])
 
 
 @needs_data

@@ -4,6 +4,10 @@ from __future__ import annotations
 import json
 import sys
 
+import numpy as np
+
+from ..core.reports import plain
+
 TITLE = "foot (gaitsim/foot): recordings, driven-foot fits, the heel pad"
 
 
@@ -61,31 +65,119 @@ def _recordings(args) -> int:
 def _fit_foot(args) -> int:
     from pathlib import Path
 
-    from .fit import DrivenFoot, figure
-    from .recording import read_recording
+    from .recording import by_subject, read_recordings
 
-    recordings = [read_recording(p) for p in args.recordings]
-    foot = DrivenFoot(args.model, args.contact, friction=args.friction)
-    groups = [recordings] if args.joint else [[r] for r in recordings]
+    recordings = read_recordings(args.recordings)
+    if args.kinematics == "estimated" and args.model != "foot_rigid2":
+        print(f"gaitsim: --kinematics estimated fits foot_rigid2 only so far; use --kinematics prescribed for "
+              f"{args.model}", file=sys.stderr)
+        return 2
+    groups = list(by_subject(recordings).values()) if args.joint else [[r] for r in recordings]
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    print("| stances | model | contact | normal RMSE (% BW) | friction RMSE (% BW) | COP RMSE (cm) | "
-          "peak compression (mm) | fit (s) |\n|---|---|---|---|---|---|---|---|")
+    fit_one = _fit_estimated if args.kinematics == "estimated" else _fit_prescribed
+    if not args.json:
+        print("| stances | model | kinematics | normal RMSE (% BW) | friction RMSE (% BW) | COP RMSE (cm) | "
+              "correction (mm RMS) | peak heel / meta compression (mm) | at bounds | fit (s) |\n"
+              "|---|---|---|---|---|---|---|---|---|---|")
     reports = []
     for group in groups:
-        res = foot.fit(group, limits=args.limits)
-        label = "+".join(r.name for r in group)
-        peaks = ", ".join(f"{c} {v:.1f}" for c, v in res.peak_compression_mm.items())
-        print(f"| {label} | {res.model} | {res.normal} | {res.normal_rmse_pct_bw:.1f} | {res.friction_rmse_pct_bw:.1f} | "
-              f"{res.cop_rmse_cm:.2f} | {peaks} | {res.fit_s:.1f} |")
-        figure(res, group, out / f"fit_{res.model}_{res.normal}_{label}.png")
-        reports.append({"stances": res.recordings, "model": res.model, "contact": res.normal,
-                        "normal_rmse_pct_bw": res.normal_rmse_pct_bw, "friction_rmse_pct_bw": res.friction_rmse_pct_bw,
-                        "cop_rmse_cm": res.cop_rmse_cm, "peak_compression_mm": res.peak_compression_mm,
-                        "parameters": res.parameters.__dict__, "fit_s": res.fit_s, "message": res.message})
-    (out / "fit_foot.json").write_text(json.dumps(reports, indent=2, default=float))
-    print(f"wrote {out / 'fit_foot.json'} and the figures in {out}")
+        report = fit_one(args, group, out)
+        reports.append(report)
+        if not args.json:
+            print(f"| {'+'.join(report['stances'])} | {report['model']} | {args.kinematics} | "
+                  f"{report['normal_rmse_pct_bw']:.2f} | {report['friction_rmse_pct_bw']:.2f} | {report['cop_rmse_cm']:.2f} | "
+                  f"{report.get('correction_rms_mm', float('nan')):.2f} | {report['peak_heel_compression_mm']:.1f} / "
+                  f"{report['peak_meta_compression_mm']:.1f} | {', '.join(report['params_at_bounds']) or 'none'} | "
+                  f"{report['fit_s']:.1f} |")
+            for note in report.get("notes", []):
+                print(f"note: {'+'.join(report['stances'])}: {note}")
+    text = json.dumps(plain(reports), indent=2)
+    (out / "fit_foot.json").write_text(text)
+    if args.json:
+        print(text)
+    else:
+        print(f"wrote {out / 'fit_foot.json'} and the figures in {out}")
     return 0
+
+
+def _fit_prescribed(args, group, out) -> dict:
+    from .fit import DrivenFoot, figure
+
+    foot = DrivenFoot(args.model, args.contact, friction=args.friction)
+    res = foot.fit(group, limits=args.limits)
+    figure(res, group, out / f"fit_{res.model}_{res.normal}_{'+'.join(r.name for r in group)}.png")
+    return {"stances": res.recordings, "model": res.model, "contact": res.normal, "kinematics": "prescribed",
+            "normal_rmse_pct_bw": res.normal_rmse_pct_bw, "friction_rmse_pct_bw": res.friction_rmse_pct_bw,
+            "cop_rmse_cm": res.cop_rmse_cm, "peak_heel_compression_mm": res.peak_compression_mm.get("heel"),
+            "peak_meta_compression_mm": res.peak_compression_mm.get("metatarsal"),
+            "peak_compression_mm": res.peak_compression_mm, "params_at_bounds": [],
+            "parameters": res.parameters.__dict__, "fit_s": res.fit_s, "message": res.message}
+
+
+def _fit_estimated(args, group, out) -> dict:
+    from .eiv import PHYSICS_NAMES, fit_stances
+
+    if args.contact != "volumetric" or args.friction != "coulomb":
+        raise ValueError("--kinematics estimated fits the base model (volumetric contact, Coulomb friction) only so far")
+    res = fit_stances(group, progress=None if args.json else lambda m: print(f"  {m}", file=sys.stderr, flush=True))
+    rows = res.stances
+    pooled = {k: float(np.sqrt(np.mean([r[k] ** 2 for r in rows]))) for k in
+              ("normal_rmse_pct_bw", "friction_rmse_pct_bw", "cop_rmse_cm", "correction_rms_mm")}
+    notes = []
+    if res.at_bounds:
+        notes.append(f"parameters at a bound (not found, only limited): {', '.join(res.at_bounds)}")
+    if not res.mu_identified:
+        notes.append(f"mu not identified: the stances slide under load for {1e3 * res.sliding_s:.0f} ms only, so the "
+                     f"data bound it from below (mu >= {res.mu_lower_bound:.2f}); the fitted {res.physics.mu:.2f} is "
+                     "one value among many")
+    notes.append(f"damping held at {res.physics.a:g} s/m: the kinematic corrections absorb it (not identifiable here)")
+    if any(r["chain"] != "stated" for r in rows):
+        notes.append("the lab's filters are not stated in the header (chain.py): the prior compares unfiltered "
+                     "model markers with the recorded ones")
+    _figure_estimated(res, group, out / f"fit_{'+'.join(r.name for r in group)}_estimated.png")
+    return {"stances": [r.name for r in group], "model": "foot_rigid2", "contact": "volumetric", "friction": "coulomb",
+            "kinematics": "estimated", **pooled,
+            "peak_heel_compression_mm": max(r["peak_heel_compression_mm"] for r in rows),
+            "peak_meta_compression_mm": max(r["peak_meta_compression_mm"] for r in rows),
+            "params_at_bounds": res.at_bounds, "mu_identified": res.mu_identified,
+            "mu_lower_bound": res.mu_lower_bound, "physics": res.physics.as_dict(),
+            "held": [n for n in PHYSICS_NAMES if n == "log_a"], "per_stance": rows, "fit_s": res.wall_s,
+            "evaluations": res.nfev, "message": res.message, "notes": notes}
+
+
+def _figure_estimated(res, recordings, path) -> None:
+    """Recorded and fitted forces and COP, and the kinematic corrections, per stance."""
+    from ..plots import save, use_agg
+
+    plt = use_agg()
+    fig, axes = plt.subplots(4, len(recordings), figsize=(5 * len(recordings), 10), squeeze=False, sharex="col")
+    for j, (rec, m, loc) in enumerate(zip(recordings, res.models, res.locals)):
+        fx, fy, mom, _, s = m.predict(res.physics, loc)
+        w = m.d.weight_n
+        t = rec.time_s - rec.time_s[0]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            cop = np.where(m.loaded, m.x0 + mom / fy, np.nan)
+        for i, (measured, model, label) in enumerate(((m.d.fy / w, fy / w, "normal force (BW)"),
+                                                      (m.d.fx / w, fx / w, "friction force (BW)"),
+                                                      (m.d.cop, cop, "COP x, ground frame (m)"))):
+            if measured is None:
+                continue
+            axes[i, j].plot(t, measured, "k", label="recorded")
+            axes[i, j].plot(t, model, "r--", label="fitted")
+            axes[i, j].set_ylabel(label)
+        correction = s[:, :3] - m.base[:, :3]
+        tf = m.tf - m.tf[0]
+        axes[3, j].plot(tf, 1e3 * correction[:, 0], label="ankle x (mm)")
+        axes[3, j].plot(tf, 1e3 * correction[:, 1], label="ankle y (mm)")
+        axes[3, j].plot(tf, np.degrees(correction[:, 2]), label="foot angle (deg)")
+        axes[3, j].set_ylabel("kinematic correction")
+        axes[3, j].set_xlabel("time (s)")
+        axes[0, j].set_title(rec.name, fontsize=9)
+    axes[0, 0].legend(fontsize=8)
+    axes[3, 0].legend(fontsize=8)
+    fig.suptitle("foot_rigid2, kinematics estimated with the physics", fontsize=10)
+    save(fig, path)
 
 
 def _validate_foot(args) -> int:
@@ -157,13 +249,19 @@ def add_commands(sub) -> None:
     p.set_defaults(func=_recordings)
 
     p = sub.add_parser("fit-foot", help="fit a driven-foot model to recorded stances (gaitsim recordings format)")
-    p.add_argument("recordings", nargs="+", help="recording CSV files (see `gaitsim recordings export`)")
+    p.add_argument("recordings", nargs="+", metavar="RECORDING",
+                   help="recording files or folders of them (see `gaitsim recordings export`)")
+    p.add_argument("--kinematics", default="estimated", choices=["estimated", "prescribed"],
+                   help="estimated (default): smooth corrections to the recorded path fitted with the physics "
+                        "(foot_rigid2); prescribed: the foot follows the smoothed recording")
+    p.add_argument("--json", action="store_true", help="print the JSON report instead of a table")
     p.add_argument("--model", default="foot_rigid2", choices=["foot_rigid2", "foot_rigid3", "foot_toe"],
                    help="foot_toe integrates its toe angle in C along the stance")
     p.add_argument("--contact", default="volumetric", choices=["impact", "volumetric"])
     p.add_argument("--limits", action="store_true", help="penalize pad compression beyond heel 10 mm, metatarsal 7 mm")
     p.add_argument("--friction", default="coulomb", choices=["coulomb", "bristle"])
-    p.add_argument("--joint", action="store_true", help="one fit across all stances (default: each stance alone)")
+    p.add_argument("--joint", action="store_true",
+                   help="one fit per subject (the '# subject:' header; default: each stance alone)")
     p.add_argument("--out", default="out/fit-foot")
     p.set_defaults(func=_fit_foot)
 

@@ -312,8 +312,12 @@ LOADERS = {"winter-appendix-a": load_winter_appendix_a, "csu-hmc-leg2d-treadmill
 
 
 def load_all(root: Path | None = None) -> dict[str, list[FootRecording]]:
-    """Every loader's stances, by data folder."""
-    return {folder: loader(root) for folder, loader in LOADERS.items()}
+    """Every loader's stances, by data folder (each folder is one subject)."""
+    out = {folder: loader(root) for folder, loader in LOADERS.items()}
+    for folder, stances in out.items():
+        for rec in stances:
+            rec.subject = rec.subject or folder
+    return out
 
 
 def export_all(out_dir: str | Path, root: Path | None = None) -> list[Path]:

@@ -1,18 +1,19 @@
-"""Driven-foot models: the foot follows a recorded stance, the contact laws make the ground reaction.
+"""Driven-foot models with prescribed kinematics: the foot follows a recorded stance, the contact
+laws make the ground reaction.
 
-The ankle position and the foot angle of a recording (gaitsim.recordings) are smoothed and
+The ankle position and the foot angle of a recording (gaitsim.foot.recording) are smoothed and
 differentiated with a cubic smoothing spline whose smoothing is chosen by generalized
 cross-validation (scipy.interpolate.make_smoothing_spline), giving the state of a generated
 floating-foot model (foot_rigid2: heel and metatarsal spheres; foot_rigid3: plus a mid-foot
-sphere). Its contact kinematics and the C contact laws (gaitsim.contact) give the force of every
-sphere; summed, they are compared with the recorded ground reaction and centre of pressure.
+sphere; foot_toe: a toe segment on a spring-damper MTP joint, its angle integrated in C along the
+stance). Its contact kinematics and the C contact laws (gaitsim.core.contact) give the force of
+every sphere; summed, they are compared with the recorded ground reaction and centre of pressure.
 
-Fitting (FootFit.fit) adjusts, within bounds, each sphere's stiffness, one damping, the friction
+Fitting (DrivenFoot.fit) adjusts, within bounds, each sphere's stiffness, one damping, the friction
 coefficient and small geometry: each sphere's position (within 2 cm of the start) in the frame of
-the recorded ankle marker and heel-to-metatarsal marker line. The start places the model's default
-sole level, 3 mm into the floor, at the instant of peak load.
-The toe model (foot_toe) integrates its MTP angle along the stance in Python (scipy Radau), about
-a second per evaluation: correct, tested, but slow to fit. Not yet here: the heel pad.
+the recorded ankle point and heel-to-metatarsal marker line. The start places the model's default
+sole level, 3 mm into the floor, at the instant of peak load. Prescribed kinematics amplify marker
+noise into force error; gaitsim.foot.eiv estimates the kinematics with the physics instead.
 """
 from __future__ import annotations
 
@@ -215,7 +216,7 @@ class DrivenFoot:
         weight = rec.body_mass_kg * G
         r = [(sim["grf_y_N"] - rec.grf_y_N) / weight, (sim["grf_x_N"] - rec.grf_x_N) / weight]
         if rec.cop_x_m is not None:
-            loaded = rec.grf_y_N > LOADED_FRACTION * weight
+            loaded = (rec.grf_y_N > LOADED_FRACTION * weight) & np.isfinite(rec.cop_x_m)
             # 1 cm of COP error at 1 body weight counts as 1 % BW of force error.
             cop_err = np.where(loaded & np.isfinite(sim["cop_x_m"]), sim["cop_x_m"] - rec.cop_x_m, 0.0)
             cop_err = np.where(loaded & ~np.isfinite(sim["cop_x_m"]), 0.1, cop_err)
@@ -288,7 +289,7 @@ def stance_errors(rec: FootRecording, sim: dict) -> tuple[np.ndarray, np.ndarray
     w = rec.body_mass_kg * G
     cop = np.array([])
     if rec.cop_x_m is not None:
-        loaded = rec.grf_y_N > LOADED_FRACTION * w
+        loaded = (rec.grf_y_N > LOADED_FRACTION * w) & np.isfinite(rec.cop_x_m)
         cop = (sim["cop_x_m"] - rec.cop_x_m)[loaded]
     return (sim["grf_y_N"] - rec.grf_y_N) / w, (sim["grf_x_N"] - rec.grf_x_N) / w, cop
 

@@ -33,6 +33,11 @@ REQUIRED = ("time_s", "ankle_x_m", "ankle_y_m", "foot_angle_rad", "grf_x_N", "gr
 OPTIONAL = ("cop_x_m",)
 MAX_FORCE_N_PER_KG = 30.0  # about 3 body weights: walking and running stay well below
 MAX_POSITION_M = 20.0  # a lab; centimetres would read as hundreds
+# Labs leave the COP blank where the vertical force is too small to define it (it is a moment
+# divided by that force). Blanks are accepted below this share of body weight and refused above,
+# where a missing COP is a lost sample, not an undefined one.
+COP_UNDEFINED_BELOW_BW = 0.2
+KNOWN_HEADERS = ("body_mass_kg", "side", "source", "subject", "ground_velocity_x_m_s")
 
 
 @dataclass
@@ -47,14 +52,21 @@ class FootRecording:
     foot_angle_rad: np.ndarray
     grf_x_N: np.ndarray
     grf_y_N: np.ndarray
-    cop_x_m: np.ndarray | None = None
+    cop_x_m: np.ndarray | None = None  # NaN where the vertical force is too small to define it
     extra: dict = field(default_factory=dict)
     notes: list = field(default_factory=list)  # what the loader did (gaps filled, rows dropped, ...)
     ground_velocity_x_m_s: float = 0.0  # a treadmill belt's velocity (negative: moving backwards)
+    subject: str = ""  # stances of one subject share physics in a fit; empty: the recording is its own
+    meta: dict = field(default_factory=dict)  # other header lines, kept as text (e.g. the lab's chain: chain.py)
 
     @property
     def duration_s(self) -> float:
         return float(self.time_s[-1] - self.time_s[0])
+
+    @property
+    def subject_key(self) -> str:
+        """The subject this stance belongs to: the `# subject:` header, else the recording itself."""
+        return self.subject or self.name
 
     def columns(self) -> dict[str, np.ndarray]:
         cols = {k: getattr(self, k) for k in REQUIRED}
@@ -72,35 +84,62 @@ class FootRecording:
         with path.open("w", newline="") as f:
             f.write(f"{FORMAT_LINE}\n# body_mass_kg: {self.body_mass_kg:g}\n# side: {self.side}\n"
                     f"# source: {self.source}\n")
+            if self.subject:
+                f.write(f"# subject: {self.subject}\n")
             if self.ground_velocity_x_m_s:
                 f.write(f"# ground_velocity_x_m_s: {self.ground_velocity_x_m_s:.6g}\n")
+            for key, value in self.meta.items():
+                f.write(f"# {key}: {value}\n")
             for note in self.notes:
                 f.write(f"# note: {note}\n")
             w = csv.writer(f)
             w.writerow(list(cols))
             for row in zip(*cols.values()):
-                w.writerow([f"{v:.9g}" for v in row])
+                w.writerow([f"{v:.9g}" if math.isfinite(v) else "" for v in row])
         return path
 
 
-def validate_columns(cols: dict[str, np.ndarray], body_mass_kg: float, where: str) -> None:
+def _where_rows(where: str, rows: np.ndarray, row_lines: np.ndarray | None) -> str:
+    """'FILE, line 12' (or 'NAME, data row 3' when the file's lines are not known) for the first
+    offending row, with how many more there are."""
+    first = int(rows[0])
+    at = f"line {int(row_lines[first])}" if row_lines is not None else f"data row {first + 1}"
+    more = f" (and {rows.size - 1} more row(s))" if rows.size > 1 else ""
+    return f"{where}, {at}{more}"
+
+
+def validate_columns(cols: dict[str, np.ndarray], body_mass_kg: float, where: str,
+                     row_lines: np.ndarray | None = None) -> None:
+    """Refuse what cannot be a stance in SI units; row_lines (the file's line number of each data
+    row) lets the messages point at a line of the file."""
     for name in REQUIRED:
         if name not in cols:
             raise RecordingError(f"{where}: missing column '{name}' (required: {', '.join(REQUIRED)})")
     n = len(cols["time_s"])
     if n < 3:
         raise RecordingError(f"{where}: column 'time_s' has {n} rows; a stance needs at least 3")
-    for name, values in cols.items():
-        bad = np.flatnonzero(~np.isfinite(values))
-        if bad.size:
-            rows = ", ".join(str(i + 1) for i in bad[:5]) + (" ..." if bad.size > 5 else "")
-            raise RecordingError(f"{where}: column '{name}' has {bad.size} NaN or infinite value(s), at data rows {rows}")
-    steps = np.diff(cols["time_s"])
-    if np.any(steps <= 0):
-        i = int(np.argmax(steps <= 0)) + 2
-        raise RecordingError(f"{where}: column 'time_s' must increase, but does not at data row {i}")
     if not (math.isfinite(body_mass_kg) and 20.0 <= body_mass_kg <= 300.0):
         raise RecordingError(f"{where}: header 'body_mass_kg' = {body_mass_kg} is not a plausible body mass (20-300 kg)")
+    weight = 9.81 * body_mass_kg
+    for name, values in cols.items():
+        bad = ~np.isfinite(values)
+        if name == "cop_x_m":
+            bad &= ~(cols["grf_y_N"] < COP_UNDEFINED_BELOW_BW * weight)  # blank where the COP is undefined
+            if bad.any():
+                rows = np.flatnonzero(bad)
+                raise RecordingError(
+                    f"{_where_rows(where, rows, row_lines)}: column 'cop_x_m' is blank or not finite under load "
+                    f"(grf_y_N = {cols['grf_y_N'][rows[0]]:.4g} N); blanks are accepted only below "
+                    f"{COP_UNDEFINED_BELOW_BW:g} body weights, where the COP is undefined")
+            continue
+        if bad.any():
+            raise RecordingError(f"{_where_rows(where, np.flatnonzero(bad), row_lines)}: column '{name}' is blank, "
+                                 "NaN or infinite")
+    steps = np.diff(cols["time_s"])
+    if np.any(steps <= 0):
+        i = int(np.argmax(steps <= 0)) + 1
+        raise RecordingError(f"{_where_rows(where, np.array([i]), row_lines)}: column 'time_s' must increase, "
+                             f"but goes from {cols['time_s'][i - 1]:.9g} to {cols['time_s'][i]:.9g}")
     for name in ("grf_x_N", "grf_y_N"):
         peak = float(np.max(np.abs(cols[name])))
         if peak > MAX_FORCE_N_PER_KG * body_mass_kg:
@@ -108,26 +147,29 @@ def validate_columns(cols: dict[str, np.ndarray], body_mass_kg: float, where: st
                                  f"{body_mass_kg:g} kg: implausible for walking (wrong units, or kN per kg?)")
     for name in ("ankle_x_m", "ankle_y_m", "cop_x_m"):
         if name in cols:
-            peak = float(np.max(np.abs(cols[name])))
+            peak = float(np.nanmax(np.abs(cols[name]))) if np.isfinite(cols[name]).any() else 0.0
             if peak > MAX_POSITION_M:
                 raise RecordingError(f"{where}: column '{name}' reaches {peak:.4g} m: positions in cm or mm? "
                                      "The format wants metres")
     if float(np.max(np.abs(cols["foot_angle_rad"]))) > math.pi:
         raise RecordingError(f"{where}: column 'foot_angle_rad' exceeds pi: degrees? The format wants radians")
-    if float(np.max(cols["grf_y_N"])) < 0.2 * 9.81 * body_mass_kg:
+    if float(np.max(cols["grf_y_N"])) < 0.2 * weight:
         warnings.warn(f"{where}: column 'grf_y_N' never reaches 0.2 body weights: is this a stance, and is +y up?",
                       stacklevel=3)
 
 
 def read_recording(path: str | Path) -> FootRecording:
-    """Read a gaitsim foot recording v1; every problem names the file and the column."""
+    """Read a gaitsim foot recording v1; every problem names the file, the line or header and the column."""
     path = Path(path)
     try:
-        lines = path.read_text().splitlines()
+        lines = path.read_text(encoding="utf-8-sig").splitlines()  # a BOM, as spreadsheets write, is fine
+    except UnicodeDecodeError as exc:
+        raise RecordingError(f"{path}: not UTF-8 text (byte {exc.start}): is this a recording in the "
+                             "gaitsim format?") from None
     except OSError as exc:
         raise RecordingError(f"{path}: cannot read recording: {exc.strerror}") from None
     if not lines or lines[0].strip() != FORMAT_LINE:
-        raise RecordingError(f"{path}: first line must be '{FORMAT_LINE}'")
+        raise RecordingError(f"{path}, line 1: the first line must be '{FORMAT_LINE}'")
     header: dict[str, str] = {}
     notes = []
     i = 0
@@ -153,23 +195,63 @@ def read_recording(path: str | Path) -> FootRecording:
         ground_v = float(header.get("ground_velocity_x_m_s", 0.0))
     except ValueError:
         raise RecordingError(f"{path}: header 'ground_velocity_x_m_s' must be a number") from None
+    if not math.isfinite(ground_v):
+        raise RecordingError(f"{path}: header 'ground_velocity_x_m_s' must be finite")
     rows = list(csv.reader(lines[i:]))
     if not rows:
         raise RecordingError(f"{path}: no header row after the comment lines")
     names = [n.strip() for n in rows[0]]
+    repeated = sorted({n for n in names if names.count(n) > 1})
+    if repeated:
+        raise RecordingError(f"{path}, line {i + 1}: column(s) {', '.join(map(repr, repeated))} appear more than once")
     data = {n: [] for n in names}
+    row_lines = []
     for r, row in enumerate(rows[1:], start=1):
+        line = i + 1 + r  # rows[0] is the header row, at line i + 1
         if not row:
             continue
         if len(row) != len(names):
-            raise RecordingError(f"{path}: data row {r} has {len(row)} fields, the header {len(names)}")
+            raise RecordingError(f"{path}, line {line}: {len(row)} fields, the header row has {len(names)}")
         for n, v in zip(names, row):
             try:
                 data[n].append(float(v) if v.strip() else math.nan)
             except ValueError:
-                raise RecordingError(f"{path}: column '{n}', data row {r}: {v!r} is not a number") from None
+                raise RecordingError(f"{path}, line {line}: column '{n}': {v!r} is not a number") from None
+        row_lines.append(line)
     cols = {n: np.array(v) for n, v in data.items()}
-    validate_columns({k: v for k, v in cols.items() if k in REQUIRED + OPTIONAL}, mass, str(path))
+    validate_columns({k: v for k, v in cols.items() if k in REQUIRED + OPTIONAL}, mass, str(path), np.array(row_lines))
     extra = {k: v for k, v in cols.items() if k not in REQUIRED + OPTIONAL}
     return FootRecording(path.stem, mass, header["side"], header.get("source", ""), *(cols[k] for k in REQUIRED),
-                         cols.get("cop_x_m"), extra, notes, ground_v)
+                         cols.get("cop_x_m"), extra, notes, ground_v, header.get("subject", ""),
+                         {k: v for k, v in header.items() if k not in KNOWN_HEADERS})
+
+
+def recording_paths(paths) -> list[Path]:
+    """Files and folders to recording files: a folder gives its *.csv files, sorted by name; a
+    missing path, or a folder without recordings, is an error naming it."""
+    out = []
+    for p in map(Path, paths):
+        if p.is_dir():
+            found = sorted(p.glob("*.csv"))
+            if not found:
+                raise RecordingError(f"{p}: folder holds no recordings (*.csv)")
+            out += found
+        elif p.exists():
+            out.append(p)
+        else:
+            raise RecordingError(f"{p}: no such file or folder")
+    return out
+
+
+def read_recordings(paths) -> list[FootRecording]:
+    """Every recording in the given files and folders."""
+    return [read_recording(p) for p in recording_paths(paths)]
+
+
+def by_subject(recordings: list[FootRecording]) -> dict[str, list[FootRecording]]:
+    """Stances grouped by their `# subject:` header (a recording without one is its own subject),
+    in the order first met."""
+    groups: dict[str, list[FootRecording]] = {}
+    for rec in recordings:
+        groups.setdefault(rec.subject_key, []).append(rec)
+    return groups

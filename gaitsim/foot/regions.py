@@ -25,8 +25,8 @@ def cop_along_foot(rec: FootRecording) -> np.ndarray:
 def cop_regions(rec: FootRecording, loaded_fraction: float = 0.1) -> dict[str, float]:
     """Share of the loaded stance (vertical force above loaded_fraction of body weight) that the COP
     spends in each region, by its position relative to the ankle marker along the foot."""
-    loaded = rec.grf_y_N > loaded_fraction * 9.81 * rec.body_mass_kg
-    along = cop_along_foot(rec)[loaded]
+    along = cop_along_foot(rec)
+    along = along[(rec.grf_y_N > loaded_fraction * 9.81 * rec.body_mass_kg) & np.isfinite(along)]
     return {name: float(np.mean((along >= lo) & (along < hi))) for name, lo, hi in REGIONS}
 
 

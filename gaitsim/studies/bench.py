@@ -306,3 +306,106 @@ def format_walk(r: dict) -> str:
         ratio = r["ratio_vs_peer"]
         lines.append(f"  ratio at equal or better error: {ratio:.1f}x" if ratio else "  the peer never reached our error")
     return "\n".join(lines)
+
+
+# --- foot recovery: the errors-in-variables fit on synthetic stances whose truth is known --------
+
+def bench_foot_recovery(paths=("csu1", "csu2", "winter"), seeds=(0, 1), with_prescribed: bool = True,
+                        progress=None) -> dict:
+    """Null cases (truth in the base class: foot_rigid2, volumetric, Coulomb; gaitsim.foot.synth)
+    on real ankle paths, each seed a lab drawn from the foot-fit issue's ranges; the
+    errors-in-variables fit against the truth, beside the truth's own physics driven by the
+    recorded path (the problem) and, with_prescribed, the prescribed-kinematics fit on the same
+    stance (the peer of the same run). Every recording here is synthetic."""
+    import time
+
+    from ..foot import eiv, synth
+    from ..foot.fit import DrivenFoot, stance_errors
+
+    say = progress or (lambda message: None)
+    cases = []
+    prescribed = DrivenFoot("foot_rigid2", "volumetric") if with_prescribed else None
+    for name in paths:
+        say(f"truth on the real path {name} ...")
+        truth = synth.truth_for(name)
+        for seed in seeds:
+            rec, tr = synth.null_case(name, seed)
+            ph_true = tr["physics"]
+            model = eiv.StanceModel(eiv.StanceData.from_recording(rec), eiv.EIVOptions())
+            fx, fy, _, _, _ = model.predict(ph_true, np.concatenate([tr["offsets_N"], np.zeros(3 * model.K)]))
+            w = model.d.weight_n
+            t0 = time.perf_counter()
+            res = eiv.fit_stances([rec])
+            wall = time.perf_counter() - t0
+            row, ph = res.stances[0], res.physics
+            centre = [1e3 * float(np.hypot(a[0] - b[0], a[1] - b[1])) for a, b in ((ph.heel, ph_true.heel), (ph.meta, ph_true.meta))]
+            case = {"path": name, "source": truth.path.source, "seed": seed, "lab": {k: (round(v, 3) if isinstance(v, float) else v)
+                                                                                   for k, v in tr["lab"]["chain"].items()},
+                    "marker_noise_mm": 1e3 * tr["lab"]["marker_sigma_m"],
+                    "normal_noise_pct_bw": tr["normal_noise_rms_pct_bw"], "friction_noise_pct_bw": tr["friction_noise_rms_pct_bw"],
+                    "true_physics_prescribed_normal_pct_bw": 100 * float(np.sqrt(np.mean((fy - rec.grf_y_N) ** 2))) / w,
+                    "true_physics_prescribed_friction_pct_bw": 100 * float(np.sqrt(np.mean((fx - rec.grf_x_N) ** 2))) / w,
+                    "normal_rmse_over_noise": row["normal_rmse_pct_bw"] / tr["normal_noise_rms_pct_bw"],
+                    "friction_rmse_over_noise": row["friction_rmse_pct_bw"] / tr["friction_noise_rms_pct_bw"],
+                    "cop_rmse_cm": row["cop_rmse_cm"], "centre_error_mm": max(centre), "heel_centre_error_mm": centre[0],
+                    "meta_centre_error_mm": centre[1], "mu_error": ph.mu - ph_true.mu, "mu_identified": res.mu_identified,
+                    "mu_lower_bound": res.mu_lower_bound, "true_mu": ph_true.mu,
+                    "heel_pad_error_mm": row["peak_heel_compression_mm"] - tr["peak_heel_compression_mm"],
+                    "meta_pad_error_mm": row["peak_meta_compression_mm"] - tr["peak_meta_compression_mm"],
+                    "k_heel_error_pct": 100 * (ph.k_heel / ph_true.k_heel - 1), "k_meta_error_pct": 100 * (ph.k_meta / ph_true.k_meta - 1),
+                    "correction_rms_mm": row["correction_rms_mm"], "params_at_bounds": res.at_bounds, "wall_s": wall}
+            if prescribed is not None:
+                t0 = time.perf_counter()
+                old = prescribed.fit([rec])
+                e = stance_errors(rec, old.traces[0])
+                case["prescribed_fit"] = {
+                    "normal_rmse_over_noise": 100 * float(np.sqrt(np.mean(e[0] ** 2))) / tr["normal_noise_rms_pct_bw"],
+                    "friction_rmse_over_noise": 100 * float(np.sqrt(np.mean(e[1] ** 2))) / tr["friction_noise_rms_pct_bw"],
+                    "mu_error": old.parameters.mu - ph_true.mu,
+                    "heel_pad_error_mm": old.peak_compression_mm["heel"] - tr["peak_heel_compression_mm"],
+                    "meta_pad_error_mm": old.peak_compression_mm["metatarsal"] - tr["peak_meta_compression_mm"],
+                    "wall_s": time.perf_counter() - t0}
+            say(f"  {name} seed {seed}: normal {case['normal_rmse_over_noise']:.2f}x noise, friction "
+                f"{case['friction_rmse_over_noise']:.2f}x, centres {centre[0]:.1f} / {centre[1]:.1f} mm, pads "
+                f"{case['heel_pad_error_mm']:+.2f} / {case['meta_pad_error_mm']:+.2f} mm, {wall:.1f} s")
+            cases.append(case)
+
+    def worst(key, rows=cases):
+        return max(abs(c[key]) for c in rows) if rows else float("nan")
+
+    identified = [c for c in cases if c["mu_identified"]]
+    return {"cases": cases, "synthetic": True,
+            "normal_rmse_over_noise": worst("normal_rmse_over_noise"),
+            "friction_rmse_over_noise": worst("friction_rmse_over_noise"),
+            "centre_error_mm": worst("centre_error_mm"),
+            "mu_error": worst("mu_error", identified), "mu_identified_cases": len(identified),
+            "pad_error_mm": max(worst("heel_pad_error_mm"), worst("meta_pad_error_mm")),
+            "wall_s_per_case": float(np.median([c["wall_s"] for c in cases])),
+            "targets": {"normal_rmse_over_noise": 1.5, "centre_error_mm": 5.0, "mu_error": 0.05, "pad_error_mm": 1.0}}
+
+
+def format_foot_recovery(r: dict) -> str:
+    lines = ["SYNTHETIC null cases: truth foot_rigid2 (volumetric, Coulomb) on real ankle paths, a lab per seed",
+             "| path | seed | marker filter (Hz) | true physics, recorded path: normal / friction (% BW) | fit normal / "
+             "friction (x noise) | centres (mm) | pads (mm) | mu (true) | correction (mm) | s | prescribed fit: normal / "
+             "friction (x noise), pads (mm) |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for c in r["cases"]:
+        mu = f"{c['true_mu'] + c['mu_error']:.2f} ({c['true_mu']:.2f})" + ("" if c["mu_identified"] else
+                                                                             f", not identified: >= {c['mu_lower_bound']:.2f}")
+        old = c.get("prescribed_fit")
+        peer = (f"{old['normal_rmse_over_noise']:.1f} / {old['friction_rmse_over_noise']:.1f}, "
+                f"{old['heel_pad_error_mm']:+.1f} / {old['meta_pad_error_mm']:+.1f}") if old else "-"
+        lines.append(f"| {c['path']} | {c['seed']} | {c['lab']['marker_cutoff_hz']:.1f} | "
+                     f"{c['true_physics_prescribed_normal_pct_bw']:.1f} / {c['true_physics_prescribed_friction_pct_bw']:.1f} | "
+                     f"{c['normal_rmse_over_noise']:.2f} / {c['friction_rmse_over_noise']:.2f} | "
+                     f"{c['heel_centre_error_mm']:.1f} / {c['meta_centre_error_mm']:.1f} | "
+                     f"{c['heel_pad_error_mm']:+.2f} / {c['meta_pad_error_mm']:+.2f} | {mu} | {c['correction_rms_mm']:.2f} | "
+                     f"{c['wall_s']:.1f} | {peer} |")
+    t = r["targets"]
+    lines.append(f"worst: normal {r['normal_rmse_over_noise']:.2f}x noise (target {t['normal_rmse_over_noise']}), "
+                 f"friction {r['friction_rmse_over_noise']:.2f}x, centres {r['centre_error_mm']:.1f} mm (target "
+                 f"{t['centre_error_mm']:g}), pads {r['pad_error_mm']:.2f} mm (target {t['pad_error_mm']:g}), mu "
+                 + (f"{r['mu_error']:.3f}" if r["mu_identified_cases"] else "not identified in any case")
+                 + f" over {r['mu_identified_cases']} case(s) that slide (target {t['mu_error']:g}); "
+                 f"{r['wall_s_per_case']:.1f} s per case (median)")
+    return "\n".join(lines)

@@ -4,6 +4,8 @@ from __future__ import annotations
 import json
 import sys
 
+from ..core.reports import plain
+
 TITLE = "studies (gaitsim/studies): drop test, passive flight, Table 1, benchmarks"
 
 
@@ -55,6 +57,16 @@ def _bench(args) -> int:
         result = bench_walk(repeats=args.repeats, walks=args.walks)
         print(json.dumps(result, indent=2) if args.json else format_walk(result))
         return 0
+    if args.what == "foot-recovery":
+        from .bench import bench_foot_recovery, format_foot_recovery
+
+        if not args.json:
+            print(f"gaitsim bench foot-recovery: synthetic null stances on {len(args.paths)} real ankle paths x "
+                  f"{args.seeds} labs, each fitted with its kinematics estimated (about a minute) ...", file=sys.stderr)
+        result = bench_foot_recovery(tuple(args.paths), tuple(range(args.seeds)), with_prescribed=not args.no_prescribed,
+                                     progress=None if args.json else lambda m: print(m, file=sys.stderr, flush=True))
+        print(json.dumps(plain(result), indent=2) if args.json else format_foot_recovery(result))
+        return 0
     if args.what == "kernels":
         if not args.json:
             print("gaitsim bench kernels: timing the C kernels, then deriving, emitting and compiling "
@@ -78,7 +90,11 @@ def add_commands(sub) -> None:
     p.set_defaults(func=_passive)
 
     p = sub.add_parser("bench", help="benchmarks with their peers measured in the same run")
-    p.add_argument("what", choices=["kernels", "drop", "walk"])
+    p.add_argument("what", choices=["kernels", "drop", "walk", "foot-recovery"])
+    p.add_argument("--seeds", type=int, default=2, help="foot-recovery: labs (seeds 0..N-1) per real ankle path")
+    p.add_argument("--paths", nargs="+", default=["csu1", "csu2", "winter"], choices=["csu1", "csu2", "winter"],
+                   help="foot-recovery: the real ankle paths the synthetic truths are driven by")
+    p.add_argument("--no-prescribed", action="store_true", help="foot-recovery: skip the prescribed-kinematics peer")
     p.add_argument("--walks", type=int, default=1000, help="walk: how many ten-step walks to run on all cores")
     p.add_argument("--repeats", type=int, default=5, help="drop: runs per point, the median is reported")
     p.add_argument("--no-pydy", action="store_true", help="drop: skip the PyDy + LSODA peer")

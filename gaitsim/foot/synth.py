@@ -1,0 +1,240 @@
+"""Synthetic stances whose truth is known: the recovery test of the errors-in-variables fit.
+
+Every recording made here is SYNTHETIC and says so in its source line. The truth is the fit's own
+base class (foot_rigid2: heel and metatarsal volumetric spheres, Coulomb friction; the package's C
+laws), driven by a REAL ankle path from ../shared/data (CSU treadmill stances 1 and 2, Winter's
+Appendix A stance), recorded through a lab's measurement chain drawn from the ranges a lab meets.
+
+A smoothed real path does not carry the body weight on a rigid foot plausibly (its marker error
+alone gives forces far from a stance), so the truth's kinematics are made by the fit itself: the
+real stance fitted with plausible laws held (stiffness, damping, mu) and the sphere positions free,
+on a coarser knot grid shifted against the fit's (20 ms, phase 5 ms; the fit uses 10 ms, phase 0),
+so that the truth is not a member of the fit's own basis. Its forces then follow the real stance.
+
+The lab (draw_lab): heel and metatarsal markers fixed in the foot, sampled at 100-200 Hz with a
+random phase and 0.5-1 mm white noise, zero-lag Butterworth at 6-10 Hz, cubic resampling to the
+200 Hz record; the ankle point and foot angle computed from the filtered markers, as the loaders
+do. The plate: Fx, Fy, Mz at 1 kHz with 2-5 N noise and zero offsets, zero-lag Butterworth at
+30-50 Hz, decimated; COP = x0 + Mz / Fy, with the moment about the plate's centre x0, blank where
+the vertical force is under 2 % of body weight. The record keeps 0.1 s of swing on either side.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, replace
+
+import numpy as np
+from scipy.interpolate import CubicSpline, make_smoothing_spline
+
+from ..core.datafolder import data_dir
+from . import eiv
+from .chain import MeasurementChain
+from .datasets import _foot_angle, foot_fixed_point, foot_local, load_csu_treadmill, load_winter_appendix_a
+from .fit import G
+from .recording import FootRecording
+
+# Markers in the foot frame (its x-axis is the heel-to-metatarsal marker line, its origin the
+# driving ankle point), and the swing kept on either side of the stance.
+HEEL_MARKER = np.array([-0.06, -0.05])
+META_MARKER = np.array([0.11, -0.05])
+RECORD_MARGIN_S = 0.10
+PATH_MARGIN_S = 0.20  # of the real path, for the lab's filter to settle
+PATHS = ("csu1", "csu2", "winter")
+
+
+@dataclass
+class RealPath:
+    """A real ankle path with swing on either side (ground frame), and its stance's forces."""
+    name: str
+    source: str
+    t: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    phi: np.ndarray
+    fx: np.ndarray
+    fy: np.ndarray
+    cop: np.ndarray  # NaN outside the recorded stance
+    t_on: float
+    t_off: float
+    body_mass_kg: float
+
+    @property
+    def weight_n(self) -> float:
+        return self.body_mass_kg * G
+
+
+def _filled(v: np.ndarray) -> np.ndarray:
+    v = v.copy()
+    bad = ~np.isfinite(v)
+    if bad.any():
+        good = np.flatnonzero(~bad)
+        v[bad] = np.interp(np.flatnonzero(bad), good, v[good])
+    return v
+
+
+def real_path(name: str, root=None) -> RealPath:
+    """csu1, csu2 (CSU treadmill stances, belt motion removed) or winter (Appendix A), with swing."""
+    root = root or data_dir()
+    if name in ("csu1", "csu2"):
+        rec = load_csu_treadmill(root)[int(name[-1]) - 1]
+        path = root / "csu-hmc-leg2d-treadmill-walk" / "rawdata.txt"
+        with path.open() as f:
+            names = f.readline().lstrip("%").split()
+        table = np.loadtxt(path, comments="%")
+        col = {n: table[:, i] for i, n in enumerate(names)}
+        t = col["TimeStamp"]
+        sel = (t >= rec.time_s[0] - PATH_MARGIN_S - 1e-9) & (t <= rec.time_s[-1] + PATH_MARGIN_S + 1e-9)
+        xy = lambda m: np.stack([col[f"{m}.PosX"], col[f"{m}.PosY"]], axis=1)  # noqa: E731
+        local = foot_local(xy("RLM"), xy("RHEE"), xy("RMT5"))
+        heel = np.stack([_filled(v) for v in xy("RHEE")[sel].T], axis=1)
+        meta = np.stack([_filled(v) for v in xy("RMT5")[sel].T], axis=1)
+        ankle = foot_fixed_point(heel, meta, local)
+        ts = t[sel]
+        drift = rec.ground_velocity_x_m_s * (ts - ts[0])
+        fy = np.nan_to_num(col["FP2.ForY"][sel])
+        cop = np.interp(ts, rec.time_s, rec.cop_x_m, left=np.nan, right=np.nan) - drift
+        return RealPath(name, "shared/data/csu-hmc-leg2d-treadmill-walk", ts, ankle[:, 0] - drift, ankle[:, 1],
+                        _foot_angle(heel[:, 0], heel[:, 1], meta[:, 0], meta[:, 1]), np.nan_to_num(col["FP2.ForX"][sel]),
+                        fy, cop, rec.time_s[0], rec.time_s[-1], rec.body_mass_kg)
+    if name == "winter":
+        (rec,) = load_winter_appendix_a(root)
+        folder = root / "winter-appendix-a"
+        a1 = np.genfromtxt(folder / "A1_raw_marker_coordinates.csv", delimiter=",", names=True)
+        xy = lambda m: np.stack([a1[f"{m}_x_cm"], a1[f"{m}_y_cm"]], axis=1) / 100  # noqa: E731
+        heel, meta, marker = xy("heel"), xy("meta5"), xy("ankle")
+        ankle = foot_fixed_point(heel, meta, foot_local(marker, heel, meta))
+        t = np.arange(len(a1)) * float(np.median(np.diff(rec.time_s)))  # the file's times are rounded
+        t_on, t_off = t[27], t[27] + rec.duration_s
+        sel = (t >= t_on - PATH_MARGIN_S) & (t <= t_off + PATH_MARGIN_S)
+        ts = t[sel]
+        shifted = t_on + rec.time_s - rec.time_s[0]
+        stance = (ts >= t_on) & (ts <= t_off)
+        fx = np.where(stance, np.interp(ts, shifted, rec.grf_x_N), 0.0)
+        fy = np.where(stance, np.interp(ts, shifted, rec.grf_y_N), 0.0)
+        cop = np.interp(ts, shifted, rec.cop_x_m, left=np.nan, right=np.nan)
+        return RealPath(name, "shared/data/winter-appendix-a", ts, ankle[sel, 0], ankle[sel, 1],
+                        _foot_angle(heel[sel, 0], heel[sel, 1], meta[sel, 0], meta[sel, 1]), fx, fy, cop, t_on, t_off,
+                        rec.body_mass_kg)
+    raise ValueError(f"real path must be one of {PATHS}, got {name!r}")
+
+
+@dataclass
+class Truth:
+    physics: eiv.Physics
+    path: RealPath
+    t: np.ndarray  # 1 kHz grid over the real path
+    states: np.ndarray  # (n, 6)
+    forces: np.ndarray  # (n, 3): Fx, Fy, moment about the world origin
+    penetration: np.ndarray  # (n, 2)
+    notes: dict = field(default_factory=dict)
+
+
+def make_truth(path: RealPath, k_heel: float = 2.5e8, k_meta: float = 6e8, damping: float = 0.8, mu: float = 0.6,
+               depths_m: tuple = (4e-3, 3e-3)) -> Truth:
+    """Plausible laws held, the sphere positions and a smooth path fitted to the real stance."""
+    smooth = [make_smoothing_spline(path.t, v)(path.t) for v in (path.x, path.y, path.phi)]
+    d = eiv.StanceData(path.name, path.t, *smooth, path.fx, path.fy, path.cop, path.weight_n, None, 2e-3)
+    guess, _ = eiv.data_guess([d], damping=damping)
+    rh, rm = eiv.radii()
+    c, s = np.cos(d.phi), np.sin(d.phi)
+    stance = np.flatnonzero((d.t >= path.t_on) & (d.t <= path.t_off))
+    heights = []
+    for (lx, ly), radius, depth, share in ((guess.heel, rh, depths_m[0], 0.3), (guess.meta, rm, depths_m[1], 0.6)):
+        i = stance[int(share * (len(stance) - 1))]  # the heel carries load at 30 % of stance, the metatarsal at 60 %
+        heights.append(ly + float(radius - (d.y[i] + s[i] * lx + c[i] * ly) - depth))
+    start = eiv.Physics(k_heel, k_meta, damping, mu, (round(guess.heel[0], 3), round(heights[0], 3)),
+                        (round(guess.meta[0], 3), round(heights[1], 3)))
+    opt = eiv.EIVOptions(knot_spacing_s=0.020, knot_phase_s=0.005, sigma_correction_m=5e-3, sigma_correction_rad=0.05,
+                         cop_sigma_m=0.01, fixed=eiv.PHYSICS_NAMES[:4], force_sigma_n=(0.01 * path.weight_n,) * 2,
+                         stage_nfev=(100, 150))
+    m = eiv.StanceModel(d, opt)
+    res = eiv.staged_fit([m], start, opt)
+    states = m.states(res.locals[0][2:])
+    forces, pen = eiv.contact_forces(res.physics, states)
+    w = path.weight_n
+    notes = {"truth_vs_real_normal_rmse_pct_bw": 100 * float(np.sqrt(np.mean((forces[m.iout, 1] - path.fy) ** 2))) / w,
+             "truth_vs_real_friction_rmse_pct_bw": 100 * float(np.sqrt(np.mean((forces[m.iout, 0] - path.fx) ** 2))) / w,
+             "peak_heel_mm": 1e3 * float(pen[:, 0].max()), "peak_meta_mm": 1e3 * float(pen[:, 1].max())}
+    return Truth(res.physics, path, m.tf, states, forces, pen, notes)
+
+
+@dataclass
+class Lab:
+    chain: MeasurementChain
+    marker_sigma_m: float = 0.75e-3
+    plate_sigma_n: float = 3.0  # white, per plate sample, Fx and Fy
+    moment_sigma_nm: float = 0.5
+    offset_n: tuple = (3.0, 8.0)  # zero offsets up to this, Fx and Fy
+    record_rate_hz: float = 200.0
+
+
+def draw_lab(rng: np.random.Generator) -> Lab:
+    """A lab from the ranges of the foot-fit issue: marker rate 100-200 Hz, filter 6-10 Hz, noise
+    0.5-1 mm; plate filter 30-50 Hz, noise 2-5 N, zero offsets up to 3 N (Fx) and 8 N (Fy)."""
+    chain = MeasurementChain(marker_rate_hz=float(rng.choice([100.0, 120.0, 150.0, 200.0])),
+                             marker_cutoff_hz=float(rng.uniform(6, 10)), force_cutoff_hz=float(rng.uniform(30, 50)))
+    return Lab(chain, marker_sigma_m=float(rng.uniform(0.5e-3, 1.0e-3)), plate_sigma_n=float(rng.uniform(2, 5)))
+
+
+def measure(truth: Truth, lab: Lab, rng: np.random.Generator, name: str) -> tuple[FootRecording, dict]:
+    """The truth seen through the lab: a foot recording (SYNTHETIC, with the lab's chain in its
+    header) and what the truth was (for the recovery bench, never for the fit)."""
+    ch, tf, st = lab.chain, truth.t, truth.states
+    p = truth.path
+    t_out = np.arange(p.t_on - RECORD_MARGIN_S, p.t_off + RECORD_MARGIN_S + 1e-9, 1.0 / lab.record_rate_hz)
+    idx = np.clip(np.round((t_out - tf[0]) * ch.plate_rate_hz).astype(int), 0, len(tf) - 1)
+    t_out = tf[idx]  # on the plate's grid
+    # Markers over the whole window (the lab filters the trial, then the stance is cut).
+    tm = np.arange(tf[0] + rng.uniform(0, 1 / ch.marker_rate_hz), tf[-1], 1 / ch.marker_rate_hz)
+    pose = CubicSpline(tf, st[:, :3], axis=0)(tm)
+    c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
+    markers = {}
+    for key, (lx, ly) in (("heel", HEEL_MARKER), ("meta", META_MARKER)):
+        xy = np.column_stack([pose[:, 0] + c * lx - s * ly, pose[:, 1] + s * lx + c * ly])
+        markers[key] = ch.markers_to_record(tm, xy + rng.normal(0, lab.marker_sigma_m, xy.shape), t_out)
+    angle = np.arctan2(markers["meta"][:, 1] - markers["heel"][:, 1], markers["meta"][:, 0] - markers["heel"][:, 0])
+    ankle = foot_fixed_point(markers["heel"], markers["meta"], -HEEL_MARKER)
+    # The plate reports its moment about its own centre x0, near the foot.
+    x0 = float(np.round(np.median(st[:, 0]), 2))
+    forces = truth.forces.copy()
+    forces[:, 2] -= x0 * forces[:, 1]
+    noise = np.column_stack([rng.normal(0, lab.plate_sigma_n, len(tf)), rng.normal(0, lab.plate_sigma_n, len(tf)),
+                             rng.normal(0, lab.moment_sigma_nm, len(tf))])
+    offsets = np.array([rng.uniform(-1, 1) * lab.offset_n[0], rng.uniform(-1, 1) * lab.offset_n[1], 0.0])
+    measured = ch.filter_forces(forces + noise + offsets, axis=0)[idx]
+    clean = ch.filter_forces(forces, axis=0)[idx]
+    fx, fy, mz = measured.T
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cop = np.where(fy > 0.02 * p.weight_n, x0 + mz / fy, np.nan)
+    meta = {line.split(":")[0]: line.split(":")[1].strip() for line in ch.header_lines()}
+    meta.update(marker_noise_m=f"{lab.marker_sigma_m:.6g}", plate_origin_x_m=f"{x0:g}")
+    rec = FootRecording(name, p.body_mass_kg, "right",
+                        f"SYNTHETIC (gaitsim synth): a rigid two-sphere foot driven by a real ankle path of {p.source}, "
+                        "seen through a simulated lab", t_out, ankle[:, 0], ankle[:, 1], angle, fx, fy, cop, meta=meta,
+                        notes=["synthetic: not a measurement"])
+    rec.validate()
+    w = p.weight_n
+    fine = np.clip(np.round((t_out[0] + np.arange(int(round((t_out[-1] - t_out[0]) * ch.plate_rate_hz)) + 1)
+                             / ch.plate_rate_hz - tf[0]) * ch.plate_rate_hz).astype(int), 0, len(tf) - 1)
+    truth_out = {"physics": truth.physics, "offsets_N": offsets[:2].tolist(), "lab": asdict(replace(lab)),
+                 "normal_noise_rms_pct_bw": 100 * float(np.sqrt(np.mean((fy - clean[:, 1] - offsets[1]) ** 2))) / w,
+                 "friction_noise_rms_pct_bw": 100 * float(np.sqrt(np.mean((fx - clean[:, 0] - offsets[0]) ** 2))) / w,
+                 "peak_heel_compression_mm": 1e3 * float(truth.penetration[fine, 0].max()),
+                 "peak_meta_compression_mm": 1e3 * float(truth.penetration[fine, 1].max()),
+                 "states": st[fine]}
+    return rec, truth_out
+
+
+_TRUTHS: dict = {}
+
+
+def truth_for(path_name: str) -> Truth:
+    """The truth built on one real path (cached: a few seconds each)."""
+    if path_name not in _TRUTHS:
+        _TRUTHS[path_name] = make_truth(real_path(path_name))
+    return _TRUTHS[path_name]
+
+
+def null_case(path_name: str, seed: int) -> tuple[FootRecording, dict]:
+    """One synthetic stance of the base class: the truth on `path_name`, a lab drawn from `seed`."""
+    rng = np.random.default_rng(seed)
+    return measure(truth_for(path_name), draw_lab(rng), rng, f"synthetic_{path_name}_{seed}")

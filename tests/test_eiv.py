@@ -1,0 +1,105 @@
+"""The errors-in-variables foot fit (gaitsim.foot.eiv) on SYNTHETIC stances (gaitsim.foot.synth):
+the truth is the base class (foot_rigid2, volumetric, Coulomb) driven by a real ankle path from
+../shared/data/csu-hmc-leg2d-treadmill-walk, recorded through a simulated lab."""
+import json
+
+import numpy as np
+import pytest
+
+from gaitsim.core.datafolder import RecordingError, data_dir
+from gaitsim.foot import eiv
+from gaitsim.foot.chain import MeasurementChain
+from gaitsim.foot.recording import FootRecording, read_recording
+
+needs_data = pytest.mark.skipif(not data_dir().is_dir(), reason=f"recordings folder {data_dir()} absent (set GAITSIM_DATA)")
+
+
+@pytest.fixture(scope="module")
+def null_case():
+    from gaitsim.foot import synth
+
+    return synth.null_case("csu1", 0)
+
+
+@needs_data
+def test_the_fit_finds_the_truth_of_a_null_case(null_case):
+    rec, truth = null_case
+    true = truth["physics"]
+    assert rec.source.startswith("SYNTHETIC")
+    # The problem: the true physics driven by the recorded (noisy, filtered) path misses by far.
+    m = eiv.StanceModel(eiv.StanceData.from_recording(rec), eiv.EIVOptions())
+    fx, fy, *_ = m.predict(true, np.concatenate([truth["offsets_N"], np.zeros(3 * m.K)]))
+    assert 100 * np.sqrt(np.mean((fy - rec.grf_y_N) ** 2)) / m.d.weight_n > 5.0
+    res = eiv.fit_stances([rec])
+    row, ph = res.stances[0], res.physics
+    assert row["normal_rmse_pct_bw"] <= 1.5 * truth["normal_noise_rms_pct_bw"]
+    assert row["friction_rmse_pct_bw"] <= 1.5 * truth["friction_noise_rms_pct_bw"]
+    for fitted, real in ((ph.heel, true.heel), (ph.meta, true.meta)):
+        assert np.hypot(fitted[0] - real[0], fitted[1] - real[1]) <= 5e-3
+    assert abs(row["peak_heel_compression_mm"] - truth["peak_heel_compression_mm"]) <= 1.0
+    assert abs(row["peak_meta_compression_mm"] - truth["peak_meta_compression_mm"]) <= 1.0
+    assert row["correction_rms_mm"] < 2.0 and not res.at_bounds
+    # This stance sticks: mu is only bounded, and the fit must say so rather than claim a value.
+    assert not res.mu_identified and res.mu_lower_bound <= true.mu
+
+
+@needs_data
+def test_the_hand_built_jacobian_agrees_with_finite_differences(null_case):
+    rec, truth = null_case
+    m = eiv.StanceModel(eiv.StanceData.from_recording(rec), eiv.EIVOptions())
+    ph = truth["physics"]
+    system = eiv.foot()._system(ph.foot_parameters())
+    rng = np.random.default_rng(3)
+    local = np.concatenate([m.offset0, rng.normal(0, 2e-4, 3 * m.K)])
+    jac = m.force_jacobian(ph, local, system)
+    r0 = m.force_residual(ph, local, system)
+    for col in [0, 1, *rng.choice(np.arange(2, m.n_unknown), 12, replace=False)]:
+        h = 1e-7 if col >= 2 else 1e-3
+        step = local.copy()
+        step[col] += h
+        fd = (m.force_residual(ph, step, system) - r0) / h
+        scale = max(np.abs(fd).max(), 1e-9)
+        assert np.abs(jac[:, col] - fd).max() <= 2e-2 * scale, col
+
+
+@needs_data
+def test_fit_foot_estimates_kinematics_on_a_folder_and_prints_json(null_case, tmp_path, capsys):
+    from gaitsim.cli import main
+
+    rec, _ = null_case
+    folder = tmp_path / "stances"
+    folder.mkdir()
+    rec.write(folder / "stance.csv")
+    assert main(["fit-foot", str(folder), "--json", "--out", str(tmp_path / "out")]) == 0
+    (report,) = json.loads(capsys.readouterr().out)
+    assert report["kinematics"] == "estimated" and report["stances"] == ["stance"]
+    assert report["normal_rmse_pct_bw"] < 1.0 and report["params_at_bounds"] == []
+    assert any("mu not identified" in n for n in report["notes"])
+    assert (tmp_path / "out" / "fit_stance_estimated.png").exists()
+
+
+def test_the_lab_chain_travels_in_the_header(tmp_path):
+    chain = MeasurementChain(marker_rate_hz=150.0, marker_cutoff_hz=7.5, plate_rate_hz=1000.0, force_cutoff_hz=40.0)
+    n = 40
+    t = np.linspace(0, 0.6, n)  # a made-up stance (synthetic, not a measurement)
+    meta = {line.split(":")[0]: line.split(":")[1].strip() for line in chain.header_lines()}
+    rec = FootRecording("chain", 70.0, "right", "synthetic", t, 0.1 * t, 0.08 + 0 * t, 0 * t, 0 * t,
+                        700 * np.sin(np.pi * t / 0.6) + 1, meta=meta)
+    back = read_recording(rec.write(tmp_path / "chain.csv"))
+    assert MeasurementChain.from_recording(back) == chain
+    back.meta.pop("plate_filter_hz")
+    with pytest.raises(RecordingError, match="stated only in part: header\\(s\\) plate_filter_hz missing"):
+        MeasurementChain.from_recording(back)
+    back.meta.update(plate_filter_hz="600")
+    with pytest.raises(RecordingError, match="force_cutoff_hz = 600.0 must lie between 0 and half of plate_rate_hz"):
+        MeasurementChain.from_recording(back)
+
+
+def test_the_chain_filters_like_a_lab():
+    chain = MeasurementChain(marker_rate_hz=100.0, marker_cutoff_hz=6.0)
+    t = np.arange(0, 2, 0.01)
+    slow, fast = np.sin(2 * np.pi * 1.0 * t), np.sin(2 * np.pi * 25.0 * t)
+    out = chain.filter_markers(np.column_stack([slow, fast]))
+    assert np.abs(out[50:-50, 0] - slow[50:-50]).max() < 0.01  # 1 Hz passes
+    assert np.abs(out[50:-50, 1]).max() < 0.01  # 25 Hz is gone
+    assert 0.2 < chain.filtered_noise_std(1.0) < 0.5  # about sqrt(2 * 6 / 100) of white noise survives
