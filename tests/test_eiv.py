@@ -103,3 +103,28 @@ def test_the_chain_filters_like_a_lab():
     assert np.abs(out[50:-50, 0] - slow[50:-50]).max() < 0.01  # 1 Hz passes
     assert np.abs(out[50:-50, 1]).max() < 0.01  # 25 Hz is gone
     assert 0.2 < chain.filtered_noise_std(1.0) < 0.5  # about sqrt(2 * 6 / 100) of white noise survives
+
+
+@needs_data
+def test_validate_foot_holds_out_stances_of_a_subject_from_a_folder(null_case, tmp_path, capsys):
+    """Two synthetic stances of one truth (csu1 path), two labs, one '# subject:' header: the
+    physics of one carried over to the other, two ways."""
+    from gaitsim.cli import main
+    from gaitsim.foot import synth
+
+    first, _ = null_case
+    second, _ = synth.null_case("csu1", 1)
+    for rec in (first, second):
+        rec.subject = "synthetic-subject"
+        rec.write(tmp_path / f"{rec.name}.csv")
+    (tmp_path / "README.txt").write_text("not a recording")  # a folder may hold other files
+    assert main(["validate-foot", str(tmp_path), "--json"]) == 0
+    (row,) = json.loads(capsys.readouterr().out)["rows"]
+    assert row["subject"] == "synthetic-subject" and row["folds"] == 2 and row["kinematics"] == "estimated"
+    for key in ("heldout_normal_rmse_pct_bw", "heldout_friction_rmse_pct_bw", "heldout_cop_rmse_cm", "correction_rms_mm",
+                "predicted_friction_rmse_pct_bw", "predicted_cop_rmse_cm", "peak_heel_compression_mm",
+                "peak_meta_compression_mm", "params_at_bounds"):
+        assert key in row, key
+    # the same truth seen by two labs: held out at the noise level, with sub-millimetre corrections
+    assert row["heldout_normal_rmse_pct_bw"] < 0.5 and row["heldout_cop_rmse_cm"] < 0.5
+    assert row["correction_rms_mm"] < 1.5 and row["params_at_bounds"] == []

@@ -181,26 +181,51 @@ def _figure_estimated(res, recordings, path) -> None:
 
 
 def _validate_foot(args) -> int:
-    from .datasets import load_all
     from .fit import FOOT_MODELS, DrivenFoot, held_out
+    from .recording import by_subject, read_recordings
 
-    root = _data_root()
-    if root is None:
-        return 2
-    subjects = _warnings_as_lines(load_all, root)
+    if args.recordings:
+        subjects = by_subject(read_recordings(args.recordings))
+    else:
+        from .datasets import load_all
+
+        root = _data_root()
+        if root is None:
+            return 2
+        subjects = _warnings_as_lines(load_all, root)
+    say = (lambda m: None) if args.json else (lambda m: print(f"  {m}", file=sys.stderr, flush=True))
     rows = []
-    for model in [m for m in FOOT_MODELS if m in args.models]:
-        foot = DrivenFoot(model, args.contact, friction=args.friction)
-        for subject, stances in subjects.items():
-            if len(stances) < 2:
-                print(f"note: {subject}: {len(stances)} usable stance(s), none to hold out: skipped", file=sys.stderr)
-                continue
-            if not args.json:
-                print(f"[{model}] {subject}: {len(stances)} folds ...", file=sys.stderr, flush=True)
-            rows.append({"model": model, "subject": subject, "contact": args.contact, "friction": args.friction,
-                         **held_out(foot, stances, limits=not args.no_limits)})
+    for subject, stances in subjects.items():
+        if len(stances) < 2:
+            print(f"note: {subject}: {len(stances)} usable stance(s), none to hold out: skipped", file=sys.stderr)
+            continue
+        if args.kinematics == "estimated":
+            from .eiv import held_out as held_out_estimated
+
+            say(f"[foot_rigid2, kinematics estimated] {subject}: {len(stances)} folds ...")
+            rows.append({"model": "foot_rigid2", "kinematics": "estimated", "subject": subject, "contact": "volumetric",
+                         "friction": "coulomb", **held_out_estimated(stances, progress=say)})
+            continue
+        for model in [m for m in FOOT_MODELS if m in args.models]:
+            say(f"[{model}, kinematics prescribed] {subject}: {len(stances)} folds ...")
+            foot = DrivenFoot(model, args.contact, friction=args.friction)
+            rows.append({"model": model, "kinematics": "prescribed", "subject": subject, "contact": args.contact,
+                         "friction": args.friction, **held_out(foot, stances, limits=not args.no_limits)})
     if args.json:
-        print(json.dumps({"rows": rows}, indent=2))
+        print(json.dumps(plain({"rows": rows}), indent=2))
+        return 0
+    if args.kinematics == "estimated":
+        print("| subject | folds | held-out normal (% BW) | friction (% BW) | COP (cm) | correction (mm / deg) | "
+              "predicted from the vertical force: friction (% BW) / COP (cm) | peak heel / meta (mm) | at bounds |\n"
+              "|---|---|---|---|---|---|---|---|---|")
+        for r in rows:
+            print(f"| {r['subject']} | {r['folds']} | {r['heldout_normal_rmse_pct_bw']:.1f} | "
+                  f"{r['heldout_friction_rmse_pct_bw']:.1f} | {r['heldout_cop_rmse_cm']:.2f} | {r['correction_rms_mm']:.2f} / "
+                  f"{r['correction_angle_rms_deg']:.2f} | {r['predicted_friction_rmse_pct_bw']:.1f} / "
+                  f"{r['predicted_cop_rmse_cm']:.2f} | {r['peak_heel_compression_mm']:.1f} / "
+                  f"{r['peak_meta_compression_mm']:.1f} | {', '.join(r['params_at_bounds']) or 'none'} |")
+        print("targets: held-out normal <= 5 % BW with a correction of at most 2 mm RMS, COP <= 1.5 cm, "
+              "heel <= 10 mm, metatarsal <= 7 mm")
         return 0
     print("| model | subject | folds | held-out normal RMSE (% BW) | friction RMSE (% BW) | COP RMSE (cm) | "
           "peak heel / meta compression (mm) |\n|---|---|---|---|---|---|---|")
@@ -266,6 +291,12 @@ def add_commands(sub) -> None:
     p.set_defaults(func=_fit_foot)
 
     p = sub.add_parser("validate-foot", help="leave-one-stance-out validation of every foot model on every subject")
+    p.add_argument("recordings", nargs="*", metavar="RECORDING",
+                   help="recording files or folders, grouped into subjects by their '# subject:' header "
+                        "(default: the recordings of ../shared/data, one subject per data folder)")
+    p.add_argument("--kinematics", default="estimated", choices=["estimated", "prescribed"],
+                   help="estimated (default): foot_rigid2 with its kinematics fitted, two ways of holding out; "
+                        "prescribed: every --models model following the smoothed recording")
     p.add_argument("--contact", default="volumetric", choices=["impact", "volumetric"])
     p.add_argument("--no-limits", action="store_true", help="do not penalize pad compression beyond the limits")
     p.add_argument("--friction", default="coulomb", choices=["coulomb", "bristle"],

@@ -183,9 +183,9 @@ class EIVOptions:
     fixed: tuple = ("log_a",)  # held at the start: the corrections absorb the damping (measured flat profile)
     damping_s_m: float = 0.5  # the held damping (gaitsim/data/contact.toml)
     max_nfev: int = 60
-    stage_nfev: tuple = (40, 40)  # stage 1 (Fy and COP), stage 2 (everything)
-    global_depths_mm: tuple = (3.5, 7.0)  # pad depths the global stage tries for each sphere
-    global_nfev: int = 12
+    stage_nfev: tuple = (60, 80)  # evaluations of stage 1 (Fy and COP) and stage 2 (everything)
+    global_depths_mm: tuple = (3.0, 5.5, 8.0)  # pad depths the global stage tries for each sphere
+    global_nfev: int = 25
 
 
 class StanceModel:
@@ -543,9 +543,9 @@ def staged_fit(models: list[StanceModel], start: Physics, opt: EIVOptions, hold_
     for m in models:
         m.opt = o1
     first = local_fit(models, o1, start, locals0)
+    for loc, m in zip(first.locals, models):
+        loc[0] = m.offset0[0]  # the Fx offset had no rows in stage 1: the solver may drift it along its null space
     locs = [loc.copy() for loc in first.locals]
-    for loc, m in zip(locs, models):
-        loc[0] = m.offset0[0]  # the Fx offset had no rows in stage 1
     if not opt.use_friction:
         return first
     locs = [slip_init(m, first.physics, loc) for m, loc in zip(models, locs)]
@@ -632,3 +632,45 @@ def refit_corrections(recording: FootRecording, physics: Physics, opt: EIVOption
     res = staged_fit([m], physics, fitted, hold_physics=True)
     m.opt = opt
     return stance_report(m, physics, res.locals[0]), m, res.locals[0]
+
+
+def held_out(stances: list[FootRecording], opt: EIVOptions | None = None, progress=None) -> dict:
+    """Leave one stance out, two ways. (a) The physics fitted on the other stances jointly is
+    carried over and only the held-out stance's offsets and corrections are re-estimated under
+    their prior: the errors of all signals, beside the size of correction that needed. (b) Its
+    corrections fitted to the vertical force alone: friction and COP are then predictions (a
+    Coulomb law's friction on a sticking foot hangs on mm/s of slip that no marker resolves, so
+    (b)'s friction is a diagnostic, not a target). RMSEs pool the held-out samples of every fold."""
+    if len(stances) < 2:
+        raise ValueError("held-out validation needs at least two stances of a subject")
+    opt = opt or EIVOptions()
+    say = progress or (lambda message: None)
+    rows_a, rows_b, at_bounds, folds = [], [], set(), []
+    for i, test in enumerate(stances):
+        train = [s for j, s in enumerate(stances) if j != i]
+        say(f"fold {i + 1}/{len(stances)}: fit on {', '.join(r.name for r in train)}, hold out {test.name}")
+        fit = fit_stances(train, opt)
+        at_bounds |= set(fit.at_bounds)
+        a, _, _ = refit_corrections(test, fit.physics, opt)
+        b, _, _ = refit_corrections(test, fit.physics, opt, signals="vertical")
+        rows_a.append(a)
+        rows_b.append(b)
+        folds.append({"held_out": test.name, "fitted_on": [r.name for r in train], "physics": fit.physics.as_dict(),
+                      "fit": fit.stances, "all_signals": a, "vertical_only": b, "params_at_bounds": fit.at_bounds,
+                      "mu_identified": fit.mu_identified, "fit_s": fit.wall_s})
+
+    def pooled(rows, key):
+        return float(np.sqrt(np.mean([r[key] ** 2 for r in rows])))
+
+    return {"heldout_normal_rmse_pct_bw": pooled(rows_a, "normal_rmse_pct_bw"),
+            "heldout_friction_rmse_pct_bw": pooled(rows_a, "friction_rmse_pct_bw"),
+            "heldout_cop_rmse_cm": pooled(rows_a, "cop_rmse_cm"),
+            "correction_rms_mm": pooled(rows_a, "correction_rms_mm"),
+            "correction_angle_rms_deg": pooled(rows_a, "correction_angle_rms_deg"),
+            "predicted_normal_rmse_pct_bw": pooled(rows_b, "normal_rmse_pct_bw"),
+            "predicted_friction_rmse_pct_bw": pooled(rows_b, "friction_rmse_pct_bw"),
+            "predicted_cop_rmse_cm": pooled(rows_b, "cop_rmse_cm"),
+            "predicted_correction_rms_mm": pooled(rows_b, "correction_rms_mm"),
+            "peak_heel_compression_mm": max(r["peak_heel_compression_mm"] for r in rows_a),
+            "peak_meta_compression_mm": max(r["peak_meta_compression_mm"] for r in rows_a),
+            "params_at_bounds": sorted(at_bounds), "folds": len(stances), "per_fold": folds}
