@@ -128,9 +128,10 @@ def _fit_estimated(args, group, out) -> dict:
     if res.at_bounds:
         notes.append(f"parameters at a bound (not found, only limited): {', '.join(res.at_bounds)}")
     if not res.mu_identified:
-        notes.append(f"mu not identified: the stances slide under load for {1e3 * res.sliding_s:.0f} ms only, so the "
-                     f"data bound it from below (mu >= {res.mu_lower_bound:.2f}); the fitted {res.physics.mu:.2f} is "
-                     "one value among many")
+        why = (f"the stances slide under load for {1e3 * res.sliding_s:.0f} ms only"
+               if res.sliding_s < 0.02 else "the lab's filters are not stated, or the profile of the cost over mu is flat")
+        notes.append(f"mu not identified: {why}; the data bound it from below (mu >= {res.mu_lower_bound:.2f}) and "
+                     f"the fitted {res.physics.mu:.2f} is one value among many")
     notes.append(f"damping held at {res.physics.a:g} s/m: the kinematic corrections absorb it (not identifiable here)")
     if any(r["chain"] != "stated" for r in rows):
         notes.append("the lab's filters are not stated in the header (chain.py): the prior compares unfiltered "

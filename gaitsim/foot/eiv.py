@@ -59,6 +59,7 @@ UNLOADED = 0.02  # below this share of body weight a sample is swing: force nois
 DEFAULT_MARKER_NOISE_M = 0.75e-3  # per coordinate, when the recording does not state it
 MARKER_BASELINE_M = 0.17  # heel-to-metatarsal marker distance: angle noise from marker noise
 SLIDING_FOR_MU_S = 0.020  # loaded sliding time below which mu is only bounded from below
+MU_PROFILE_RISE = 2.0  # cost rise on both sides of the fitted mu before it counts as identified
 
 _FOOT: DrivenFoot | None = None
 
@@ -382,7 +383,18 @@ def local_fit(models: list[StanceModel], opt: EIVOptions, start: Physics, locals
             c0 += m.n_unknown
         return out
 
-    sol = least_squares(fun, z0, jac=jac, bounds=(lower, upper), method="trf", x_scale="jac", max_nfev=opt.max_nfev)
+    def finite(f):
+        # A trial step can push a sphere metres into the floor; a non-finite residual or Jacobian
+        # would end the fit in LAPACK, so it becomes a large finite one the step control refuses.
+        return lambda z: np.nan_to_num(f(z), nan=1e6, posinf=1e6, neginf=-1e6)
+
+    try:
+        sol = least_squares(finite(fun), z0, jac=finite(jac), bounds=(lower, upper), method="trf", x_scale="jac",
+                            max_nfev=opt.max_nfev)
+    except np.linalg.LinAlgError:
+        # the dense SVD of a badly scaled step failed to converge: the iterative solver has no SVD
+        sol = least_squares(finite(fun), z0, jac=finite(jac), bounds=(lower, upper), method="trf", x_scale="jac",
+                            max_nfev=opt.max_nfev, tr_solver="lsmr")
     ph, v, locs = split(sol.x)
     at = [PHYSICS_NAMES[k] for k in free if min(v[k] - LOWER[k], UPPER[k] - v[k]) < 1e-3 * (UPPER[k] - LOWER[k])]
     return LocalFit(ph, locs, models, float(sol.cost), int(sol.nfev), at, str(sol.message))
@@ -529,6 +541,7 @@ class EIVResult:
     wall_s: float = 0.0
     nfev: int = 0
     message: str = ""
+    mu_profile_rise: list = field(default_factory=list)  # cost rise with mu held 0.1 below and above the fit
 
     def parameters(self) -> FootParameters:
         return self.physics.foot_parameters()
@@ -566,6 +579,28 @@ def sliding_time(m: StanceModel, ph: Physics, local: np.ndarray) -> float:
     v_d = foot().settings["coulomb"]["v_d"]
     sliding = ((fn > 0.05 * m.d.weight_n) & (np.abs(slip) > v_d)).any(axis=1)
     return float(sliding.sum() / m.ch.plate_rate_hz)
+
+
+def mu_profile_rise(models: list[StanceModel], opt: EIVOptions, res: LocalFit, step: float = 0.1) -> list[float]:
+    """How much the cost rises when mu is held `step` below and above the fitted value and the rest
+    refitted: a profile of the likelihood. Sliding in the fitted path is not enough to claim mu
+    (a white prior lets the corrections make the foot slide); only a profile that rises on both
+    sides is (cost = half the sum of squared scaled residuals: a rise of 2 is about 2 sigma)."""
+    rises = []
+    held = replace(opt, fixed=tuple(set(opt.fixed) | {"mu"}), max_nfev=30)
+    for delta in (-step, step):
+        v = res.physics.vector()
+        v[3] = float(np.clip(v[3] + delta, LOWER[3], UPPER[3]))
+        if v[3] == res.physics.mu:
+            rises.append(0.0)
+            continue
+        for m in models:
+            m.opt = held
+        trial = local_fit(models, held, Physics.from_vector(v), [loc.copy() for loc in res.locals])
+        rises.append(trial.cost - res.cost)
+    for m in models:
+        m.opt = opt
+    return rises
 
 
 def stance_report(m: StanceModel, ph: Physics, local: np.ndarray) -> dict:
@@ -611,14 +646,19 @@ def fit_stances(recordings: list[FootRecording], opt: EIVOptions | None = None, 
     for m in models:
         m.opt = opt
     sliding = max(sliding_time(m, res.physics, loc) for m, loc in zip(models, res.locals))
+    # mu is claimed only where the stance slides, the profile rises on both sides, and the lab's
+    # filters are stated: with a white prior the filter's distortion of the x path poses as slip
+    # (measured: a hidden-chain stance gave a profile rising by 11-13 on both sides 0.22 from the truth).
+    chain_known = all(d.chain is not None for d in stances)
+    mu_profile = (mu_profile_rise(models, opt, res) if sliding >= SLIDING_FOR_MU_S and chain_known else [0.0, 0.0])
     # mu_s = mu + 0.1 (DrivenFoot), and a sticking foot's force ratio stays below mu_s; read where
     # the foot carries a fifth of the body weight at least (below, noise and offsets rule the ratio)
     ratios = [np.abs(d.fx - loc[0]) / np.maximum(d.fy - loc[1], 1e-9) for d, loc in zip(stances, res.locals)]
     ratio = max((float(np.max(r[d.fy > 0.2 * d.weight_n])) for d, r in zip(stances, ratios)
                  if (d.fy > 0.2 * d.weight_n).any()), default=0.1)
     return EIVResult(res.physics, res.locals, models, [stance_report(m, res.physics, loc) for m, loc in zip(models, res.locals)],
-                     res.at_bounds, sliding >= SLIDING_FOR_MU_S, sliding, max(0.0, ratio - 0.1), guess,
-                     time.perf_counter() - t0, res.nfev, res.message)
+                     res.at_bounds, min(mu_profile) > MU_PROFILE_RISE, sliding, max(0.0, ratio - 0.1), guess,
+                     time.perf_counter() - t0, res.nfev, res.message, mu_profile)
 
 
 def refit_corrections(recording: FootRecording, physics: Physics, opt: EIVOptions | None = None,

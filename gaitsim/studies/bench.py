@@ -311,12 +311,14 @@ def format_walk(r: dict) -> str:
 # --- foot recovery: the errors-in-variables fit on synthetic stances whose truth is known --------
 
 def bench_foot_recovery(paths=("csu1", "csu2", "winter"), seeds=(0, 1), with_prescribed: bool = True,
-                        progress=None) -> dict:
+                        hide_chain: bool = False, progress=None) -> dict:
     """Null cases (truth in the base class: foot_rigid2, volumetric, Coulomb; gaitsim.foot.synth)
     on real ankle paths, each seed a lab drawn from the foot-fit issue's ranges; the
     errors-in-variables fit against the truth, beside the truth's own physics driven by the
     recorded path (the problem) and, with_prescribed, the prescribed-kinematics fit on the same
-    stance (the peer of the same run). Every recording here is synthetic."""
+    stance (the peer of the same run). hide_chain drops the lab's chain from the headers, as an
+    unseen lab's file would come: the fit then compares unfiltered model markers (a white prior).
+    Every recording here is synthetic."""
     import time
 
     from ..foot import eiv, synth
@@ -330,6 +332,11 @@ def bench_foot_recovery(paths=("csu1", "csu2", "winter"), seeds=(0, 1), with_pre
         truth = synth.truth_for(name)
         for seed in seeds:
             rec, tr = synth.null_case(name, seed)
+            if hide_chain:
+                from ..foot.chain import HEADER_KEYS
+
+                for key in (*HEADER_KEYS, "marker_noise_m", "plate_origin_x_m"):
+                    rec.meta.pop(key, None)
             ph_true = tr["physics"]
             model = eiv.StanceModel(eiv.StanceData.from_recording(rec), eiv.EIVOptions())
             fx, fy, _, _, _ = model.predict(ph_true, np.concatenate([tr["offsets_N"], np.zeros(3 * model.K)]))
@@ -374,7 +381,7 @@ def bench_foot_recovery(paths=("csu1", "csu2", "winter"), seeds=(0, 1), with_pre
         return max(abs(c[key]) for c in rows) if rows else float("nan")
 
     identified = [c for c in cases if c["mu_identified"]]
-    return {"cases": cases, "synthetic": True,
+    return {"cases": cases, "synthetic": True, "chain_in_headers": not hide_chain,
             "normal_rmse_over_noise": worst("normal_rmse_over_noise"),
             "friction_rmse_over_noise": worst("friction_rmse_over_noise"),
             "centre_error_mm": worst("centre_error_mm"),
@@ -385,7 +392,8 @@ def bench_foot_recovery(paths=("csu1", "csu2", "winter"), seeds=(0, 1), with_pre
 
 
 def format_foot_recovery(r: dict) -> str:
-    lines = ["SYNTHETIC null cases: truth foot_rigid2 (volumetric, Coulomb) on real ankle paths, a lab per seed",
+    lines = ["SYNTHETIC null cases: truth foot_rigid2 (volumetric, Coulomb) on real ankle paths, a lab per seed"
+             + ("" if r.get("chain_in_headers", True) else "; the lab's chain hidden from the fit (white prior)"),
              "| path | seed | marker filter (Hz) | true physics, recorded path: normal / friction (% BW) | fit normal / "
              "friction (x noise) | centres (mm) | pads (mm) | mu (true) | correction (mm) | s | prescribed fit: normal / "
              "friction (x noise), pads (mm) |", "|---|---|---|---|---|---|---|---|---|---|---|"]

@@ -64,6 +64,7 @@ def _bench(args) -> int:
             print(f"gaitsim bench foot-recovery: synthetic null stances on {len(args.paths)} real ankle paths x "
                   f"{args.seeds} labs, each fitted with its kinematics estimated (about a minute) ...", file=sys.stderr)
         result = bench_foot_recovery(tuple(args.paths), tuple(range(args.seeds)), with_prescribed=not args.no_prescribed,
+                                     hide_chain=args.hide_chain,
                                      progress=None if args.json else lambda m: print(m, file=sys.stderr, flush=True))
         print(json.dumps(plain(result), indent=2) if args.json else format_foot_recovery(result))
         return 0
@@ -95,6 +96,8 @@ def add_commands(sub) -> None:
     p.add_argument("--paths", nargs="+", default=["csu1", "csu2", "winter"], choices=["csu1", "csu2", "winter"],
                    help="foot-recovery: the real ankle paths the synthetic truths are driven by")
     p.add_argument("--no-prescribed", action="store_true", help="foot-recovery: skip the prescribed-kinematics peer")
+    p.add_argument("--hide-chain", action="store_true",
+                   help="foot-recovery: drop the lab's filters from the headers, as an unseen lab's files come")
     p.add_argument("--walks", type=int, default=1000, help="walk: how many ten-step walks to run on all cores")
     p.add_argument("--repeats", type=int, default=5, help="drop: runs per point, the median is reported")
     p.add_argument("--no-pydy", action="store_true", help="drop: skip the PyDy + LSODA peer")
