@@ -212,6 +212,10 @@ def _validate_foot(args) -> int:
             foot = DrivenFoot(model, args.contact, friction=args.friction)
             rows.append({"model": model, "kinematics": "prescribed", "subject": subject, "contact": args.contact,
                          "friction": args.friction, **held_out(foot, stances, limits=not args.no_limits)})
+    if not rows:
+        print("gaitsim: no subject has two stances to hold one out (group stances with a '# subject:' header)",
+              file=sys.stderr)
+        return 2
     if args.json:
         print(json.dumps(plain({"rows": rows}), indent=2))
         return 0
