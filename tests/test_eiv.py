@@ -48,7 +48,7 @@ def test_the_hand_built_jacobian_agrees_with_finite_differences(null_case):
     rec, truth = null_case
     m = eiv.StanceModel(eiv.StanceData.from_recording(rec), eiv.EIVOptions())
     ph = truth["physics"]
-    system = eiv.foot()._system(ph.foot_parameters())
+    system = eiv.contact_system(ph)
     rng = np.random.default_rng(3)
     local = np.concatenate([m.offset0, rng.normal(0, 2e-4, 3 * m.K)])
     jac = m.force_jacobian(ph, local, system)
@@ -82,7 +82,7 @@ def test_the_lab_chain_travels_in_the_header(tmp_path):
     chain = MeasurementChain(marker_rate_hz=150.0, marker_cutoff_hz=7.5, plate_rate_hz=1000.0, force_cutoff_hz=40.0)
     n = 40
     t = np.linspace(0, 0.6, n)  # a made-up stance (synthetic, not a measurement)
-    meta = {line.split(":")[0]: line.split(":")[1].strip() for line in chain.header_lines()}
+    meta = chain.header()
     rec = FootRecording("chain", 70.0, "right", "synthetic", t, 0.1 * t, 0.08 + 0 * t, 0 * t, 0 * t,
                         700 * np.sin(np.pi * t / 0.6) + 1, meta=meta)
     back = read_recording(rec.write(tmp_path / "chain.csv"))

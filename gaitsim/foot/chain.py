@@ -30,6 +30,9 @@ from .recording import FootRecording, RecordingError
 HEADER_KEYS = {"marker_rate_hz": "marker_rate_hz", "marker_filter_hz": "marker_cutoff_hz",
                "marker_filter_order": "marker_order", "plate_rate_hz": "plate_rate_hz",
                "plate_filter_hz": "force_cutoff_hz", "plate_filter_order": "force_order"}
+# Every header that describes the lab rather than the stance: the chain, the marker noise, and the
+# point the plate's moment is taken about (read by gaitsim.foot.eiv.StanceData).
+LAB_HEADERS = (*HEADER_KEYS, "marker_noise_m", "plate_origin_x_m")
 
 
 @dataclass
@@ -53,10 +56,10 @@ class MeasurementChain:
     def as_dict(self) -> dict:
         return asdict(self)
 
-    def header_lines(self) -> list[str]:
-        """The chain as the recording header lines that from_recording reads back."""
+    def header(self) -> dict[str, str]:
+        """The chain as recording header entries (FootRecording.meta) that from_recording reads back."""
         inv = {v: k for k, v in HEADER_KEYS.items()}
-        return [f"{inv[k]}: {v:g}" for k, v in asdict(self).items()]
+        return {inv[k]: f"{v:g}" for k, v in asdict(self).items()}
 
     @classmethod
     def from_recording(cls, rec: FootRecording) -> "MeasurementChain | None":

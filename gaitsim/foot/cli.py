@@ -4,8 +4,6 @@ from __future__ import annotations
 import json
 import sys
 
-import numpy as np
-
 from ..core.reports import plain
 
 TITLE = "foot (gaitsim/foot): recordings, driven-foot fits, the heel pad"
@@ -116,69 +114,37 @@ def _fit_prescribed(args, group, out) -> dict:
 
 
 def _fit_estimated(args, group, out) -> dict:
-    from .eiv import PHYSICS_NAMES, fit_stances
+    from .eiv import SLIDING_FOR_MU_S, EIVOptions, figure, fit_stances, rms_over_stances
 
     if args.contact != "volumetric" or args.friction != "coulomb":
         raise ValueError("--kinematics estimated fits the base model (volumetric contact, Coulomb friction) only so far")
-    res = fit_stances(group, progress=None if args.json else lambda m: print(f"  {m}", file=sys.stderr, flush=True))
+    opt = EIVOptions()
+    res = fit_stances(group, opt, progress=None if args.json else lambda m: print(f"  {m}", file=sys.stderr, flush=True))
     rows = res.stances
-    pooled = {k: float(np.sqrt(np.mean([r[k] ** 2 for r in rows]))) for k in
+    pooled = {k: rms_over_stances(rows, k) for k in
               ("normal_rmse_pct_bw", "friction_rmse_pct_bw", "cop_rmse_cm", "correction_rms_mm")}
     notes = []
     if res.at_bounds:
         notes.append(f"parameters at a bound (not found, only limited): {', '.join(res.at_bounds)}")
     if not res.mu_identified:
         why = (f"the stances slide under load for {1e3 * res.sliding_s:.0f} ms only"
-               if res.sliding_s < 0.02 else "the lab's filters are not stated, or the profile of the cost over mu is flat")
+               if res.sliding_s < SLIDING_FOR_MU_S else "the lab's filters are not stated, or the profile of the cost over mu is flat")
         notes.append(f"mu not identified: {why}; the data bound it from below (mu >= {res.mu_lower_bound:.2f}) and "
                      f"the fitted {res.physics.mu:.2f} is one value among many")
-    notes.append(f"damping held at {res.physics.a:g} s/m: the kinematic corrections absorb it (not identifiable here)")
+    if "log_a" in opt.fixed:
+        notes.append(f"damping held at {res.physics.a:g} s/m: the kinematic corrections absorb it (not identifiable here)")
     if any(r["chain"] != "stated" for r in rows):
         notes.append("the lab's filters are not stated in the header (chain.py): the prior compares unfiltered "
                      "model markers with the recorded ones")
-    _figure_estimated(res, group, out / f"fit_{'+'.join(r.name for r in group)}_estimated.png")
+    figure(res, group, out / f"fit_{'+'.join(r.name for r in group)}_estimated.png")
     return {"stances": [r.name for r in group], "model": "foot_rigid2", "contact": "volumetric", "friction": "coulomb",
             "kinematics": "estimated", **pooled,
             "peak_heel_compression_mm": max(r["peak_heel_compression_mm"] for r in rows),
             "peak_meta_compression_mm": max(r["peak_meta_compression_mm"] for r in rows),
             "params_at_bounds": res.at_bounds, "mu_identified": res.mu_identified,
             "mu_lower_bound": res.mu_lower_bound, "physics": res.physics.as_dict(),
-            "held": [n for n in PHYSICS_NAMES if n == "log_a"], "per_stance": rows, "fit_s": res.wall_s,
+            "held": list(opt.fixed), "per_stance": rows, "fit_s": res.wall_s,
             "evaluations": res.nfev, "message": res.message, "notes": notes}
-
-
-def _figure_estimated(res, recordings, path) -> None:
-    """Recorded and fitted forces and COP, and the kinematic corrections, per stance."""
-    from ..plots import save, use_agg
-
-    plt = use_agg()
-    fig, axes = plt.subplots(4, len(recordings), figsize=(5 * len(recordings), 10), squeeze=False, sharex="col")
-    for j, (rec, m, loc) in enumerate(zip(recordings, res.models, res.locals)):
-        fx, fy, mom, _, s = m.predict(res.physics, loc)
-        w = m.d.weight_n
-        t = rec.time_s - rec.time_s[0]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            cop = np.where(m.loaded, m.x0 + mom / fy, np.nan)
-        for i, (measured, model, label) in enumerate(((m.d.fy / w, fy / w, "normal force (BW)"),
-                                                      (m.d.fx / w, fx / w, "friction force (BW)"),
-                                                      (m.d.cop, cop, "COP x, ground frame (m)"))):
-            if measured is None:
-                continue
-            axes[i, j].plot(t, measured, "k", label="recorded")
-            axes[i, j].plot(t, model, "r--", label="fitted")
-            axes[i, j].set_ylabel(label)
-        correction = s[:, :3] - m.base[:, :3]
-        tf = m.tf - m.tf[0]
-        axes[3, j].plot(tf, 1e3 * correction[:, 0], label="ankle x (mm)")
-        axes[3, j].plot(tf, 1e3 * correction[:, 1], label="ankle y (mm)")
-        axes[3, j].plot(tf, np.degrees(correction[:, 2]), label="foot angle (deg)")
-        axes[3, j].set_ylabel("kinematic correction")
-        axes[3, j].set_xlabel("time (s)")
-        axes[0, j].set_title(rec.name, fontsize=9)
-    axes[0, 0].legend(fontsize=8)
-    axes[3, 0].legend(fontsize=8)
-    fig.suptitle("foot_rigid2, kinematics estimated with the physics", fontsize=10)
-    save(fig, path)
 
 
 def _validate_foot(args) -> int:

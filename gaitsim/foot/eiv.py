@@ -43,7 +43,7 @@ from scipy.interpolate import BSpline, CubicSpline
 from scipy.optimize import least_squares
 
 from .chain import MeasurementChain
-from .fit import G, DrivenFoot, FootParameters
+from .fit import STATIC_EXCESS, G, DrivenFoot, FootParameters
 from .recording import FootRecording, RecordingError
 
 PHYSICS_NAMES = ("log_k_heel", "log_k_meta", "log_a", "mu", "heel_x", "heel_y", "meta_x", "meta_y")
@@ -70,6 +70,11 @@ def foot() -> DrivenFoot:
     if _FOOT is None:
         _FOOT = DrivenFoot("foot_rigid2", "volumetric")
     return _FOOT
+
+
+def contact_system(ph: "Physics"):
+    """The base model's ContactSystem with these physics."""
+    return foot()._system(ph.foot_parameters())
 
 
 def radii() -> tuple[float, float]:
@@ -110,7 +115,7 @@ def contact_forces(ph: Physics, states: np.ndarray, system=None) -> tuple[np.nda
     """Per sample [Fx, Fy, M] (n, 3), M the moment of the contact forces about the world origin
     (so COP = M / Fy on the floor), and the sphere penetrations (n, 2), from hindfoot states
     (n, 6: ankle x, y, foot angle and their rates). The C laws, with no loop over samples."""
-    system = system or foot()._system(ph.foot_parameters())
+    system = system or contact_system(ph)
     out = system.kernel.contact_outputs(states)  # (n, 2 contacts, 8)
     c, s = np.cos(states[:, 2]), np.sin(states[:, 2])
     fx, fy, mz = out[:, :, 4], out[:, :, 5], out[:, :, 6]
@@ -338,6 +343,8 @@ def local_fit(models: list[StanceModel], opt: EIVOptions, start: Physics, locals
     nf = len(free)
     unbounded = np.full(len(z0) - nf, np.inf)
     lower, upper = np.concatenate([LOWER[free], -unbounded]), np.concatenate([UPPER[free], unbounded])
+    for m in models:  # the models' residuals follow the options of this fit
+        m.opt = opt
     prior_jacs = [m.prior_jacobian() for m in models]
 
     def split(z):
@@ -349,25 +356,22 @@ def local_fit(models: list[StanceModel], opt: EIVOptions, start: Physics, locals
             i += m.n_unknown
         return Physics.from_vector(v), v, out
 
-    def system_of(ph):
-        return foot()._system(ph.foot_parameters())
-
     def fun(z):
         ph, _, locs = split(z)
-        system = system_of(ph)
+        system = contact_system(ph)
         return np.concatenate([np.concatenate([m.force_residual(ph, loc, system), m.prior_residual(loc[2:])])
                                for m, loc in zip(models, locs)])
 
     def jac(z):
         ph, v, locs = split(z)
-        system = system_of(ph)
+        system = contact_system(ph)
         base = [m.force_residual(ph, loc, system) for m, loc in zip(models, locs)]
         physics_cols = []
         for k in free:
             vp = v.copy()
             vp[k] += PHYSICS_STEPS[k]
             php = Physics.from_vector(vp)
-            sp = system_of(php)
+            sp = contact_system(php)
             physics_cols.append([(m.force_residual(php, loc, sp) - b) / PHYSICS_STEPS[k]
                                  for m, loc, b in zip(models, locs, base)])
         nrows = [len(b) + pj.shape[0] for b, pj in zip(base, prior_jacs)]
@@ -412,10 +416,10 @@ def slip_init(m: StanceModel, ph: Physics, local: np.ndarray, ridge: float = 1e-
     local = local.copy()
     k = m.K
     s = m.states(local[2:])
-    out = foot()._system(ph.foot_parameters()).kernel.contact_outputs(s)
+    out = contact_system(ph).kernel.contact_outputs(s)
     fn, slip = out[:, :, 2], out[:, :, 7]
     v_s = foot().settings["coulomb"]["v_s"]
-    mu_s = ph.mu + 0.1  # DrivenFoot ties the static coefficient to the dynamic one
+    mu_s = ph.mu + STATIC_EXCESS  # DrivenFoot ties the static coefficient to the dynamic one
     d = m.d
     ratio = np.interp(m.tf, d.t, (d.fx - local[0]) / np.maximum(d.fy - local[1], 1e-9))
     # STEP(v, -v_s, mu_s, v_s, -mu_s) / mu_s = 1 - 2 D^2 (3 - 2 D), D = (v + v_s) / (2 v_s): decreasing in D
@@ -553,8 +557,6 @@ def staged_fit(models: list[StanceModel], start: Physics, opt: EIVOptions, hold_
     hold_physics: only offsets and corrections move (held-out stances)."""
     fixed = PHYSICS_NAMES if hold_physics else opt.fixed
     o1 = replace(opt, use_friction=False, fixed=tuple(set(fixed) | {"mu"}), max_nfev=opt.stage_nfev[0])
-    for m in models:
-        m.opt = o1
     first = local_fit(models, o1, start, locals0)
     for loc, m in zip(first.locals, models):
         loc[0] = m.offset0[0]  # the Fx offset had no rows in stage 1: the solver may drift it along its null space
@@ -563,8 +565,6 @@ def staged_fit(models: list[StanceModel], start: Physics, opt: EIVOptions, hold_
         return first
     locs = [slip_init(m, first.physics, loc) for m, loc in zip(models, locs)]
     o2 = replace(opt, fixed=tuple(fixed), max_nfev=opt.stage_nfev[1])
-    for m in models:
-        m.opt = o2
     second = local_fit(models, o2, first.physics, locs)
     second.nfev += first.nfev
     return second
@@ -574,7 +574,7 @@ def sliding_time(m: StanceModel, ph: Physics, local: np.ndarray) -> float:
     """Seconds of the stance in which a loaded sphere slides faster than v_d (Coulomb's dynamic
     regime): only there does the force ratio equal mu rather than bound it."""
     s = m.states(local[2:])
-    out = foot()._system(ph.foot_parameters()).kernel.contact_outputs(s)
+    out = contact_system(ph).kernel.contact_outputs(s)
     fn, slip = out[:, :, 2], out[:, :, 7]
     v_d = foot().settings["coulomb"]["v_d"]
     sliding = ((fn > 0.05 * m.d.weight_n) & (np.abs(slip) > v_d)).any(axis=1)
@@ -594,12 +594,8 @@ def mu_profile_rise(models: list[StanceModel], opt: EIVOptions, res: LocalFit, s
         if v[3] == res.physics.mu:
             rises.append(0.0)
             continue
-        for m in models:
-            m.opt = held
         trial = local_fit(models, held, Physics.from_vector(v), [loc.copy() for loc in res.locals])
         rises.append(trial.cost - res.cost)
-    for m in models:
-        m.opt = opt
     return rises
 
 
@@ -643,22 +639,59 @@ def fit_stances(recordings: list[FootRecording], opt: EIVOptions | None = None, 
     models = [StanceModel(d, opt) for d in stances]
     say("staged local fit ...")
     res = staged_fit(models, start, opt)
-    for m in models:
-        m.opt = opt
     sliding = max(sliding_time(m, res.physics, loc) for m, loc in zip(models, res.locals))
     # mu is claimed only where the stance slides, the profile rises on both sides, and the lab's
     # filters are stated: with a white prior the filter's distortion of the x path poses as slip
     # (measured: a hidden-chain stance gave a profile rising by 11-13 on both sides 0.22 from the truth).
     chain_known = all(d.chain is not None for d in stances)
     mu_profile = (mu_profile_rise(models, opt, res) if sliding >= SLIDING_FOR_MU_S and chain_known else [0.0, 0.0])
-    # mu_s = mu + 0.1 (DrivenFoot), and a sticking foot's force ratio stays below mu_s; read where
+    # mu_s = mu + STATIC_EXCESS (DrivenFoot), and a sticking foot's force ratio stays below mu_s; read where
     # the foot carries a fifth of the body weight at least (below, noise and offsets rule the ratio)
     ratios = [np.abs(d.fx - loc[0]) / np.maximum(d.fy - loc[1], 1e-9) for d, loc in zip(stances, res.locals)]
     ratio = max((float(np.max(r[d.fy > 0.2 * d.weight_n])) for d, r in zip(stances, ratios)
-                 if (d.fy > 0.2 * d.weight_n).any()), default=0.1)
+                 if (d.fy > 0.2 * d.weight_n).any()), default=0.0)
     return EIVResult(res.physics, res.locals, models, [stance_report(m, res.physics, loc) for m, loc in zip(models, res.locals)],
-                     res.at_bounds, min(mu_profile) > MU_PROFILE_RISE, sliding, max(0.0, ratio - 0.1), guess,
+                     res.at_bounds, min(mu_profile) > MU_PROFILE_RISE, sliding, max(0.0, ratio - STATIC_EXCESS), guess,
                      time.perf_counter() - t0, res.nfev, res.message, mu_profile)
+
+
+def figure(res: EIVResult, recordings: list[FootRecording], path) -> None:
+    """Recorded and fitted forces and COP, and the kinematic corrections, per stance."""
+    from ..plots import save, use_agg
+
+    plt = use_agg()
+    fig, axes = plt.subplots(4, len(recordings), figsize=(5 * len(recordings), 10), squeeze=False, sharex="col")
+    for j, (rec, m, loc) in enumerate(zip(recordings, res.models, res.locals)):
+        fx, fy, mom, _, s = m.predict(res.physics, loc)
+        w = m.d.weight_n
+        t = rec.time_s - rec.time_s[0]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            cop = np.where(m.loaded, m.x0 + mom / fy, np.nan)
+        for i, (measured, model, label) in enumerate(((m.d.fy / w, fy / w, "normal force (BW)"),
+                                                      (m.d.fx / w, fx / w, "friction force (BW)"),
+                                                      (m.d.cop, cop, "COP x, ground frame (m)"))):
+            if measured is None:
+                continue
+            axes[i, j].plot(t, measured, "k", label="recorded")
+            axes[i, j].plot(t, model, "r--", label="fitted")
+            axes[i, j].set_ylabel(label)
+        correction = s[:, :3] - m.base[:, :3]
+        tf = m.tf - m.tf[0]
+        axes[3, j].plot(tf, 1e3 * correction[:, 0], label="ankle x (mm)")
+        axes[3, j].plot(tf, 1e3 * correction[:, 1], label="ankle y (mm)")
+        axes[3, j].plot(tf, np.degrees(correction[:, 2]), label="foot angle (deg)")
+        axes[3, j].set_ylabel("kinematic correction")
+        axes[3, j].set_xlabel("time (s)")
+        axes[0, j].set_title(rec.name, fontsize=9)
+    axes[0, 0].legend(fontsize=8)
+    axes[3, 0].legend(fontsize=8)
+    fig.suptitle("foot_rigid2, kinematics estimated with the physics", fontsize=10)
+    save(fig, path)
+
+
+def rms_over_stances(rows: list[dict], key: str) -> float:
+    """The root mean square of one stance_report figure over stances."""
+    return float(np.sqrt(np.mean([r[key] ** 2 for r in rows])))
 
 
 def refit_corrections(recording: FootRecording, physics: Physics, opt: EIVOptions | None = None,
@@ -670,7 +703,6 @@ def refit_corrections(recording: FootRecording, physics: Physics, opt: EIVOption
     fitted = replace(opt, use_friction=signals == "all", use_cop=signals == "all")
     m = StanceModel(StanceData.from_recording(recording), fitted)
     res = staged_fit([m], physics, fitted, hold_physics=True)
-    m.opt = opt
     return stance_report(m, physics, res.locals[0]), m, res.locals[0]
 
 
@@ -699,18 +731,15 @@ def held_out(stances: list[FootRecording], opt: EIVOptions | None = None, progre
                       "fit": fit.stances, "all_signals": a, "vertical_only": b, "params_at_bounds": fit.at_bounds,
                       "mu_identified": fit.mu_identified, "fit_s": fit.wall_s})
 
-    def pooled(rows, key):
-        return float(np.sqrt(np.mean([r[key] ** 2 for r in rows])))
-
-    return {"heldout_normal_rmse_pct_bw": pooled(rows_a, "normal_rmse_pct_bw"),
-            "heldout_friction_rmse_pct_bw": pooled(rows_a, "friction_rmse_pct_bw"),
-            "heldout_cop_rmse_cm": pooled(rows_a, "cop_rmse_cm"),
-            "correction_rms_mm": pooled(rows_a, "correction_rms_mm"),
-            "correction_angle_rms_deg": pooled(rows_a, "correction_angle_rms_deg"),
-            "predicted_normal_rmse_pct_bw": pooled(rows_b, "normal_rmse_pct_bw"),
-            "predicted_friction_rmse_pct_bw": pooled(rows_b, "friction_rmse_pct_bw"),
-            "predicted_cop_rmse_cm": pooled(rows_b, "cop_rmse_cm"),
-            "predicted_correction_rms_mm": pooled(rows_b, "correction_rms_mm"),
+    return {"heldout_normal_rmse_pct_bw": rms_over_stances(rows_a, "normal_rmse_pct_bw"),
+            "heldout_friction_rmse_pct_bw": rms_over_stances(rows_a, "friction_rmse_pct_bw"),
+            "heldout_cop_rmse_cm": rms_over_stances(rows_a, "cop_rmse_cm"),
+            "correction_rms_mm": rms_over_stances(rows_a, "correction_rms_mm"),
+            "correction_angle_rms_deg": rms_over_stances(rows_a, "correction_angle_rms_deg"),
+            "predicted_normal_rmse_pct_bw": rms_over_stances(rows_b, "normal_rmse_pct_bw"),
+            "predicted_friction_rmse_pct_bw": rms_over_stances(rows_b, "friction_rmse_pct_bw"),
+            "predicted_cop_rmse_cm": rms_over_stances(rows_b, "cop_rmse_cm"),
+            "predicted_correction_rms_mm": rms_over_stances(rows_b, "correction_rms_mm"),
             "peak_heel_compression_mm": max(r["peak_heel_compression_mm"] for r in rows_a),
             "peak_meta_compression_mm": max(r["peak_meta_compression_mm"] for r in rows_a),
             "params_at_bounds": sorted(at_bounds), "folds": len(stances), "per_fold": folds}

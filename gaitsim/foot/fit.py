@@ -35,6 +35,7 @@ G = 9.81
 LOADED_FRACTION = 0.1  # COP is compared where the vertical force exceeds this share of body weight
 PAD_LIMITS_M = {"heel": 0.010, "metatarsal": 0.007}  # Cavanagh 1999; shared/DESIGN.md section 4
 GEOMETRY_BOUND_M = 0.02
+STATIC_EXCESS = 0.1  # mu_s = mu + STATIC_EXCESS: one fitted friction coefficient sets both
 
 
 
@@ -162,7 +163,7 @@ class DrivenFoot:
         settings = {k: dict(v) for k, v in self.settings.items()}
         settings[self.normal]["c_max" if self.normal == "impact" else "a"] = fp.damping
         for table in ("coulomb", "bristle"):
-            settings[table]["mu_d"], settings[table]["mu_s"] = fp.mu, fp.mu + 0.1
+            settings[table]["mu_d"], settings[table]["mu_s"] = fp.mu, fp.mu + STATIC_EXCESS
         key = "k" if self.normal == "impact" else "k_v"
         settings["passive_joints"] = dict(TOE_JOINT)  # the MTP spring-damper; rigid feet have no joints
         return ContactSystem(self.model, p, self.normal, self.friction, settings, passive_joints=self.has_toes,

@@ -205,7 +205,7 @@ def measure(truth: Truth, lab: Lab, rng: np.random.Generator, name: str) -> tupl
     fx, fy, mz = measured.T
     with np.errstate(invalid="ignore", divide="ignore"):
         cop = np.where(fy > 0.02 * p.weight_n, x0 + mz / fy, np.nan)
-    meta = {line.split(":")[0]: line.split(":")[1].strip() for line in ch.header_lines()}
+    meta = ch.header()
     meta.update(marker_noise_m=f"{lab.marker_sigma_m:.6g}", plate_origin_x_m=f"{x0:g}")
     rec = FootRecording(name, p.body_mass_kg, "right",
                         f"SYNTHETIC (gaitsim synth): a rigid two-sphere foot driven by a real ankle path of {p.source}, "

@@ -333,9 +333,9 @@ def bench_foot_recovery(paths=("csu1", "csu2", "winter"), seeds=(0, 1), with_pre
         for seed in seeds:
             rec, tr = synth.null_case(name, seed)
             if hide_chain:
-                from ..foot.chain import HEADER_KEYS
+                from ..foot.chain import LAB_HEADERS
 
-                for key in (*HEADER_KEYS, "marker_noise_m", "plate_origin_x_m"):
+                for key in LAB_HEADERS:
                     rec.meta.pop(key, None)
             ph_true = tr["physics"]
             model = eiv.StanceModel(eiv.StanceData.from_recording(rec), eiv.EIVOptions())
