@@ -28,7 +28,7 @@ def test_the_fit_finds_the_truth_of_a_null_case(null_case):
     assert rec.source.startswith("SYNTHETIC")
     # The problem: the true physics driven by the recorded (noisy, filtered) path misses by far.
     m = eiv.StanceModel(eiv.StanceData.from_recording(rec), eiv.EIVOptions())
-    fx, fy, *_ = m.predict(true, np.concatenate([truth["offsets_N"], np.zeros(3 * m.K)]))
+    fx, fy, *_ = m.predict(true, m.start(truth["offsets_N"]))  # the recorded path as it is
     assert 100 * np.sqrt(np.mean((fy - rec.grf_y_N) ** 2)) / m.d.weight_n > 5.0
     res = eiv.fit_stances([rec])
     row, ph = res.stances[0], res.physics
@@ -50,15 +50,16 @@ def test_the_hand_built_jacobian_agrees_with_finite_differences(null_case):
     ph = truth["physics"]
     system = eiv.contact_system(ph)
     rng = np.random.default_rng(3)
-    local = np.concatenate([m.offset0, rng.normal(0, 2e-4, 3 * m.K)])
+    local = np.concatenate([m.offset0, [0.01], rng.normal(0, 2e-4, 3 * m.K)])  # belt error 1 cm/s
     jac = m.force_jacobian(ph, local, system)
     r0 = m.force_residual(ph, local, system)
-    for col in [0, 1, *rng.choice(np.arange(2, m.n_unknown), 12, replace=False)]:
+    for col in [0, 1, 2, *rng.choice(np.arange(eiv.HEAD, m.n_unknown), 12, replace=False)]:
         h = 1e-7 if col >= 2 else 1e-3
         step = local.copy()
         step[col] += h
         fd = (m.force_residual(ph, step, system) - r0) / h
-        scale = max(np.abs(fd).max(), 1e-9)
+        # a column of a spline that sits in swing is zero up to rounding: judge it against the Jacobian's size
+        scale = max(np.abs(fd).max(), 1e-6 * np.abs(jac).max())
         assert np.abs(jac[:, col] - fd).max() <= 2e-2 * scale, col
 
 
@@ -75,7 +76,7 @@ def test_fit_foot_estimates_kinematics_on_a_folder_and_prints_json(null_case, tm
     assert report["kinematics"] == "estimated" and report["stances"] == ["stance"]
     assert report["normal_rmse_pct_bw"] < 1.0 and report["params_at_bounds"] == []
     assert any("mu not identified" in n for n in report["notes"])
-    assert (tmp_path / "out" / "fit_stance_estimated.png").exists()
+    assert (tmp_path / "out" / "fit_foot_rigid2_stance_estimated.png").exists()
 
 
 def test_the_lab_chain_travels_in_the_header(tmp_path):
@@ -118,7 +119,7 @@ def test_validate_foot_holds_out_stances_of_a_subject_from_a_folder(null_case, t
         rec.subject = "synthetic-subject"
         rec.write(tmp_path / f"{rec.name}.csv")
     (tmp_path / "README.txt").write_text("not a recording")  # a folder may hold other files
-    assert main(["validate-foot", str(tmp_path), "--json"]) == 0
+    assert main(["validate-foot", str(tmp_path), "--json", "--models", "foot_rigid2"]) == 0
     (row,) = json.loads(capsys.readouterr().out)["rows"]
     assert row["subject"] == "synthetic-subject" and row["folds"] == 2 and row["kinematics"] == "estimated"
     for key in ("heldout_normal_rmse_pct_bw", "heldout_friction_rmse_pct_bw", "heldout_cop_rmse_cm", "correction_rms_mm",
@@ -128,3 +129,40 @@ def test_validate_foot_holds_out_stances_of_a_subject_from_a_folder(null_case, t
     # the same truth seen by two labs: held out at the noise level, with sub-millimetre corrections
     assert row["heldout_normal_rmse_pct_bw"] < 0.5 and row["heldout_cop_rmse_cm"] < 0.5
     assert row["correction_rms_mm"] < 1.5 and row["params_at_bounds"] == []
+
+
+@needs_data
+def test_the_toe_models_jacobian_agrees_with_finite_differences(null_case):
+    """foot_toe's fourth channel (the toe angle) and the MTP joint's balance rows, by the same
+    per-sample chain rule as the hindfoot's."""
+    rec, truth = null_case
+    m = eiv.StanceModel(eiv.StanceData.from_recording(rec), eiv.EIVOptions(model="foot_toe"))
+    ph = truth["physics"].with_toes(5e8, 10.0)
+    system = eiv.contact_system(ph)
+    rng = np.random.default_rng(5)
+    local = eiv.toe_init(m, ph, np.concatenate([m.offset0, [0.0], rng.normal(0, 2e-4, 4 * m.K)]))
+    theta = m.toe_angle(local)
+    assert theta.max() > 0.3  # the toe bends up under load in push-off
+    jac = m.force_jacobian(ph, local, system)
+    r0 = m.force_residual(ph, local, system)
+    toe_cols = np.arange(eiv.HEAD + 3 * m.K, m.n_unknown)
+    for col in [*rng.choice(np.arange(eiv.HEAD, eiv.HEAD + 3 * m.K), 6, replace=False), *rng.choice(toe_cols, 8, replace=False)]:
+        step = local.copy()
+        step[col] += 1e-7
+        fd = (m.force_residual(ph, step, system) - r0) / 1e-7
+        scale = max(np.abs(fd).max(), 1e-6 * np.abs(jac).max())
+        assert np.abs(jac[:, col] - fd).max() <= 2e-2 * scale, col
+
+
+@needs_data
+def test_foot_toe_fits_at_least_as_well_as_the_rigid_foot_it_contains(null_case):
+    """The truth is a rigid foot: the toe model, started from the rigid foot's fit, must not do worse,
+    must say it started there, and must stop on convergence."""
+    rec, truth = null_case
+    opt = eiv.EIVOptions(model="foot_toe", mtp_stiffness_grid=(0.01, 10.0))
+    res = eiv.fit_stances([rec], opt)
+    assert res.physics.toes and res.rigid is not None and not res.rigid.physics.toes
+    assert res.cost <= res.rigid.cost * 1.001
+    assert res.stances[0]["normal_rmse_pct_bw"] <= res.rigid.stances[0]["normal_rmse_pct_bw"] * 1.05
+    assert "ftol" in res.message or "xtol" in res.message or "gtol" in res.message, res.message
+    assert res.stances[0]["toe_balance_rms_N_m"] < 0.2

@@ -4,6 +4,7 @@ import pytest
 
 from gaitsim.core.datafolder import RecordingError, data_dir
 from gaitsim.foot.recording import FORMAT_LINE, FootRecording, read_recording
+from gaitsim.foot.datasets import SWING_MARGIN_S
 
 DATA = data_dir()
 needs_data = pytest.mark.skipif(not DATA.is_dir(), reason=f"recordings folder {DATA} absent (set GAITSIM_DATA)")
@@ -111,10 +112,14 @@ def test_winter_appendix_a_stance():
     from gaitsim.foot.datasets import load_winter_appendix_a
 
     (rec,) = load_winter_appendix_a()
-    assert len(rec.time_s) == 42 and rec.body_mass_kg == 56.7
+    swing = int(round(SWING_MARGIN_S * 69.9))
+    assert len(rec.time_s) == 42 + 2 * swing and rec.body_mass_kg == 56.7  # frames 28-69 and swing either side
+    assert np.all(rec.grf_y_N[:swing] == 0) and np.all(rec.grf_y_N[-swing:] == 0)
+    assert np.isnan(rec.cop_x_m[:swing]).all()  # blank where no load defines it
     assert rec.grf_y_N.max() == pytest.approx(612.1)  # PROVENANCE.md: peak vertical GRF in A5
-    assert 1.2 < rec.cop_x_m.min() < rec.cop_x_m.max() < 1.5  # heel to toe, forward
-    assert rec.foot_angle_rad[0] > 0.2 and rec.foot_angle_rad[-1] < -0.5  # toe up at heel strike, heel up at push-off
+    assert 1.2 < np.nanmin(rec.cop_x_m) < np.nanmax(rec.cop_x_m) < 1.5  # heel to toe, forward
+    # toe up at heel strike, heel up at push-off
+    assert rec.foot_angle_rad[swing] > 0.2 and rec.foot_angle_rad[-swing - 1] < -0.5
 
 
 @needs_data
@@ -126,9 +131,13 @@ def test_csu_treadmill_stances_and_gap_report():
     recs = load_csu_treadmill()  # gaps up to 5 samples filled: both complete stances
     assert len(recs) == 2 and any("filled linearly" in n for n in recs[0].notes)
     rec = recs[1]
-    assert 0.6 < rec.duration_s < 0.8 and rec.body_mass_kg == 67.2
+    stance = rec.grf_y_N > 50.0
+    assert 0.6 < np.ptp(rec.time_s[stance]) < 0.8 and rec.body_mass_kg == 67.2
+    assert rec.duration_s == pytest.approx(np.ptp(rec.time_s[stance]) + 2 * SWING_MARGIN_S, abs=0.015)
     assert rec.ankle_x_m[-1] < rec.ankle_x_m[0]  # on a treadmill the stance foot travels backwards
-    assert np.all(np.diff(rec.cop_x_m[5:-5]) < 0.02)  # the COP moves with the foot, heel to toe
+    cop = rec.cop_x_m[stance]
+    assert np.isnan(rec.cop_x_m[~stance]).all() and np.all(np.diff(cop[5:-5]) < 0.02)  # heel to toe with the foot
+    assert -1.05 < rec.ground_velocity_x_m_s < -0.95  # PROVENANCE.md: heel speed in mid-stance 0.95-1.0 m/s
 
 
 @needs_data
@@ -152,9 +161,12 @@ def test_rajagopal_walk_stances_of_both_feet():
     recs = load_rajagopal_walk()
     assert [r.side for r in recs] == ["right", "right", "left"]  # PROVENANCE.md: two right, one left contact
     for r in recs:
-        assert 0.7 < r.duration_s < 0.8 and 60 < r.body_mass_kg < 100
+        stance = r.grf_y_N > 20.0
+        assert 0.7 < np.ptp(r.time_s[stance]) < 0.8 and 60 < r.body_mass_kg < 100
+        assert r.time_s[stance][0] - r.time_s[0] >= SWING_MARGIN_S - 0.011  # swing kept before the strike
         assert r.ankle_x_m[-1] - r.ankle_x_m[0] > 0.1  # overground: the ankle rolls forward over the foot
-        assert r.cop_x_m[-1] > r.cop_x_m[0]  # heel to toe
+        cop = r.cop_x_m[stance]
+        assert cop[-1] > cop[0]  # heel to toe
         assert 1.0 < r.grf_y_N.max() / (9.81 * r.body_mass_kg) < 1.3
 
 
@@ -165,7 +177,7 @@ def test_gait2354_walk_stances_with_a_functional_ankle():
     recs = load_gait2354_walk()
     assert [r.side for r in recs] == ["right", "left"]  # the only complete stances in the 2.5 s
     for r in recs:
-        assert 0.7 < r.duration_s < 0.85 and 60 < r.body_mass_kg < 90
+        assert 0.7 < np.ptp(r.time_s[r.grf_y_N > 20.0]) < 0.85 and 60 < r.body_mass_kg < 90
         assert -1.2 < r.ground_velocity_x_m_s < -1.0  # PROVENANCE.md: belt about 1.1 m/s
         assert r.ankle_x_m[-1] < r.ankle_x_m[0]  # treadmill: the stance foot travels backwards
         assert 0.06 < np.median(r.ankle_y_m) < 0.14  # an ankle joint height, not a marker's

@@ -65,9 +65,11 @@ def _fit_foot(args) -> int:
 
     from .recording import by_subject, read_recordings
 
+    from .eiv import EIV_MODELS
+
     recordings = read_recordings(args.recordings)
-    if args.kinematics == "estimated" and args.model != "foot_rigid2":
-        print(f"gaitsim: --kinematics estimated fits foot_rigid2 only so far; use --kinematics prescribed for "
+    if args.kinematics == "estimated" and args.model not in EIV_MODELS:
+        print(f"gaitsim: --kinematics estimated fits {' and '.join(EIV_MODELS)}; use --kinematics prescribed for "
               f"{args.model}", file=sys.stderr)
         return 2
     groups = list(by_subject(recordings).values()) if args.joint else [[r] for r in recordings]
@@ -118,7 +120,7 @@ def _fit_estimated(args, group, out) -> dict:
 
     if args.contact != "volumetric" or args.friction != "coulomb":
         raise ValueError("--kinematics estimated fits the base model (volumetric contact, Coulomb friction) only so far")
-    opt = EIVOptions()
+    opt = EIVOptions(model=args.model)
     res = fit_stances(group, opt, progress=None if args.json else lambda m: print(f"  {m}", file=sys.stderr, flush=True))
     rows = res.stances
     pooled = {k: rms_over_stances(rows, k) for k in
@@ -136,15 +138,20 @@ def _fit_estimated(args, group, out) -> dict:
     if any(r["chain"] != "stated" for r in rows):
         notes.append("the lab's filters are not stated in the header (chain.py): the prior compares unfiltered "
                      "model markers with the recorded ones")
-    figure(res, group, out / f"fit_{'+'.join(r.name for r in group)}_estimated.png")
-    return {"stances": [r.name for r in group], "model": "foot_rigid2", "contact": "volumetric", "friction": "coulomb",
+    if res.rigid is not None:
+        notes.append(f"foot_toe started from the rigid foot's fit (cost {res.rigid.cost:.1f}); its own: {res.cost:.1f}")
+    if not res.message.startswith("`ftol`") and not res.message.startswith("`xtol`") and not res.message.startswith("`gtol`"):
+        notes.append(f"the last fit stopped on: {res.message}")
+    figure(res, group, out / f"fit_{res.physics.model}_{'+'.join(r.name for r in group)}_estimated.png")
+    return {"stances": [r.name for r in group], "model": res.physics.model, "contact": "volumetric", "friction": "coulomb",
             "kinematics": "estimated", **pooled,
             "peak_heel_compression_mm": max(r["peak_heel_compression_mm"] for r in rows),
             "peak_meta_compression_mm": max(r["peak_meta_compression_mm"] for r in rows),
             "params_at_bounds": res.at_bounds, "mu_identified": res.mu_identified,
             "mu_lower_bound": res.mu_lower_bound, "physics": res.physics.as_dict(),
             "held": list(opt.fixed), "per_stance": rows, "fit_s": res.wall_s,
-            "evaluations": res.nfev, "message": res.message, "notes": notes}
+            "evaluations": res.nfev, "message": res.message, "cost": res.cost,
+            "rigid_cost": res.rigid.cost if res.rigid is not None else None, "notes": notes}
 
 
 def _validate_foot(args) -> int:
@@ -167,11 +174,13 @@ def _validate_foot(args) -> int:
             print(f"note: {subject}: {len(stances)} usable stance(s), none to hold out: skipped", file=sys.stderr)
             continue
         if args.kinematics == "estimated":
+            from .eiv import EIV_MODELS, EIVOptions
             from .eiv import held_out as held_out_estimated
 
-            say(f"[foot_rigid2, kinematics estimated] {subject}: {len(stances)} folds ...")
-            rows.append({"model": "foot_rigid2", "kinematics": "estimated", "subject": subject, "contact": "volumetric",
-                         "friction": "coulomb", **held_out_estimated(stances, progress=say)})
+            for model in [m for m in EIV_MODELS if m in args.models]:
+                say(f"[{model}, kinematics estimated] {subject}: {len(stances)} folds ...")
+                rows.append({"model": model, "kinematics": "estimated", "subject": subject, "contact": "volumetric",
+                             "friction": "coulomb", **held_out_estimated(stances, EIVOptions(model=model), progress=say)})
             continue
         for model in [m for m in FOOT_MODELS if m in args.models]:
             say(f"[{model}, kinematics prescribed] {subject}: {len(stances)} folds ...")
@@ -186,17 +195,22 @@ def _validate_foot(args) -> int:
         print(json.dumps(plain({"rows": rows}), indent=2))
         return 0
     if args.kinematics == "estimated":
-        print("| subject | folds | held-out normal (% BW) | friction (% BW) | COP (cm) | correction (mm / deg) | "
+        print("| model | subject | folds | held-out normal (% BW) | friction (% BW) | COP (cm) | correction (mm / deg) | "
               "predicted from the vertical force: friction (% BW) / COP (cm) | peak heel / meta (mm) | at bounds |\n"
-              "|---|---|---|---|---|---|---|---|---|")
+              "|---|---|---|---|---|---|---|---|---|---|")
         for r in rows:
-            print(f"| {r['subject']} | {r['folds']} | {r['heldout_normal_rmse_pct_bw']:.1f} | "
+            print(f"| {r['model']} | {r['subject']} | {r['folds']} | {r['heldout_normal_rmse_pct_bw']:.1f} | "
                   f"{r['heldout_friction_rmse_pct_bw']:.1f} | {r['heldout_cop_rmse_cm']:.2f} | {r['correction_rms_mm']:.2f} / "
                   f"{r['correction_angle_rms_deg']:.2f} | {r['predicted_friction_rmse_pct_bw']:.1f} / "
                   f"{r['predicted_cop_rmse_cm']:.2f} | {r['peak_heel_compression_mm']:.1f} / "
                   f"{r['peak_meta_compression_mm']:.1f} | {', '.join(r['params_at_bounds']) or 'none'} |")
         print("targets: held-out normal <= 5 % BW with a correction of at most 2 mm RMS, COP <= 1.5 cm, "
               "heel <= 10 mm, metatarsal <= 7 mm")
+        print("\nwhere in the stance, held out (a): normal force (% BW) / COP (cm) RMSE per phase of the loaded stance")
+        for r in rows:
+            where = "; ".join(f"{name} {v.get('normal_rmse_pct_bw', float('nan')):.1f} / {v.get('cop_rmse_cm', float('nan')):.2f}"
+                              for name, v in r["heldout_by_phase"].items())
+            print(f"  {r['model']}, {r['subject']}: {where}")
         return 0
     print("| model | subject | folds | held-out normal RMSE (% BW) | friction RMSE (% BW) | COP RMSE (cm) | "
           "peak heel / meta compression (mm) |\n|---|---|---|---|---|---|---|")
@@ -249,10 +263,11 @@ def add_commands(sub) -> None:
                    help="recording files or folders of them (see `gaitsim recordings export`)")
     p.add_argument("--kinematics", default="estimated", choices=["estimated", "prescribed"],
                    help="estimated (default): smooth corrections to the recorded path fitted with the physics "
-                        "(foot_rigid2); prescribed: the foot follows the smoothed recording")
+                        "(foot_rigid2, or foot_toe started from it); prescribed: the foot follows the smoothed recording")
     p.add_argument("--json", action="store_true", help="print the JSON report instead of a table")
     p.add_argument("--model", default="foot_rigid2", choices=["foot_rigid2", "foot_rigid3", "foot_toe"],
-                   help="foot_toe integrates its toe angle in C along the stance")
+                   help="foot_toe: estimated, its toe angle is fitted under the MTP joint's balance; prescribed, "
+                        "it is integrated in C along the stance")
     p.add_argument("--contact", default="volumetric", choices=["impact", "volumetric"])
     p.add_argument("--limits", action="store_true", help="penalize pad compression beyond heel 10 mm, metatarsal 7 mm")
     p.add_argument("--friction", default="coulomb", choices=["coulomb", "bristle"])
@@ -266,8 +281,8 @@ def add_commands(sub) -> None:
                    help="recording files or folders, grouped into subjects by their '# subject:' header "
                         "(default: the recordings of ../shared/data, one subject per data folder)")
     p.add_argument("--kinematics", default="estimated", choices=["estimated", "prescribed"],
-                   help="estimated (default): foot_rigid2 with its kinematics fitted, two ways of holding out; "
-                        "prescribed: every --models model following the smoothed recording")
+                   help="estimated (default): foot_rigid2 and foot_toe (of --models) with their kinematics fitted, "
+                        "two ways of holding out; prescribed: every --models model following the smoothed recording")
     p.add_argument("--contact", default="volumetric", choices=["impact", "volumetric"])
     p.add_argument("--no-limits", action="store_true", help="do not penalize pad compression beyond the limits")
     p.add_argument("--friction", default="coulomb", choices=["coulomb", "bristle"],

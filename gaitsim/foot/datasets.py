@@ -13,6 +13,25 @@ from ..core.datafolder import data_dir
 from .recording import FootRecording, RecordingError
 
 
+# Every loader keeps this much swing on either side of a stance: the plate's zero offsets and noise
+# are read there, and a fit sees the foot arrive and leave (its corrections are not pinned at the
+# first loaded sample). Measured on csu-hmc-leg2d-treadmill-walk, kinematics estimated: without it
+# the fit started from a heel already carrying 0.14 BW and its held-out normal force missed by 15 % BW.
+SWING_MARGIN_S = 0.1
+
+
+def _with_margin(on: int, off: int, n: int, rate_hz: float, margin_s: float) -> slice:
+    """[on, off) widened by margin_s of swing on each side, within the n samples of the data."""
+    m = int(round(margin_s * rate_hz))
+    return slice(max(0, on - m), min(n, off + m))
+
+
+def _cop_where_loaded(cop: np.ndarray, fy: np.ndarray, threshold_n: float) -> np.ndarray:
+    """The COP, blank (NaN) where the vertical force is below threshold_n and cannot define it."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(fy > threshold_n, cop, np.nan)
+
+
 def _foot_angle(heel_x, heel_y, meta_x, meta_y):
     return np.arctan2(meta_y - heel_y, meta_x - heel_x)
 
@@ -74,9 +93,9 @@ def functional_joint_centre(proximal: np.ndarray, distal: np.ndarray) -> tuple[n
     return track, residual
 
 
-def load_winter_appendix_a(root: Path | None = None) -> list[FootRecording]:
+def load_winter_appendix_a(root: Path | None = None, margin_s: float = SWING_MARGIN_S) -> list[FootRecording]:
     """Winter (2009) Appendix A, right stance: heel contact (frame 28) to the last frame with load
-    (frame 69). Foot from the raw heel and 5th metatarsal markers (A1, cm -> m); the ankle is the
+    (frame 69), with margin_s of swing either side. Foot from the raw heel and 5th metatarsal markers (A1, cm -> m); the ankle is the
     point fixed in that foot at the ankle marker's mean position over the trial (A1); ground
     reaction and COP from A5. Body mass 56.7 kg (PROVENANCE.md)."""
     folder = (root or data_dir()) / "winter-appendix-a"
@@ -88,7 +107,8 @@ def load_winter_appendix_a(root: Path | None = None) -> list[FootRecording]:
     xy = lambda m: np.stack([a1[f"{m}_x_cm"], a1[f"{m}_y_cm"]], axis=1) / 100  # noqa: E731
     heel, meta, marker = xy("heel"), xy("meta5"), xy("ankle")
     ankle = foot_fixed_point(heel, meta, foot_local(marker, heel, meta))
-    frames = np.arange(28, 70)
+    m = int(round(margin_s * 69.9))
+    frames = np.arange(max(1, 28 - m), min(int(a5["frame"].max()), 69 + m) + 1)
     pick = lambda table: np.searchsorted(table["frame"], frames)  # noqa: E731
     i1, i2, i5 = pick(a1), pick(a2), pick(a5)
     rec = FootRecording(
@@ -97,9 +117,10 @@ def load_winter_appendix_a(root: Path | None = None) -> list[FootRecording]:
         time_s=a2["time_s"][i2].astype(float), ankle_x_m=ankle[i1, 0], ankle_y_m=ankle[i1, 1],
         foot_angle_rad=_foot_angle(heel[i1, 0], heel[i1, 1], meta[i1, 0], meta[i1, 1]),
         grf_x_N=a5["foot_ground_Rx_N"][i5].astype(float), grf_y_N=a5["foot_ground_Ry_N"][i5].astype(float),
-        cop_x_m=a5["ground_CoP_x_m"][i5].astype(float),
+        cop_x_m=_cop_where_loaded(a5["ground_CoP_x_m"][i5].astype(float), a5["foot_ground_Ry_N"][i5].astype(float), 1.0),
         extra={"ankle_marker_x_m": marker[i1, 0], "ankle_marker_y_m": marker[i1, 1]},
-        notes=["foot from the raw (unfiltered) heel and meta5 markers; ankle foot-fixed at the ankle marker's mean"])
+        notes=["foot from the raw (unfiltered) heel and meta5 markers; ankle foot-fixed at the ankle marker's mean",
+               f"frames {frames[0]}-{frames[-1]}: the stance and {margin_s:g} s of swing either side"])
     rec.validate()
     return [rec]
 
@@ -117,9 +138,10 @@ def _stances(fy: np.ndarray, threshold: float) -> list[tuple[int, int]]:
     return out
 
 
-def load_csu_treadmill(root: Path | None = None, threshold_n: float = 50.0, max_gap: int = 5) -> list[FootRecording]:
+def load_csu_treadmill(root: Path | None = None, threshold_n: float = 50.0, max_gap: int = 5,
+                       margin_s: float = SWING_MARGIN_S) -> list[FootRecording]:
     """CSU HMC leg2d treadmill walk, right foot, 100 Hz: each complete stance (FP2 Fy above
-    threshold_n, not cut by the file's ends). Ankle = lateral malleolus (RLM); foot angle from RHEE
+    threshold_n, not cut by the file's ends), with margin_s of swing either side. Ankle = lateral malleolus (RLM); foot angle from RHEE
     to RMT5; COP x = MomZ / ForY (PROVENANCE.md). Marker gaps of at most max_gap samples (50 ms:
     the stance foot rides the belt at nearly constant velocity, so a line is close) are filled
     linearly and noted; a stance with a longer gap is skipped with a warning. Body mass 67.2 kg.
@@ -132,16 +154,19 @@ def load_csu_treadmill(root: Path | None = None, threshold_n: float = 50.0, max_
     col = {n: table[:, i] for i, n in enumerate(names)}
     t, fy = col["TimeStamp"], col["FP2.ForY"]
     stances = _stances(fy, threshold_n)
-    # The belt speed is not documented: the ankle marker's backward speed in mid-stance (the middle
-    # third of each stance, foot flat on the belt) estimates it.
-    mids = [np.gradient(col["RLM.PosX"][a:b], t[a:b])[(b - a) // 3: 2 * (b - a) // 3] for a, b in stances]
+    # The belt speed is not documented: the backward speed of the marker nearest the sole (RMT5) in
+    # mid-stance (the middle third of each stance, foot flat on the belt) estimates it. The malleolus
+    # sits 7 cm higher and the foot still rolls: its speed was 4 cm/s short of RMT5's, an error the
+    # estimated-kinematics fit found as a drift of the path (measured, 2 stances).
+    mids = [np.gradient(col["RMT5.PosX"][a:b], t[a:b])[(b - a) // 3: 2 * (b - a) // 3] for a, b in stances]
     belt = float(np.nanmedian(np.concatenate(mids))) if mids else 0.0
     xy = lambda m: np.stack([col[f"{m}.PosX"], col[f"{m}.PosY"]], axis=1)  # noqa: E731
     ankle_local = foot_local(xy("RLM"), xy("RHEE"), xy("RMT5"))
     out = []
     for k, (a, b) in enumerate(stances, start=1):
-        sl = slice(a, b)
-        notes = [f"stance {k}: FP2.ForY > {threshold_n:g} N from t = {t[a]:.2f} to {t[b - 1]:.2f} s"]
+        sl = _with_margin(a, b, len(t), 100.0, margin_s)
+        notes = [f"stance {k}: FP2.ForY > {threshold_n:g} N from t = {t[a]:.2f} to {t[b - 1]:.2f} s; "
+                 f"recorded from {t[sl.start]:.2f} to {t[sl.stop - 1]:.2f} s"]
         cols = {}
         skip = False
         for key in ("RLM.PosX", "RLM.PosY", "RHEE.PosX", "RHEE.PosY", "RMT5.PosX", "RMT5.PosY"):
@@ -169,9 +194,10 @@ def load_csu_treadmill(root: Path | None = None, threshold_n: float = 50.0, max_
             source="shared/data/csu-hmc-leg2d-treadmill-walk (CSU HMC GaitAnalysisToolKit rawdata.txt)",
             time_s=t[sl], ankle_x_m=ankle[:, 0], ankle_y_m=ankle[:, 1],
             foot_angle_rad=_foot_angle(heel[:, 0], heel[:, 1], meta[:, 0], meta[:, 1]),
-            grf_x_N=col["FP2.ForX"][sl], grf_y_N=fy[sl], cop_x_m=col["FP2.MomZ"][sl] / fy[sl],
+            grf_x_N=col["FP2.ForX"][sl], grf_y_N=fy[sl],
+            cop_x_m=_cop_where_loaded(col["FP2.MomZ"][sl] / fy[sl], fy[sl], threshold_n),
             extra={"ankle_marker_x_m": cols["RLM.PosX"], "ankle_marker_y_m": cols["RLM.PosY"]},
-            notes=notes + [f"belt velocity {belt:.3f} m/s, estimated: median ankle-marker x velocity in mid-stance",
+            notes=notes + [f"belt velocity {belt:.3f} m/s, estimated: median RMT5 x velocity in mid-stance",
                            "ankle: foot-fixed at the RLM marker's mean position in the RHEE-RMT5 frame"],
             ground_velocity_x_m_s=belt)
         rec.validate()
@@ -200,8 +226,10 @@ def read_mot(path: Path) -> dict[str, np.ndarray]:
     return {n: table[:, i] for i, n in enumerate(names)}
 
 
-def load_rajagopal_walk(root: Path | None = None, threshold_n: float = 20.0) -> list[FootRecording]:
-    """Rajagopal et al. (2016) overground walk: every complete stance of either foot. Markers at
+def load_rajagopal_walk(root: Path | None = None, threshold_n: float = 20.0,
+                        margin_s: float = SWING_MARGIN_S) -> list[FootRecording]:
+    """Rajagopal et al. (2016) overground walk: every complete stance of either foot, with margin_s
+    of swing either side (within the file). Markers at
     100 Hz (R/L.Ankle = ankle; foot angle from R/L.Heel to R/L.MT5; OpenSim axes, x forward, y up);
     plate forces and COP at 2000 Hz, averaged over 10 ms and sampled at the marker times. The body
     mass is not documented: it is estimated from the first right stance as 2 * integral(Fy dt) /
@@ -220,7 +248,7 @@ def load_rajagopal_walk(root: Path | None = None, threshold_n: float = 20.0) -> 
         ankle_local = foot_local(marker, heel_all, mt5_all)
         for k, (on, off) in enumerate(_stances(grf[f"ground_force_{key}_vy"], threshold_n), start=1):
             a, b = tg[on], tg[off - 1]
-            sel = (t >= a) & (t <= b)
+            sel = (t >= a - margin_s) & (t <= b + margin_s)
             ts = t[sel]
             heel, mt5 = heel_all[sel], mt5_all[sel]
             ankle = foot_fixed_point(heel, mt5, ankle_local)
@@ -231,7 +259,7 @@ def load_rajagopal_walk(root: Path | None = None, threshold_n: float = 20.0) -> 
                 time_s=ts, ankle_x_m=ankle[:, 0], ankle_y_m=ankle[:, 1],
                 foot_angle_rad=_foot_angle(heel[:, 0], heel[:, 1], mt5[:, 0], mt5[:, 1]),
                 grf_x_N=sample(f"ground_force_{key}_vx"), grf_y_N=sample(f"ground_force_{key}_vy"),
-                cop_x_m=sample(f"ground_force_{key}_px"),
+                cop_x_m=_cop_where_loaded(sample(f"ground_force_{key}_px"), sample(f"ground_force_{key}_vy"), threshold_n),
                 extra={"ankle_marker_x_m": marker[sel, 0], "ankle_marker_y_m": marker[sel, 1]},
                 notes=[f"stance {k}: Fy > {threshold_n:g} N from t = {a:.3f} to {b:.3f} s",
                        f"body mass {mass:.1f} kg estimated from the right vertical impulse (not documented)",
@@ -256,15 +284,16 @@ def _mass_from_impulse(t: np.ndarray, fy: np.ndarray, threshold_n: float, where:
     return float(2 * trapezoid(fy[on:off], t[on:off]) / (9.81 * stride))
 
 
-def load_gait2354_walk(root: Path | None = None, threshold_n: float = 20.0) -> list[FootRecording]:
+def load_gait2354_walk(root: Path | None = None, threshold_n: float = 20.0,
+                       margin_s: float = SWING_MARGIN_S) -> list[FootRecording]:
     """OpenSim's subject01 walk (gait2354 example; treadmill, inferred): every complete stance of
-    either foot. Markers at 60 Hz, plates at 600 Hz averaged over 10 ms at the marker times; the
+    either foot, with margin_s of swing either side (within the file). Markers at 60 Hz, plates at 600 Hz averaged over 10 ms at the marker times; the
     files' time columns are rounded to 1 ms, so times are rebuilt from the rates.
     There is no malleolus marker: the ankle is the functional joint centre (SCoRE) of the shank
     cluster (Shank.Upper/Front/Rear) and the foot cluster (Heel, Midfoot.Sup/Lat, Toe.Tip/Lat/Med),
     in the sagittal plane, as a point fixed in the foot. Foot angle: Heel to the mid-point of
     Toe.Lat and Toe.Med (the metatarsal heads). Body mass from the right vertical impulse (not
-    documented). The belt velocity is estimated as in the CSU loader."""
+    documented). The belt velocity is estimated as in the CSU loader, from the Toe.Lat-Toe.Med mid-point."""
     folder = (root or data_dir()) / "opensim-gait2354-subject01-walk"
     _, markers = read_trc(folder / "subject01_walk1.trc")
     n_frames = len(next(iter(markers.values())))
@@ -283,8 +312,9 @@ def load_gait2354_walk(root: Path | None = None, threshold_n: float = 20.0) -> l
         heel_all = markers[f"{prefix}.Heel"][:, :2]
         meta_all = (markers[f"{prefix}.Toe.Lat"][:, :2] + markers[f"{prefix}.Toe.Med"][:, :2]) / 2
         stances = _stances(grf[f"{key}ground_force_vy"], threshold_n)
-        sels = [(t >= tg[a]) & (t <= tg[b - 1]) for a, b in stances]
-        mids = [np.gradient(ankle_all[s, 0], t[s])[s.sum() // 3: 2 * s.sum() // 3] for s in sels]
+        cores = [(t >= tg[a]) & (t <= tg[b - 1]) for a, b in stances]
+        mids = [np.gradient(meta_all[s, 0], t[s])[s.sum() // 3: 2 * s.sum() // 3] for s in cores]  # as CSU's
+        sels = [(t >= tg[a] - margin_s) & (t <= tg[b - 1] + margin_s) for a, b in stances]
         belt = float(np.nanmedian(np.concatenate(mids))) if mids else 0.0
         for k, ((on, off), sel) in enumerate(zip(stances, sels), start=1):
             ts = t[sel]
@@ -296,11 +326,12 @@ def load_gait2354_walk(root: Path | None = None, threshold_n: float = 20.0) -> l
                 time_s=ts, ankle_x_m=ankle[:, 0], ankle_y_m=ankle[:, 1],
                 foot_angle_rad=_foot_angle(heel[:, 0], heel[:, 1], meta[:, 0], meta[:, 1]),
                 grf_x_N=sample(f"{key}ground_force_vx"), grf_y_N=sample(f"{key}ground_force_vy"),
-                cop_x_m=sample(f"{key}ground_force_px"),
+                cop_x_m=_cop_where_loaded(sample(f"{key}ground_force_px"), sample(f"{key}ground_force_vy"), threshold_n),
                 notes=[f"stance {k}: Fy > {threshold_n:g} N from t = {tg[on]:.3f} to {tg[off - 1]:.3f} s",
                        f"body mass {mass:.1f} kg estimated from the right vertical impulse (not documented)",
                        f"ankle: functional joint centre of shank and foot clusters (SCoRE), residual {1e3 * residual:.1f} mm",
-                       f"belt velocity {belt:.3f} m/s, estimated: median ankle x velocity in mid-stance"],
+                       f"belt velocity {belt:.3f} m/s, estimated: median x velocity of the toe markers' "
+                       "mid-point in mid-stance"],
                 ground_velocity_x_m_s=belt)
             rec.validate()
             out.append(rec)

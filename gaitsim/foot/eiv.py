@@ -9,8 +9,9 @@ friction coefficient and the two sphere centres in the foot frame).
 Model of one stance, on a fine grid at the plate rate:
 
     path(t)  = base(t) + B(t) c     base: cubic interpolant of the recorded path; B: cubic B-splines,
-                                    knots every 10 ms (20 ms cannot follow what the lab's filter
-                                    removed at heel strike and push-off; measured)
+               [+ dv (t - t_mid)]   knots every 10 ms (20 ms cannot follow what the lab's filter
+                                    removed at heel strike and push-off; measured); on a treadmill,
+                                    dv is the error of the belt velocity that was removed
     forces   = plate chain (contact laws in C (path, path')), at the recording's times, + zero offsets
     markers  = marker chain (path at the marker rate), at the recording's times    (linear in c)
 
@@ -28,10 +29,16 @@ markers with the recorded ones at the raw marker noise.
 The Jacobian is built by hand: the force at a fine sample depends only on the state there, so six
 perturbed evaluations of the contact laws give d(force)/d(state) at every sample, and the chain
 rule through the spline basis and the (linear) plate filter gives every correction column at once;
-the eight physics columns are forward differences. The pipeline (fit_stances) is: a start from the
+the physics columns are forward differences. The pipeline (fit_stances) is: a start from the
 data (data_guess), a small global stage over pad depths (global_stage), then a staged local fit
 (vertical force and COP with mu held; the x corrections re-initialised from the recorded friction
 by slip_init; then everything).
+
+foot_toe (EIVOptions(model="foot_toe")) adds a toe segment on a spring-damper MTP joint at the
+metatarsal sphere's centre: a toe sphere whose stiffness and centre in the toe frame are fitted,
+the MTP stiffness, and a fourth channel per stance, the toe angle, which no marker sees. It is
+held instead by the joint's moment balance at every fine sample (the toe's inertia neglected), a
+residual block beside the forces. Its fit starts from the rigid foot's (toe_stage): it contains it.
 """
 from __future__ import annotations
 
@@ -43,17 +50,33 @@ from scipy.interpolate import BSpline, CubicSpline
 from scipy.optimize import least_squares
 
 from .chain import MeasurementChain
-from .fit import STATIC_EXCESS, G, DrivenFoot, FootParameters
+from .fit import STATIC_EXCESS, TOE_JOINT, G, DrivenFoot, FootParameters
 from .recording import FootRecording, RecordingError
 
+HEAD = 3  # a stance's local unknowns start with the Fx and Fy zero offsets and the belt velocity error
 PHYSICS_NAMES = ("log_k_heel", "log_k_meta", "log_a", "mu", "heel_x", "heel_y", "meta_x", "meta_y")
 # Physical ranges, absolute (so that "at a bound" means something): stiffness 1e7-1e10 N/m^3,
 # damping 0.01-5 s/m, mu 0.05-1.5, sphere centres in the foot frame (m; origin at the driving
 # ankle point, x along the heel-to-metatarsal line).
 LOWER = np.array([np.log(1e7), np.log(1e7), np.log(0.01), 0.05, -0.14, -0.12, 0.04, -0.13])
 UPPER = np.array([np.log(1e10), np.log(1e10), np.log(5.0), 1.5, 0.02, 0.0, 0.26, 0.0])
-STATE_STEPS = np.array([1e-7, 1e-7, 1e-6, 1e-5, 1e-5, 1e-4])  # m, m, rad, m/s, m/s, rad/s
 PHYSICS_STEPS = np.array([1e-4, 1e-4, 1e-4, 1e-5, 1e-6, 1e-6, 1e-6, 1e-6])
+# foot_toe adds a toe sphere (its stiffness: down to 1e5 N/m^3, a toe that carries under a newton,
+# which is the rigid foot again) and the MTP joint's spring (N m/rad)
+# and the toe sphere's centre in the toe frame (m from the MTP joint, x along the toe): 2-10 cm ahead
+TOE_NAMES = ("log_k_toe", "log_k_mtp", "toe_x", "toe_y")
+TOE_LOWER = np.array([np.log(1e5), np.log(0.01), 0.02, -0.03])
+TOE_UPPER = np.array([np.log(1e10), np.log(500.0), 0.10, 0.01])
+TOE_STEPS = np.array([1e-4, 1e-4, 1e-6, 1e-6])
+# State steps of the per-sample Jacobian: ankle x, y (m), foot angle (rad)[, toe angle (rad)], then the rates
+POSITION_STEPS, RATE_STEPS = np.array([1e-7, 1e-7, 1e-6, 1e-6]), np.array([1e-5, 1e-5, 1e-4, 1e-4])
+# The toes' inertia (4.7e-5 kg m^2, foot_toe.toml) is neglected: the MTP spring-damper holds the toe
+# contact's moment at every sample, a residual at this scale (N m; the inertia torque at 100 rad/s^2
+# is 0.005). The toe angle has no marker: a ridge at this size (rad) only keeps it bounded (a
+# tighter one costs a toe flat on the floor under a foot pitched 60 degrees: the rigid foot's start).
+TOE_BALANCE_SIGMA_NM = 0.05
+SIGMA_TOE_RAD = 5.0
+EIV_MODELS = ("foot_rigid2", "foot_toe")
 LOADED = 0.1  # share of body weight above which the COP (as a moment) is compared
 UNLOADED = 0.02  # below this share of body weight a sample is swing: force noise and zero offsets
 DEFAULT_MARKER_NOISE_M = 0.75e-3  # per coordinate, when the recording does not state it
@@ -61,20 +84,22 @@ MARKER_BASELINE_M = 0.17  # heel-to-metatarsal marker distance: angle noise from
 SLIDING_FOR_MU_S = 0.020  # loaded sliding time below which mu is only bounded from below
 MU_PROFILE_RISE = 2.0  # cost rise on both sides of the fitted mu before it counts as identified
 
-_FOOT: DrivenFoot | None = None
+_FEET: dict[str, DrivenFoot] = {}
 
 
-def foot() -> DrivenFoot:
-    """The base model of the fit: foot_rigid2, volumetric contact, Coulomb friction."""
-    global _FOOT
-    if _FOOT is None:
-        _FOOT = DrivenFoot("foot_rigid2", "volumetric")
-    return _FOOT
+def foot(model: str = "foot_rigid2") -> DrivenFoot:
+    """A model of the fit, volumetric contact and Coulomb friction: foot_rigid2 (the base) or
+    foot_toe (the base with a toe segment on a spring-damper MTP joint at the metatarsal sphere)."""
+    if model not in EIV_MODELS:
+        raise ValueError(f"the estimated-kinematics fit takes {EIV_MODELS}, got {model!r}")
+    if model not in _FEET:
+        _FEET[model] = DrivenFoot(model, "volumetric")
+    return _FEET[model]
 
 
 def contact_system(ph: "Physics"):
-    """The base model's ContactSystem with these physics."""
-    return foot()._system(ph.foot_parameters())
+    """The ContactSystem of these physics' model (foot_toe when they have toes)."""
+    return foot(ph.model)._system(ph.foot_parameters(), ph.k_mtp)
 
 
 def radii() -> tuple[float, float]:
@@ -91,32 +116,81 @@ class Physics:
     mu: float
     heel: tuple
     meta: tuple
+    k_toe: float | None = None  # foot_toe: the toe sphere's stiffness, N/m^3
+    k_mtp: float | None = None  # and the MTP joint's, N m/rad
+    toe: tuple | None = None  # and the toe sphere's centre in the toe frame, m from the MTP joint
+
+    @property
+    def toes(self) -> bool:
+        return self.k_toe is not None
+
+    @property
+    def model(self) -> str:
+        return "foot_toe" if self.toes else "foot_rigid2"
+
+    @property
+    def names(self) -> tuple:
+        return PHYSICS_NAMES + TOE_NAMES if self.toes else PHYSICS_NAMES
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        if not self.toes:
+            return LOWER, UPPER
+        return np.concatenate([LOWER, TOE_LOWER]), np.concatenate([UPPER, TOE_UPPER])
+
+    def steps(self) -> np.ndarray:
+        return np.concatenate([PHYSICS_STEPS, TOE_STEPS]) if self.toes else PHYSICS_STEPS
 
     def vector(self) -> np.ndarray:
-        return np.array([np.log(self.k_heel), np.log(self.k_meta), np.log(self.a), self.mu, *self.heel, *self.meta])
+        v = [np.log(self.k_heel), np.log(self.k_meta), np.log(self.a), self.mu, *self.heel, *self.meta]
+        return np.array(v + ([np.log(self.k_toe), np.log(self.k_mtp), *self.toe] if self.toes else []))
 
     @classmethod
     def from_vector(cls, v) -> "Physics":
+        toes = ((float(np.exp(v[8])), float(np.exp(v[9])), (float(v[10]), float(v[11]))) if len(v) > 8
+                else (None, None, None))
         return cls(float(np.exp(v[0])), float(np.exp(v[1])), float(np.exp(v[2])), float(v[3]),
-                   (float(v[4]), float(v[5])), (float(v[6]), float(v[7])))
+                   (float(v[4]), float(v[5])), (float(v[6]), float(v[7])), *toes)
+
+    def with_toes(self, k_toe: float, k_mtp: float, toe: tuple | None = None) -> "Physics":
+        """These physics with a toe (its sphere where the model puts it, unless given)."""
+        return replace(self, k_toe=float(k_toe), k_mtp=float(k_mtp), toe=tuple(toe or default_toe()[0]))
 
     def foot_parameters(self) -> FootParameters:
-        p = foot().base_params
-        return FootParameters({"heel": self.k_heel, "metatarsal": self.k_meta}, self.a, self.mu,
-                              {"heel": self.heel[0] - p["heel_x"], "metatarsal": self.meta[0] - p["metatarsal_x"]},
-                              {"heel": self.heel[1] - p["heel_y"], "metatarsal": self.meta[1] - p["metatarsal_y"]})
+        p = foot(self.model).base_params
+        stiffness = {"heel": self.k_heel, "metatarsal": self.k_meta}
+        dx = {"heel": self.heel[0] - p["heel_x"], "metatarsal": self.meta[0] - p["metatarsal_x"]}
+        dy = {"heel": self.heel[1] - p["heel_y"], "metatarsal": self.meta[1] - p["metatarsal_y"]}
+        if self.toes:  # the toe rides on the MTP joint, which DrivenFoot moves with the metatarsal sphere
+            stiffness["toe_tip"] = self.k_toe
+            dx["toe_tip"], dy["toe_tip"] = self.toe[0] - p["toe_tip_x"], self.toe[1] - p["toe_tip_y"]
+        return FootParameters(stiffness, self.a, self.mu, dx, dy)
 
     def as_dict(self) -> dict:
-        return {"k_heel_N_m3": self.k_heel, "k_meta_N_m3": self.k_meta, "damping_s_m": self.a, "mu": self.mu,
-                "heel_centre_m": list(self.heel), "meta_centre_m": list(self.meta)}
+        out = {"model": self.model, "k_heel_N_m3": self.k_heel, "k_meta_N_m3": self.k_meta, "damping_s_m": self.a,
+               "mu": self.mu, "heel_centre_m": list(self.heel), "meta_centre_m": list(self.meta)}
+        if self.toes:
+            out.update({"k_toe_N_m3": self.k_toe, "k_mtp_N_m_rad": self.k_mtp, "mtp_damping_N_m_s_rad": MTP_DAMPING,
+                        "toe_centre_from_mtp_m": list(self.toe)})
+        return out
+
+
+MTP_DAMPING = TOE_JOINT["damping"]  # N m s/rad, held (DrivenFoot's)
+
+
+def default_toe() -> tuple[tuple, float]:
+    """The model's toe sphere: its centre in the toe frame (from the MTP joint, m) and its radius."""
+    p = foot("foot_toe").base_params
+    return (p["toe_tip_x"], p["toe_tip_y"]), p["toe_tip_radius"]
 
 
 def contact_forces(ph: Physics, states: np.ndarray, system=None) -> tuple[np.ndarray, np.ndarray]:
     """Per sample [Fx, Fy, M] (n, 3), M the moment of the contact forces about the world origin
-    (so COP = M / Fy on the floor), and the sphere penetrations (n, 2), from hindfoot states
-    (n, 6: ankle x, y, foot angle and their rates). The C laws, with no loop over samples."""
+    (so COP = M / Fy on the floor), and the sphere penetrations (n, contacts), from foot states
+    (foot_rigid2: n, 6: ankle x, y, foot angle and their rates; foot_toe: n, 8, the toe angle and
+    its rate after the foot angle's). With toes a fourth column: the moment of the toe sphere's
+    force about the MTP joint. The C laws, with no loop over samples."""
     system = system or contact_system(ph)
-    out = system.kernel.contact_outputs(states)  # (n, 2 contacts, 8)
+    out = system.kernel.contact_outputs(states)  # (n, contacts, 8)
     c, s = np.cos(states[:, 2]), np.sin(states[:, 2])
     fx, fy, mz = out[:, :, 4], out[:, :, 5], out[:, :, 6]
     m = np.zeros(len(states))
@@ -124,7 +198,16 @@ def contact_forces(ph: Physics, states: np.ndarray, system=None) -> tuple[np.nda
         cx = states[:, 0] + c * lx - s * ly
         cy = states[:, 1] + s * lx + c * ly
         m += cx * fy[:, i] - cy * fx[:, i] + mz[:, i]
-    return np.column_stack([fx.sum(1), fy.sum(1), m]), out[:, :, 0]
+    if not ph.toes:
+        return np.column_stack([fx.sum(1), fy.sum(1), m]), out[:, :, 0]
+    tx, ty = ph.toe
+    jx = states[:, 0] + c * ph.meta[0] - s * ph.meta[1]  # the MTP joint: at the metatarsal sphere's centre
+    jy = states[:, 1] + s * ph.meta[0] + c * ph.meta[1]
+    ct, st = np.cos(states[:, 2] + states[:, 3]), np.sin(states[:, 2] + states[:, 3])
+    ox, oy = ct * tx - st * ty, st * tx + ct * ty  # toe sphere centre from the joint
+    torque = ox * fy[:, 2] - oy * fx[:, 2] + mz[:, 2]
+    m += (jx + ox) * fy[:, 2] - (jy + oy) * fx[:, 2] + mz[:, 2]
+    return np.column_stack([fx.sum(1), fy.sum(1), m, torque]), out[:, :, 0]
 
 
 def bspline_basis(t: np.ndarray, t0: float, t1: float, spacing: float, phase: float = 0.0):
@@ -155,6 +238,7 @@ class StanceData:
     chain: MeasurementChain | None
     marker_sigma_m: float = DEFAULT_MARKER_NOISE_M
     plate_origin_x: float | None = None  # where the plate's moment is taken: zero offsets scale with distance
+    treadmill: bool = False  # a belt's velocity was removed: its error is estimated with the corrections
 
     @classmethod
     def from_recording(cls, rec: FootRecording) -> "StanceData":
@@ -172,7 +256,8 @@ class StanceData:
 
         return cls(rec.name, t, rec.ankle_x_m - drift, rec.ankle_y_m, rec.foot_angle_rad, rec.grf_x_N, rec.grf_y_N,
                    cop, rec.body_mass_kg * G, MeasurementChain.from_recording(rec),
-                   number("marker_noise_m", DEFAULT_MARKER_NOISE_M), number("plate_origin_x_m", None))
+                   number("marker_noise_m", DEFAULT_MARKER_NOISE_M), number("plate_origin_x_m", None),
+                   rec.ground_velocity_x_m_s != 0.0)
 
 
 @dataclass
@@ -182,6 +267,10 @@ class EIVOptions:
     force_sigma_n: tuple | None = None  # (Fx, Fy) noise levels; None: estimated from swing
     sigma_correction_m: float = 2e-3  # ridge on the corrections: skin-motion size
     sigma_correction_rad: float = 0.02
+    # The belt velocity of a treadmill recording is estimated (from a marker in mid-stance, or stated
+    # without its error); a wrong one makes the path in the belt's frame drift linearly, which no marker
+    # sees. Its error is an unknown of each stance, with this prior; overground, the floor stands still.
+    sigma_belt_m_s: float = 0.05
     force_sigma_floor_bw: float = 1e-3  # the force noise is estimated from swing, never below this
     cop_sigma_m: float = 0.005  # moment residual scale: 5 mm of COP at one body weight
     use_friction: bool = True
@@ -192,6 +281,13 @@ class EIVOptions:
     stage_nfev: tuple = (60, 80)  # evaluations of stage 1 (Fy and COP) and stage 2 (everything)
     global_depths_mm: tuple = (3.0, 5.5, 8.0)  # pad depths the global stage tries for each sphere
     global_nfev: int = 25
+    model: str = "foot_rigid2"  # or foot_toe (EIV_MODELS)
+    mtp_stiffness_grid: tuple = (0.01, 3.0, 10.0, 30.0)  # N m/rad the toe stage starts from; 0.01: the rigid foot
+    toe_final_nfev: int = 200  # the toe stage's last fit runs to convergence
+    toe_holds_hindfoot: bool = True  # foot_toe adds its toe to the rigid foot's physics (toe_stage)
+    # A fit stops when a step lowers the cost by less than this share of it: at the cost of two real
+    # stances (about 3000) that is 0.03, far below one sigma of the cost (a change of 0.5)
+    ftol: float = 1e-5
 
 
 class StanceModel:
@@ -246,14 +342,42 @@ class StanceModel:
             self.x0 = float(np.median(d.cop[self.loaded])) if d.cop is not None and self.loaded.any() else 0.0
         self.m_rec = np.where(self.loaded, (np.nan_to_num(d.cop) if d.cop is not None else 0.0) - self.x0, 0.0) * d.fy
         self.msig = opt.cop_sigma_m * d.weight_n
-        self.n_unknown = 2 + 3 * self.K  # zero offsets (Fx, Fy) and the corrections
+        self.t_mid = 0.5 * (d.t[0] + d.t[-1])
+        self.sigma_belt = opt.sigma_belt_m_s
+        # foot_toe: a fourth channel, the toe angle, with no marker, held by the MTP joint's balance
+        self.toes = opt.model == "foot_toe"
+        self.nch = 4 if self.toes else 3
+        if self.toes:
+            zero = np.zeros((len(self.tf), 1))
+            self.base = np.hstack([self.base[:, :3], zero, self.base[:, 3:], zero])
+        self.balance_w = np.sqrt(record_rate / ch.plate_rate_hz) / TOE_BALANCE_SIGMA_NM  # per recorded sample
+        self.n_unknown = HEAD + self.nch * self.K  # zero offsets (Fx, Fy), the belt velocity error, the corrections
+        self.moving = np.ones(self.n_unknown, dtype=bool)  # the local unknowns a fit moves: overground, no belt
+        self.moving[2] = d.treadmill
 
-    def states(self, c: np.ndarray) -> np.ndarray:
-        s = self.base.copy()
-        for j, cc in enumerate(c.reshape(3, self.K)):
+    def start(self, offsets=None) -> np.ndarray:
+        """The local unknowns of the recorded path as it is: no belt error, no corrections, and zero
+        offsets as read in swing (or as given)."""
+        return np.concatenate([self.offset0 if offsets is None else offsets, [0.0], np.zeros(self.nch * self.K)])
+
+    def states(self, local: np.ndarray) -> np.ndarray:
+        """Foot states on the fine grid: the recorded path, the belt's drift and the corrections
+        (and the toe angle, all of it estimated)."""
+        s, n = self.base.copy(), self.nch
+        s[:, 0] += local[2] * (self.tf - self.t_mid)
+        s[:, n] += local[2]
+        for j, cc in enumerate(local[HEAD:].reshape(n, self.K)):
             s[:, j] += self.B @ cc
-            s[:, j + 3] += self.dB @ cc
+            s[:, j + n] += self.dB @ cc
         return s
+
+    def corrections(self, local: np.ndarray) -> np.ndarray:
+        """The corrections of ankle x, y and foot angle on the fine grid (n, 3), without the belt's
+        drift: that is not an error of the markers."""
+        return np.column_stack([self.B @ cc for cc in local[HEAD:].reshape(self.nch, self.K)[:3]])
+
+    def toe_angle(self, local: np.ndarray) -> np.ndarray:
+        return self.B @ local[HEAD + 3 * self.K:]
 
     def through_plate(self, g: np.ndarray) -> np.ndarray:
         return (self.ch.filter_forces(g, axis=0) if self.d.chain is not None else g)[self.iout]
@@ -261,55 +385,80 @@ class StanceModel:
     def predict(self, ph: Physics, local: np.ndarray, system=None):
         """Model signals at the recording's times (Fx, Fy with offsets, moment about the plate's
         origin), the penetrations and the states on the fine grid."""
-        s = self.states(local[2:])
+        s = self.states(local)
         g, pen = contact_forces(ph, s, system)
         g[:, 2] -= self.x0 * g[:, 1]
-        out = self.through_plate(g)
+        out = self.through_plate(g[:, :3])
         return out[:, 0] + local[0], out[:, 1] + local[1], out[:, 2], pen, s
 
+    def toe_balance(self, ph: Physics, s: np.ndarray, torque: np.ndarray) -> np.ndarray:
+        """The MTP joint's moment balance on the fine grid (N m): the toe contact's moment about the
+        joint against the spring-damper's, which is zero for a massless toe."""
+        return torque - ph.k_mtp * s[:, 3] - MTP_DAMPING * s[:, 7]
+
     def force_residual(self, ph: Physics, local: np.ndarray, system=None) -> np.ndarray:
-        fx, fy, m, _, _ = self.predict(ph, local, system)
+        s = self.states(local)
+        g, _ = contact_forces(ph, s, system)
+        torque = g[:, 3] if self.toes else None
+        g[:, 2] -= self.x0 * g[:, 1]
+        out = self.through_plate(g[:, :3])
+        fx, fy, m = out[:, 0] + local[0], out[:, 1] + local[1], out[:, 2]
         d, w = self.d, self.force_w
         r = [w * (fy - d.fy) / self.fsig[1]]
         if self.opt.use_friction:
             r.append(w * (fx - d.fx) / self.fsig[0])
         if self.opt.use_cop and d.cop is not None:
             r.append(w * np.where(self.loaded, m - self.m_rec, 0.0) / self.msig)
+        if self.toes:
+            r.append(self.balance_w * self.toe_balance(ph, s, torque))
         return np.concatenate(r)
 
     def _ridge(self) -> np.ndarray:
-        return np.array([self.opt.sigma_correction_m, self.opt.sigma_correction_m, self.opt.sigma_correction_rad])
+        ridge = [self.opt.sigma_correction_m, self.opt.sigma_correction_m, self.opt.sigma_correction_rad]
+        return np.array(ridge + ([SIGMA_TOE_RAD] if self.toes else []))
 
-    def prior_residual(self, c: np.ndarray) -> np.ndarray:
-        cc = c.reshape(3, self.K)
+    def prior_residual(self, local: np.ndarray) -> np.ndarray:
+        """The corrections against the markers and their ridge, and the belt error against its prior
+        (the markers were recorded in the lab: they do not see the belt; no marker sees the toes)."""
+        cc = local[HEAD:].reshape(self.nch, self.K)
         r = [self.prior_w * self.prior_mask * (self.P @ cc[j] + self.p0[:, j]) / self.prior_sigma[j] for j in range(3)]
-        return np.concatenate(r + [cc[j] / self._ridge()[j] for j in range(3)])
+        ridge = self._ridge()
+        return np.concatenate(r + [cc[j] / ridge[j] for j in range(self.nch)] + [[local[2] / self.sigma_belt]])
 
     def prior_jacobian(self) -> np.ndarray:
-        k, n = self.K, len(self.d.t)
-        jac = np.zeros((3 * n + 3 * k, self.n_unknown))
-        for j in range(3):
-            cols = slice(2 + j * k, 2 + (j + 1) * k)
-            jac[j * n:(j + 1) * n, cols] = (self.prior_w * self.prior_mask / self.prior_sigma[j])[:, None] * self.P
-            jac[3 * n + j * k: 3 * n + (j + 1) * k, cols] = np.eye(k) / self._ridge()[j]
+        k, n, nch = self.K, len(self.d.t), self.nch
+        jac = np.zeros((3 * n + nch * k + 1, self.n_unknown))
+        jac[-1, 2] = 1.0 / self.sigma_belt
+        ridge = self._ridge()
+        for j in range(nch):
+            cols = slice(HEAD + j * k, HEAD + (j + 1) * k)
+            if j < 3:
+                jac[j * n:(j + 1) * n, cols] = (self.prior_w * self.prior_mask / self.prior_sigma[j])[:, None] * self.P
+            jac[3 * n + j * k: 3 * n + (j + 1) * k, cols] = np.eye(k) / ridge[j]
         return jac
 
     def force_jacobian(self, ph: Physics, local: np.ndarray, system) -> np.ndarray:
-        """d(force residual)/d(offsets, corrections), by the per-sample chain rule."""
-        s = self.states(local[2:])
+        """d(force residual)/d(offsets, belt, corrections), by the per-sample chain rule: the forces
+        at a sample depend on the state there, so 2 nch perturbed evaluations give every column."""
+        s, nch = self.states(local), self.nch
         g0, _ = contact_forces(ph, s, system)
+        steps = np.concatenate([POSITION_STEPS[:nch], RATE_STEPS[:nch]])
         dg = []
-        for k in range(6):
+        for k in range(2 * nch):
             sp = s.copy()
-            sp[:, k] += STATE_STEPS[k]
-            dk = (contact_forces(ph, sp, system)[0] - g0) / STATE_STEPS[k]
+            sp[:, k] += steps[k]
+            dk = (contact_forces(ph, sp, system)[0] - g0) / steps[k]
             dk[:, 2] -= self.x0 * dk[:, 1]
             dg.append(dk)
-        blocks = []
-        for j in range(3):  # position column j, rate column j + 3 of the state
-            col = dg[j][:, :, None] * self.B[:, None, :] + dg[j + 3][:, :, None] * self.dB[:, None, :]
-            blocks.append(self.through_plate(col))  # (n, 3 outputs, K)
-        jc = np.concatenate(blocks, axis=2)
+        if self.toes:  # the spring-damper's own share of the balance
+            dg[3][:, 3] -= ph.k_mtp
+            dg[7][:, 3] -= MTP_DAMPING
+        drift = dg[0] * (self.tf - self.t_mid)[:, None] + dg[nch]  # the belt error's column, fine grid
+        fine = [drift[:, :, None]]
+        for j in range(nch):  # position column j, rate column j + nch of the state
+            fine.append(dg[j][:, :, None] * self.B[:, None, :] + dg[j + nch][:, :, None] * self.dB[:, None, :])
+        fine = np.concatenate(fine, axis=2)  # (fine samples, outputs, 1 + nch K)
+        jc = self.through_plate(fine[:, :3, :])
         n, w = len(self.d.t), self.force_w
         rows = [w * jc[:, 1, :] / self.fsig[1]]
         off = [np.column_stack([np.zeros(n), np.full(n, w / self.fsig[1])])]
@@ -319,6 +468,9 @@ class StanceModel:
         if self.opt.use_cop and self.d.cop is not None:
             rows.append(w * self.loaded[:, None] * jc[:, 2, :] / self.msig)
             off.append(np.zeros((n, 2)))
+        if self.toes:
+            rows.append(self.balance_w * fine[:, 3, :])
+            off.append(np.zeros((len(self.tf), 2)))
         return np.hstack([np.vstack(off), np.vstack(rows)])
 
 
@@ -331,18 +483,20 @@ class LocalFit:
     nfev: int = 0
     at_bounds: list = field(default_factory=list)
     message: str = ""
+    start: str = ""  # which start of a multi-start stage won
 
 
 def local_fit(models: list[StanceModel], opt: EIVOptions, start: Physics, locals0: list | None = None) -> LocalFit:
     """One bounded least-squares fit of the free physics and every stance's offsets and corrections."""
-    free = [i for i, n in enumerate(PHYSICS_NAMES) if n not in opt.fixed]
-    v0 = np.clip(start.vector(), LOWER + 1e-9, UPPER - 1e-9)
+    names, (lo, hi), steps = start.names, start.bounds(), start.steps()
+    free = [i for i, n in enumerate(names) if n not in opt.fixed]
+    v0 = np.clip(start.vector(), lo + 1e-9, hi - 1e-9)
     if locals0 is None:
-        locals0 = [np.concatenate([m.offset0, np.zeros(3 * m.K)]) for m in models]
-    z0 = np.concatenate([v0[free], *locals0])
+        locals0 = [m.start() for m in models]
+    z0 = np.concatenate([v0[free], *(loc[m.moving] for m, loc in zip(models, locals0))])
     nf = len(free)
     unbounded = np.full(len(z0) - nf, np.inf)
-    lower, upper = np.concatenate([LOWER[free], -unbounded]), np.concatenate([UPPER[free], unbounded])
+    lower, upper = np.concatenate([lo[free], -unbounded]), np.concatenate([hi[free], unbounded])
     for m in models:  # the models' residuals follow the options of this fit
         m.opt = opt
     prior_jacs = [m.prior_jacobian() for m in models]
@@ -351,15 +505,18 @@ def local_fit(models: list[StanceModel], opt: EIVOptions, start: Physics, locals
         v = v0.copy()
         v[free] = z[:nf]
         out, i = [], nf
-        for m in models:
-            out.append(z[i:i + m.n_unknown])
-            i += m.n_unknown
+        for m, loc0 in zip(models, locals0):
+            loc = loc0.copy()
+            n = int(m.moving.sum())
+            loc[m.moving] = z[i:i + n]
+            out.append(loc)
+            i += n
         return Physics.from_vector(v), v, out
 
     def fun(z):
         ph, _, locs = split(z)
         system = contact_system(ph)
-        return np.concatenate([np.concatenate([m.force_residual(ph, loc, system), m.prior_residual(loc[2:])])
+        return np.concatenate([np.concatenate([m.force_residual(ph, loc, system), m.prior_residual(loc)])
                                for m, loc in zip(models, locs)])
 
     def jac(z):
@@ -369,10 +526,10 @@ def local_fit(models: list[StanceModel], opt: EIVOptions, start: Physics, locals
         physics_cols = []
         for k in free:
             vp = v.copy()
-            vp[k] += PHYSICS_STEPS[k]
+            vp[k] += steps[k]
             php = Physics.from_vector(vp)
             sp = contact_system(php)
-            physics_cols.append([(m.force_residual(php, loc, sp) - b) / PHYSICS_STEPS[k]
+            physics_cols.append([(m.force_residual(php, loc, sp) - b) / steps[k]
                                  for m, loc, b in zip(models, locs, base)])
         nrows = [len(b) + pj.shape[0] for b, pj in zip(base, prior_jacs)]
         out = np.zeros((sum(nrows), len(z)))
@@ -381,10 +538,11 @@ def local_fit(models: list[StanceModel], opt: EIVOptions, start: Physics, locals
             nfr = len(b)
             for kk in range(nf):
                 out[r0:r0 + nfr, kk] = physics_cols[kk][i]
-            out[r0:r0 + nfr, c0:c0 + m.n_unknown] = m.force_jacobian(ph, loc, system)
-            out[r0 + nfr:r0 + nrows[i], c0:c0 + m.n_unknown] = pj
+            n = int(m.moving.sum())
+            out[r0:r0 + nfr, c0:c0 + n] = m.force_jacobian(ph, loc, system)[:, m.moving]
+            out[r0 + nfr:r0 + nrows[i], c0:c0 + n] = pj[:, m.moving]
             r0 += nrows[i]
-            c0 += m.n_unknown
+            c0 += n
         return out
 
     def finite(f):
@@ -394,13 +552,13 @@ def local_fit(models: list[StanceModel], opt: EIVOptions, start: Physics, locals
 
     try:
         sol = least_squares(finite(fun), z0, jac=finite(jac), bounds=(lower, upper), method="trf", x_scale="jac",
-                            max_nfev=opt.max_nfev)
+                            max_nfev=opt.max_nfev, ftol=opt.ftol)
     except np.linalg.LinAlgError:
         # the dense SVD of a badly scaled step failed to converge: the iterative solver has no SVD
         sol = least_squares(finite(fun), z0, jac=finite(jac), bounds=(lower, upper), method="trf", x_scale="jac",
-                            max_nfev=opt.max_nfev, tr_solver="lsmr")
+                            max_nfev=opt.max_nfev, ftol=opt.ftol, tr_solver="lsmr")
     ph, v, locs = split(sol.x)
-    at = [PHYSICS_NAMES[k] for k in free if min(v[k] - LOWER[k], UPPER[k] - v[k]) < 1e-3 * (UPPER[k] - LOWER[k])]
+    at = [names[k] for k in free if min(v[k] - lo[k], hi[k] - v[k]) < 1e-3 * (hi[k] - lo[k])]
     return LocalFit(ph, locs, models, float(sol.cost), int(sol.nfev), at, str(sol.message))
 
 
@@ -415,7 +573,7 @@ def slip_init(m: StanceModel, ph: Physics, local: np.ndarray, ridge: float = 1e-
     (or the reverse) has no gradient through the saturated law, and the friction stage stalls."""
     local = local.copy()
     k = m.K
-    s = m.states(local[2:])
+    s = m.states(local)
     out = contact_system(ph).kernel.contact_outputs(s)
     fn, slip = out[:, :, 2], out[:, :, 7]
     v_s = foot().settings["coulomb"]["v_s"]
@@ -432,7 +590,7 @@ def slip_init(m: StanceModel, ph: Physics, local: np.ndarray, ridge: float = 1e-
     current = (fn * slip).sum(1) / np.maximum(load, 1e-9)
     a = m.dB[contact]
     lhs = a.T @ a + ridge * (m.B.T @ m.B) / len(m.tf) * a.shape[0] + 1e-12 * np.eye(k)
-    local[2:2 + k] += np.linalg.solve(lhs, a.T @ (v_star - current)[contact])
+    local[HEAD:HEAD + k] += np.linalg.solve(lhs, a.T @ (v_star - current)[contact])
     return local
 
 
@@ -546,6 +704,8 @@ class EIVResult:
     nfev: int = 0
     message: str = ""
     mu_profile_rise: list = field(default_factory=list)  # cost rise with mu held 0.1 below and above the fit
+    cost: float = float("nan")  # half the sum of squared scaled residuals at the solution
+    rigid: "EIVResult | None" = field(default=None, repr=False)  # foot_toe: the rigid foot's fit it started from
 
     def parameters(self) -> FootParameters:
         return self.physics.foot_parameters()
@@ -555,17 +715,30 @@ def staged_fit(models: list[StanceModel], start: Physics, opt: EIVOptions, hold_
                locals0: list | None = None) -> LocalFit:
     """Stage 1: vertical force and COP, mu held; then slip_init; stage 2: everything.
     hold_physics: only offsets and corrections move (held-out stances)."""
-    fixed = PHYSICS_NAMES if hold_physics else opt.fixed
+    fixed = start.names if hold_physics else opt.fixed
+    if start.toes:  # the toe angle starts where the MTP joint balances the toe's contact
+        locals0 = [toe_init(m, start, loc) for m, loc in zip(models, locals0 or [m.start() for m in models])]
     o1 = replace(opt, use_friction=False, fixed=tuple(set(fixed) | {"mu"}), max_nfev=opt.stage_nfev[0])
     first = local_fit(models, o1, start, locals0)
-    for loc, m in zip(first.locals, models):
-        loc[0] = m.offset0[0]  # the Fx offset had no rows in stage 1: the solver may drift it along its null space
-    locs = [loc.copy() for loc in first.locals]
+    unfriction(first, locals0 or [m.start() for m in models])
     if not opt.use_friction:
         return first
-    locs = [slip_init(m, first.physics, loc) for m, loc in zip(models, locs)]
-    o2 = replace(opt, fixed=tuple(fixed), max_nfev=opt.stage_nfev[1])
-    second = local_fit(models, o2, first.physics, locs)
+    return friction_stage(models, first, replace(opt, fixed=tuple(fixed), max_nfev=opt.stage_nfev[1]))
+
+
+def unfriction(fit: LocalFit, before: list) -> None:
+    """After a fit without friction rows: the Fx offset and the belt error put back where they were
+    (nothing held them: the solver drifts them along their null space; measured, a belt error of
+    0.2 m/s, and a predicted friction of 36 BW from a drifted offset)."""
+    for loc, loc0 in zip(fit.locals, before):
+        loc[0], loc[2] = loc0[0], loc0[2]
+
+
+def friction_stage(models: list[StanceModel], first: LocalFit, opt: EIVOptions) -> LocalFit:
+    """After a fit of the vertical force and COP alone (unfriction done): the x corrections set by
+    slip_init, then the fit of everything."""
+    locs = [slip_init(m, first.physics, loc) for m, loc in zip(models, first.locals)]
+    second = local_fit(models, opt, first.physics, locs)
     second.nfev += first.nfev
     return second
 
@@ -573,7 +746,7 @@ def staged_fit(models: list[StanceModel], start: Physics, opt: EIVOptions, hold_
 def sliding_time(m: StanceModel, ph: Physics, local: np.ndarray) -> float:
     """Seconds of the stance in which a loaded sphere slides faster than v_d (Coulomb's dynamic
     regime): only there does the force ratio equal mu rather than bound it."""
-    s = m.states(local[2:])
+    s = m.states(local)
     out = contact_system(ph).kernel.contact_outputs(s)
     fn, slip = out[:, :, 2], out[:, :, 7]
     v_d = foot().settings["coulomb"]["v_d"]
@@ -605,7 +778,7 @@ def stance_report(m: StanceModel, ph: Physics, local: np.ndarray) -> dict:
     d, w = m.d, m.d.weight_n
     with np.errstate(invalid="ignore", divide="ignore"):
         cop = m.x0 + mom / fy
-    correction = s[:, :3] - m.base[:, :3]
+    correction = m.corrections(local)
     loaded_fine = np.interp(m.tf, d.t, d.fy) > LOADED * w
     row = {"stance": d.name,
            "normal_rmse_pct_bw": 100 * float(np.sqrt(np.mean((fy - d.fy) ** 2))) / w,
@@ -618,8 +791,42 @@ def stance_report(m: StanceModel, ph: Physics, local: np.ndarray) -> dict:
            "peak_meta_compression_mm": 1e3 * float(pen[:, 1].max()),
            "force_noise_pct_bw": [100 * float(v) / w for v in m.fsig],
            "offsets_N": [float(local[0]), float(local[1])],
-           "chain": "stated" if d.chain is not None else "unknown (white prior)"}
+           "belt_velocity_error_m_s": float(local[2]) if d.treadmill else None,
+           "chain": "stated" if d.chain is not None else "unknown (white prior)",
+           "by_phase": phase_errors(d, fx, fy, cop, m.loaded)}
+    if m.toes:
+        theta = m.toe_angle(local)
+        g, _ = contact_forces(ph, s)
+        toe_fy = contact_system(ph).kernel.contact_outputs(s)[:, 2, 5]
+        row.update({"peak_toe_compression_mm": 1e3 * float(pen[:, 2].max()),
+                    "toe_angle_range_deg": [float(np.degrees(theta.min())), float(np.degrees(theta.max()))],
+                    "peak_toe_load_pct_bw": 100 * float(toe_fy.max()) / w,
+                    "toe_balance_rms_N_m": float(np.sqrt(np.mean(m.toe_balance(ph, s, g[:, 3]) ** 2)))})
     return row
+
+
+STANCE_PHASES = (("loading", 0.0, 0.2), ("mid-stance", 0.2, 0.6), ("push-off", 0.6, 1.0))  # shares of loaded time
+
+
+def phase_errors(d: StanceData, fx, fy, cop, loaded) -> dict:
+    """Where in the stance the model misses: force RMSE (% BW) and COP RMSE and mean error (cm,
+    model minus recording) per phase of the loaded stance (STANCE_PHASES)."""
+    idx = np.flatnonzero(loaded)
+    out = {}
+    if len(idx) < 3:
+        return out
+    share = (d.t[idx] - d.t[idx[0]]) / max(d.t[idx[-1]] - d.t[idx[0]], 1e-9)
+    for name, a, b in STANCE_PHASES:
+        sel = idx[(share >= a) & (share <= b)]
+        if len(sel) == 0:
+            continue
+        row = {"normal_rmse_pct_bw": 100 * float(np.sqrt(np.mean((fy - d.fy)[sel] ** 2))) / d.weight_n,
+               "friction_rmse_pct_bw": 100 * float(np.sqrt(np.mean((fx - d.fx)[sel] ** 2))) / d.weight_n}
+        if d.cop is not None:
+            err = (cop - d.cop)[sel]
+            row.update({"cop_rmse_cm": 100 * float(np.sqrt(np.mean(err ** 2))), "cop_mean_error_cm": 100 * float(np.mean(err))})
+        out[name] = row
+    return out
 
 
 def fit_stances(recordings: list[FootRecording], opt: EIVOptions | None = None, start: Physics | None = None,
@@ -630,15 +837,24 @@ def fit_stances(recordings: list[FootRecording], opt: EIVOptions | None = None, 
     say = progress or (lambda message: None)
     t0 = time.perf_counter()
     stances = [StanceData.from_recording(r) for r in recordings]
-    guess = None
-    if start is None:
-        guess, _ = data_guess(stances, damping=opt.damping_s_m)
-        say(f"start from the data: heel at {1e3 * guess.heel[0]:.0f}, {1e3 * guess.heel[1]:.0f} mm, metatarsal at "
-            f"{1e3 * guess.meta[0]:.0f}, {1e3 * guess.meta[1]:.0f} mm in the foot frame; global stage ...")
-        start, _ = global_stage(stances, guess, opt)
-    models = [StanceModel(d, opt) for d in stances]
-    say("staged local fit ...")
-    res = staged_fit(models, start, opt)
+    guess, rigid = None, None
+    if opt.model == "foot_toe":
+        if start is not None and not start.toes:
+            raise ValueError("a foot_toe fit starts from foot_toe physics (or from none: the rigid foot's fit)")
+        if start is None:
+            rigid = fit_stances(recordings, replace(opt, model="foot_rigid2"), progress=progress)
+            guess = rigid.guess
+        models = [StanceModel(d, opt) for d in stances]
+        res = toe_stage(models, rigid, opt, say) if start is None else staged_fit(models, start, opt)
+    else:
+        if start is None:
+            guess, _ = data_guess(stances, damping=opt.damping_s_m)
+            say(f"start from the data: heel at {1e3 * guess.heel[0]:.0f}, {1e3 * guess.heel[1]:.0f} mm, metatarsal at "
+                f"{1e3 * guess.meta[0]:.0f}, {1e3 * guess.meta[1]:.0f} mm in the foot frame; global stage ...")
+            start, _ = global_stage(stances, guess, opt)
+        models = [StanceModel(d, opt) for d in stances]
+        say("staged local fit ...")
+        res = staged_fit(models, start, opt)
     sliding = max(sliding_time(m, res.physics, loc) for m, loc in zip(models, res.locals))
     # mu is claimed only where the stance slides, the profile rises on both sides, and the lab's
     # filters are stated: with a white prior the filter's distortion of the x path poses as slip
@@ -652,7 +868,76 @@ def fit_stances(recordings: list[FootRecording], opt: EIVOptions | None = None, 
                  if (d.fy > 0.2 * d.weight_n).any()), default=0.0)
     return EIVResult(res.physics, res.locals, models, [stance_report(m, res.physics, loc) for m, loc in zip(models, res.locals)],
                      res.at_bounds, min(mu_profile) > MU_PROFILE_RISE, sliding, max(0.0, ratio - STATIC_EXCESS), guess,
-                     time.perf_counter() - t0, res.nfev, res.message, mu_profile)
+                     time.perf_counter() - t0, res.nfev, res.message, mu_profile, res.cost, rigid)
+
+
+def total_cost(models: list[StanceModel], ph: Physics, locals_: list) -> float:
+    """Half the sum of the squared scaled residuals (force, balance, prior) of these stances."""
+    system = contact_system(ph)
+    return 0.5 * float(sum(np.sum(m.force_residual(ph, loc, system) ** 2) + np.sum(m.prior_residual(loc) ** 2)
+                           for m, loc in zip(models, locals_)))
+
+
+def toe_init(m: StanceModel, ph: Physics, local: np.ndarray) -> np.ndarray:
+    """The toe angle's coefficients set from the toe's own motion: the MTP row of the model's
+    equations integrated in C along the stance with the hindfoot's path prescribed (gs_driven, as
+    DrivenFoot moves its toes), from rest, then fitted by the spline basis. The toe's motion is a
+    stiff first-order law (its inertia is tiny): a balance solved sample by sample ignores the
+    damper and starts the fit far off (measured: ten times the rigid foot's cost)."""
+    local = local.copy()
+    system = contact_system(ph)
+    s = m.states(local)
+    a = np.gradient(s[:, 4:8], m.tf, axis=0)
+    full, stats, _ = system.kernel.integrate_driven([3], m.tf, s[:, :4], s[:, 4:8], a, np.zeros(2 + system.kernel.nz),
+                                                    m.tf, rtol=1e-6, atol=1e-8)
+    if stats["status"] != 0:
+        raise RuntimeError(f"{m.d.name}: the toe did not integrate: {stats['message']}")
+    k = m.K
+    local[HEAD + 3 * k:] = np.linalg.solve(m.B.T @ m.B + 1e-9 * np.eye(k), m.B.T @ full[:, 3])
+    return local
+
+
+def toe_stage(models: list[StanceModel], rigid: "EIVResult", opt: EIVOptions, say) -> LocalFit:
+    """foot_toe from the rigid foot's fit, from two kinds of start, the lower final cost wins:
+    (a) the rigid foot itself: its physics and corrections, the softest toe (it carries under a
+        newton) on the softest MTP joint of the grid, the toe angle from the toe's own motion
+        (toe_init), then the fit of everything: it descends from the rigid foot's cost, so foot_toe
+        fits at least as well as the foot it contains;
+    (b) each stiffer MTP joint of the grid, a toe as stiff as the metatarsal sphere, a short fit of the vertical force and COP (a loaded
+        toe needs the hindfoot to rise: from the rigid corrections alone it presses too hard); the
+        best of them goes through friction_stage.
+    The winner is refined until it converges (opt.toe_final_nfev). With opt.toe_holds_hindfoot
+    (default) the rigid foot's physics stay as fitted and only the toe's and the corrections move:
+    freed, a single stance's fit moved the heel sphere 5 cm for a small gain, and the held-out
+    stance of the other foot missed by 33 % BW at heel strike (opensim-gait2354-subject01-walk)."""
+    if opt.toe_holds_hindfoot:
+        opt = replace(opt, fixed=tuple(set(opt.fixed) | set(PHYSICS_NAMES)))
+    softest, *stiffer = opt.mtp_stiffness_grid
+    ph = rigid.physics.with_toes(float(np.exp(TOE_LOWER[0])), softest)  # a toe that carries under a newton
+    locs = [toe_init(m, ph, np.concatenate([loc, np.zeros(m.K)])) for m, loc in zip(models, rigid.locals)]
+    say(f"toe stage (a): from the rigid foot, a toe that carries nothing on a {softest:g} N m/rad joint, cost "
+        f"{total_cost(models, ph, locs):.1f} (rigid foot: {rigid.cost:.1f}) ...")
+    finals = [("rigid foot", local_fit(models, replace(opt, max_nfev=opt.stage_nfev[1]), ph, locs))]
+    short = replace(opt, use_friction=False, fixed=tuple(set(opt.fixed) | {"mu"}), max_nfev=opt.global_nfev)
+    tried = []
+    for k_mtp in stiffer:
+        ph = rigid.physics.with_toes(rigid.physics.k_meta, k_mtp)
+        locs = [toe_init(m, ph, np.concatenate([loc, np.zeros(m.K)])) for m, loc in zip(models, rigid.locals)]
+        res = local_fit(models, short, ph, locs)
+        unfriction(res, locs)
+        tried.append((k_mtp, res))
+    if tried:
+        k_mtp, best = min(tried, key=lambda row: row[1].cost)
+        say(f"toe stage (b): the loaded toe from {k_mtp:g} N m/rad goes on ...")
+        finals.append((f"a loaded toe ({k_mtp:g} N m/rad)",
+                       friction_stage(models, best, replace(opt, max_nfev=opt.stage_nfev[1]))))
+    for name, res in finals:
+        say(f"toe stage: from {name}: cost {res.cost:.1f}, MTP stiffness {res.physics.k_mtp:.3g} N m/rad")
+    name, win = min(finals, key=lambda row: row[1].cost)
+    final = local_fit(models, replace(opt, max_nfev=opt.toe_final_nfev), win.physics, win.locals)
+    final.nfev += sum(res.nfev for _, res in finals) + sum(res.nfev for _, res in tried)
+    final.start = name
+    return final
 
 
 def figure(res: EIVResult, recordings: list[FootRecording], path) -> None:
@@ -675,7 +960,7 @@ def figure(res: EIVResult, recordings: list[FootRecording], path) -> None:
             axes[i, j].plot(t, measured, "k", label="recorded")
             axes[i, j].plot(t, model, "r--", label="fitted")
             axes[i, j].set_ylabel(label)
-        correction = s[:, :3] - m.base[:, :3]
+        correction = m.corrections(loc)
         tf = m.tf - m.tf[0]
         axes[3, j].plot(tf, 1e3 * correction[:, 0], label="ankle x (mm)")
         axes[3, j].plot(tf, 1e3 * correction[:, 1], label="ankle y (mm)")
@@ -685,13 +970,23 @@ def figure(res: EIVResult, recordings: list[FootRecording], path) -> None:
         axes[0, j].set_title(rec.name, fontsize=9)
     axes[0, 0].legend(fontsize=8)
     axes[3, 0].legend(fontsize=8)
-    fig.suptitle("foot_rigid2, kinematics estimated with the physics", fontsize=10)
+    fig.suptitle(f"{res.physics.model}, kinematics estimated with the physics", fontsize=10)
     save(fig, path)
 
 
 def rms_over_stances(rows: list[dict], key: str) -> float:
     """The root mean square of one stance_report figure over stances."""
     return float(np.sqrt(np.mean([r[key] ** 2 for r in rows])))
+
+
+def pooled_by_phase(rows: list[dict]) -> dict:
+    """The RMS over stances of each phase's errors (stance_report's by_phase)."""
+    out = {}
+    for name, _, _ in STANCE_PHASES:
+        parts = [r["by_phase"][name] for r in rows if name in r["by_phase"]]
+        out[name] = {key: rms_over_stances(parts, key) for key in ("normal_rmse_pct_bw", "cop_rmse_cm")
+                     if parts and all(key in p for p in parts)}
+    return out
 
 
 def refit_corrections(recording: FootRecording, physics: Physics, opt: EIVOptions | None = None,
@@ -742,4 +1037,5 @@ def held_out(stances: list[FootRecording], opt: EIVOptions | None = None, progre
             "predicted_correction_rms_mm": rms_over_stances(rows_b, "correction_rms_mm"),
             "peak_heel_compression_mm": max(r["peak_heel_compression_mm"] for r in rows_a),
             "peak_meta_compression_mm": max(r["peak_meta_compression_mm"] for r in rows_a),
+            "heldout_by_phase": pooled_by_phase(rows_a),
             "params_at_bounds": sorted(at_bounds), "folds": len(stances), "per_fold": folds}

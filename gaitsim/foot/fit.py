@@ -153,7 +153,8 @@ class DrivenFoot:
             fp.dy[n] = float(rotated[i, 1] + shift[1] - default[i, 1])
         return fp
 
-    def _system(self, fp: FootParameters) -> ContactSystem:
+    def _system(self, fp: FootParameters, mtp_stiffness: float | None = None) -> ContactSystem:
+        """The contact system of these parameters; mtp_stiffness (N m/rad) replaces TOE_JOINT's."""
         moved = {f"{c}_x": self.base_params[f"{c}_x"] + fp.dx[c] for c in self.contacts}
         moved.update({f"{c}_y": self.base_params[f"{c}_y"] + fp.dy[c] for c in self.contacts})
         if self.has_toes:  # the MTP joint sits at the metatarsal sphere's centre and moves with it
@@ -166,6 +167,8 @@ class DrivenFoot:
             settings[table]["mu_d"], settings[table]["mu_s"] = fp.mu, fp.mu + STATIC_EXCESS
         key = "k" if self.normal == "impact" else "k_v"
         settings["passive_joints"] = dict(TOE_JOINT)  # the MTP spring-damper; rigid feet have no joints
+        if mtp_stiffness is not None:
+            settings["passive_joints"]["stiffness"] = float(mtp_stiffness)
         return ContactSystem(self.model, p, self.normal, self.friction, settings, passive_joints=self.has_toes,
                              per_contact={c: {key: fp.stiffness[c]} for c in self.contacts})
 

@@ -28,7 +28,7 @@ from scipy.interpolate import CubicSpline, make_smoothing_spline
 from ..core.datafolder import data_dir
 from . import eiv
 from .chain import MeasurementChain
-from .datasets import _foot_angle, foot_fixed_point, foot_local, load_csu_treadmill, load_winter_appendix_a
+from .datasets import _foot_angle, _stances, foot_fixed_point, foot_local, load_csu_treadmill, load_winter_appendix_a
 from .fit import G
 from .recording import FootRecording
 
@@ -75,7 +75,7 @@ def real_path(name: str, root=None) -> RealPath:
     """csu1, csu2 (CSU treadmill stances, belt motion removed) or winter (Appendix A), with swing."""
     root = root or data_dir()
     if name in ("csu1", "csu2"):
-        rec = load_csu_treadmill(root)[int(name[-1]) - 1]
+        rec = load_csu_treadmill(root, margin_s=0.0)[int(name[-1]) - 1]  # the stance alone: margins are added here
         path = root / "csu-hmc-leg2d-treadmill-walk" / "rawdata.txt"
         with path.open() as f:
             names = f.readline().lstrip("%").split()
@@ -89,14 +89,20 @@ def real_path(name: str, root=None) -> RealPath:
         meta = np.stack([_filled(v) for v in xy("RMT5")[sel].T], axis=1)
         ankle = foot_fixed_point(heel, meta, local)
         ts = t[sel]
-        drift = rec.ground_velocity_x_m_s * (ts - ts[0])
+        # The truths keep the ground frame they were built in, so that recovery figures compare across
+        # versions: the belt speed read from the malleolus (RLM) in mid-stance. (The loader now reads
+        # it from RMT5, 4 cm/s faster, which the fit on the real stances prefers.) Any smooth path
+        # serves a synthetic truth: its kinematics are made by make_truth.
+        mids = [np.gradient(col["RLM.PosX"][a:b], t[a:b])[(b - a) // 3: 2 * (b - a) // 3]
+                for a, b in _stances(col["FP2.ForY"], 50.0)]
+        drift = float(np.nanmedian(np.concatenate(mids))) * (ts - ts[0])
         fy = np.nan_to_num(col["FP2.ForY"][sel])
         cop = np.interp(ts, rec.time_s, rec.cop_x_m, left=np.nan, right=np.nan) - drift
         return RealPath(name, "shared/data/csu-hmc-leg2d-treadmill-walk", ts, ankle[:, 0] - drift, ankle[:, 1],
                         _foot_angle(heel[:, 0], heel[:, 1], meta[:, 0], meta[:, 1]), np.nan_to_num(col["FP2.ForX"][sel]),
                         fy, cop, rec.time_s[0], rec.time_s[-1], rec.body_mass_kg)
     if name == "winter":
-        (rec,) = load_winter_appendix_a(root)
+        (rec,) = load_winter_appendix_a(root, margin_s=0.0)
         folder = root / "winter-appendix-a"
         a1 = np.genfromtxt(folder / "A1_raw_marker_coordinates.csv", delimiter=",", names=True)
         xy = lambda m: np.stack([a1[f"{m}_x_cm"], a1[f"{m}_y_cm"]], axis=1) / 100  # noqa: E731
@@ -145,10 +151,10 @@ def make_truth(path: RealPath, k_heel: float = 2.5e8, k_meta: float = 6e8, dampi
                         (round(guess.meta[0], 3), round(heights[1], 3)))
     opt = eiv.EIVOptions(knot_spacing_s=0.020, knot_phase_s=0.005, sigma_correction_m=5e-3, sigma_correction_rad=0.05,
                          cop_sigma_m=0.01, fixed=eiv.PHYSICS_NAMES[:4], force_sigma_n=(0.01 * path.weight_n,) * 2,
-                         stage_nfev=(100, 150))
+                         stage_nfev=(100, 150), ftol=1e-8)  # a truth converges as far as it can go
     m = eiv.StanceModel(d, opt)
     res = eiv.staged_fit([m], start, opt)
-    states = m.states(res.locals[0][2:])
+    states = m.states(res.locals[0])
     forces, pen = eiv.contact_forces(res.physics, states)
     w = path.weight_n
     notes = {"truth_vs_real_normal_rmse_pct_bw": 100 * float(np.sqrt(np.mean((forces[m.iout, 1] - path.fy) ** 2))) / w,

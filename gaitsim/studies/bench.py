@@ -339,7 +339,7 @@ def bench_foot_recovery(paths=("csu1", "csu2", "winter"), seeds=(0, 1), with_pre
                     rec.meta.pop(key, None)
             ph_true = tr["physics"]
             model = eiv.StanceModel(eiv.StanceData.from_recording(rec), eiv.EIVOptions())
-            fx, fy, _, _, _ = model.predict(ph_true, np.concatenate([tr["offsets_N"], np.zeros(3 * model.K)]))
+            fx, fy, _, _, _ = model.predict(ph_true, model.start(tr["offsets_N"]))
             w = model.d.weight_n
             t0 = time.perf_counter()
             res = eiv.fit_stances([rec])
