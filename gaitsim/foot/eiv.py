@@ -995,9 +995,20 @@ def refit_corrections(recording: FootRecording, physics: Physics, opt: EIVOption
     under their prior. signals = "vertical" fits them to the vertical force alone, so that friction
     and COP are predictions. Returns its stance_report (errors against all signals)."""
     opt = opt or EIVOptions()
-    fitted = replace(opt, use_friction=signals == "all", use_cop=signals == "all")
+    fitted = replace(opt, use_friction=signals == "all", use_cop=signals == "all", model=physics.model)
     m = StanceModel(StanceData.from_recording(recording), fitted)
     res = staged_fit([m], physics, fitted, hold_physics=True)
+    if physics.toes:
+        # Also from the rigid foot's refit (the same hindfoot without the toe), as the toe's own fit
+        # starts: measured, a toe carrying under 1 % BW otherwise ended in another valley of the
+        # corrections, 0.9-5 % BW worse than the rigid foot on the same held-out stance.
+        rigid = replace(physics, k_toe=None, k_mtp=None, toe=None)
+        mr = StanceModel(m.d, replace(fitted, model="foot_rigid2"))
+        base = staged_fit([mr], rigid, replace(fitted, model="foot_rigid2"), hold_physics=True)
+        start = toe_init(m, physics, np.concatenate([base.locals[0], np.zeros(m.K)]))
+        hold = replace(fitted, fixed=physics.names, max_nfev=fitted.stage_nfev[1])
+        nested = local_fit([m], hold, physics, [start])
+        res = min((res, nested), key=lambda r: r.cost)
     return stance_report(m, physics, res.locals[0]), m, res.locals[0]
 
 
