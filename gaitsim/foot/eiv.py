@@ -423,12 +423,14 @@ class StanceModel:
         cc = local[HEAD:].reshape(self.nch, self.K)
         r = [self.prior_w * self.prior_mask * (self.P @ cc[j] + self.p0[:, j]) / self.prior_sigma[j] for j in range(3)]
         ridge = self._ridge()
-        return np.concatenate(r + [cc[j] / ridge[j] for j in range(self.nch)] + [[local[2] / self.sigma_belt]])
+        belt = [[local[2] / self.sigma_belt]] if self.d.treadmill else []  # overground: no belt, no row
+        return np.concatenate(r + [cc[j] / ridge[j] for j in range(self.nch)] + belt)
 
     def prior_jacobian(self) -> np.ndarray:
         k, n, nch = self.K, len(self.d.t), self.nch
-        jac = np.zeros((3 * n + nch * k + 1, self.n_unknown))
-        jac[-1, 2] = 1.0 / self.sigma_belt
+        jac = np.zeros((3 * n + nch * k + int(self.d.treadmill), self.n_unknown))
+        if self.d.treadmill:
+            jac[-1, 2] = 1.0 / self.sigma_belt
         ridge = self._ridge()
         for j in range(nch):
             cols = slice(HEAD + j * k, HEAD + (j + 1) * k)
