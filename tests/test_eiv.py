@@ -166,3 +166,19 @@ def test_foot_toe_fits_at_least_as_well_as_the_rigid_foot_it_contains(null_case)
     assert res.stances[0]["normal_rmse_pct_bw"] <= res.rigid.stances[0]["normal_rmse_pct_bw"] * 1.05
     assert "ftol" in res.message or "xtol" in res.message or "gtol" in res.message, res.message
     assert res.stances[0]["toe_balance_rms_N_m"] < 0.2
+
+
+@needs_data
+def test_a_wrong_belt_speed_is_found_as_a_drift(null_case):
+    """The null stance as a treadmill file whose stated belt speed is 4 cm/s off: the path and the
+    COP, moved into the belt's frame with it, drift alike; the fit estimates the error."""
+    import copy
+
+    rec, truth = null_case
+    belt = copy.deepcopy(rec)
+    belt.ground_velocity_x_m_s = 0.04  # the lab's frame is the ground's here: all of it is error
+    res = eiv.fit_stances([belt])
+    row = res.stances[0]
+    assert row["belt_velocity_error_m_s"] == pytest.approx(0.04, abs=0.01)
+    assert row["normal_rmse_pct_bw"] <= 1.5 * truth["normal_noise_rms_pct_bw"]
+    assert row["correction_rms_mm"] < 2.0

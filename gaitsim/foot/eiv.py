@@ -408,10 +408,16 @@ class StanceModel:
         if self.opt.use_friction:
             r.append(w * (fx - d.fx) / self.fsig[0])
         if self.opt.use_cop and d.cop is not None:
-            r.append(w * np.where(self.loaded, m - self.m_rec, 0.0) / self.msig)
+            m_rec = self.m_rec + local[2] * (d.t - self.t_mid) * d.fy  # the belt's error moves the recorded COP too
+            r.append(w * np.where(self.loaded, m - m_rec, 0.0) / self.msig)
         if self.toes:
             r.append(self.balance_w * self.toe_balance(ph, s, torque))
         return np.concatenate(r)
+
+    def recorded_cop(self, local: np.ndarray) -> np.ndarray | None:
+        """The recorded COP in the belt's frame as the fit estimates it: a belt speed that was off by
+        dv moved the recorded COP by the same drift as the recorded path (both were in the lab)."""
+        return None if self.d.cop is None else self.d.cop + local[2] * (self.d.t - self.t_mid)
 
     def _ridge(self) -> np.ndarray:
         ridge = [self.opt.sigma_correction_m, self.opt.sigma_correction_m, self.opt.sigma_correction_rad]
@@ -468,7 +474,9 @@ class StanceModel:
             rows.append(w * jc[:, 0, :] / self.fsig[0])
             off.append(np.column_stack([np.full(n, w / self.fsig[0]), np.zeros(n)]))
         if self.opt.use_cop and self.d.cop is not None:
-            rows.append(w * self.loaded[:, None] * jc[:, 2, :] / self.msig)
+            block = w * self.loaded[:, None] * jc[:, 2, :] / self.msig
+            block[:, 0] -= w * self.loaded * (self.d.t - self.t_mid) * self.d.fy / self.msig  # the recorded COP's drift
+            rows.append(block)
             off.append(np.zeros((n, 2)))
         if self.toes:
             rows.append(self.balance_w * fine[:, 3, :])
@@ -780,13 +788,14 @@ def stance_report(m: StanceModel, ph: Physics, local: np.ndarray) -> dict:
     d, w = m.d, m.d.weight_n
     with np.errstate(invalid="ignore", divide="ignore"):
         cop = m.x0 + mom / fy
+    recorded = m.recorded_cop(local)
     correction = m.corrections(local)
     loaded_fine = np.interp(m.tf, d.t, d.fy) > LOADED * w
     row = {"stance": d.name,
            "normal_rmse_pct_bw": 100 * float(np.sqrt(np.mean((fy - d.fy) ** 2))) / w,
            "friction_rmse_pct_bw": 100 * float(np.sqrt(np.mean((fx - d.fx) ** 2))) / w,
-           "cop_rmse_cm": (100 * float(np.sqrt(np.mean((cop - d.cop)[m.loaded] ** 2)))
-                           if d.cop is not None and m.loaded.any() else float("nan")),
+           "cop_rmse_cm": (100 * float(np.sqrt(np.mean((cop - recorded)[m.loaded] ** 2)))
+                           if recorded is not None and m.loaded.any() else float("nan")),
            "correction_rms_mm": 1e3 * float(np.sqrt(np.mean(correction[loaded_fine, :2] ** 2))),
            "correction_angle_rms_deg": float(np.degrees(np.sqrt(np.mean(correction[loaded_fine, 2] ** 2)))),
            "peak_heel_compression_mm": 1e3 * float(pen[:, 0].max()),
@@ -795,7 +804,7 @@ def stance_report(m: StanceModel, ph: Physics, local: np.ndarray) -> dict:
            "offsets_N": [float(local[0]), float(local[1])],
            "belt_velocity_error_m_s": float(local[2]) if d.treadmill else None,
            "chain": "stated" if d.chain is not None else "unknown (white prior)",
-           "by_phase": phase_errors(d, fx, fy, cop, m.loaded)}
+           "by_phase": phase_errors(d, fx, fy, cop, recorded, m.loaded)}
     if m.toes:
         theta = m.toe_angle(local)
         g, _ = contact_forces(ph, s)
@@ -810,7 +819,7 @@ def stance_report(m: StanceModel, ph: Physics, local: np.ndarray) -> dict:
 STANCE_PHASES = (("loading", 0.0, 0.2), ("mid-stance", 0.2, 0.6), ("push-off", 0.6, 1.0))  # shares of loaded time
 
 
-def phase_errors(d: StanceData, fx, fy, cop, loaded) -> dict:
+def phase_errors(d: StanceData, fx, fy, cop, recorded_cop, loaded) -> dict:
     """Where in the stance the model misses: force RMSE (% BW) and COP RMSE and mean error (cm,
     model minus recording) per phase of the loaded stance (STANCE_PHASES)."""
     idx = np.flatnonzero(loaded)
@@ -824,8 +833,8 @@ def phase_errors(d: StanceData, fx, fy, cop, loaded) -> dict:
             continue
         row = {"normal_rmse_pct_bw": 100 * float(np.sqrt(np.mean((fy - d.fy)[sel] ** 2))) / d.weight_n,
                "friction_rmse_pct_bw": 100 * float(np.sqrt(np.mean((fx - d.fx)[sel] ** 2))) / d.weight_n}
-        if d.cop is not None:
-            err = (cop - d.cop)[sel]
+        if recorded_cop is not None:
+            err = (cop - recorded_cop)[sel]
             row.update({"cop_rmse_cm": 100 * float(np.sqrt(np.mean(err ** 2))), "cop_mean_error_cm": 100 * float(np.mean(err))})
         out[name] = row
     return out
@@ -956,7 +965,7 @@ def figure(res: EIVResult, recordings: list[FootRecording], path) -> None:
             cop = np.where(m.loaded, m.x0 + mom / fy, np.nan)
         for i, (measured, model, label) in enumerate(((m.d.fy / w, fy / w, "normal force (BW)"),
                                                       (m.d.fx / w, fx / w, "friction force (BW)"),
-                                                      (m.d.cop, cop, "COP x, ground frame (m)"))):
+                                                      (m.recorded_cop(loc), cop, "COP x, ground frame (m)"))):
             if measured is None:
                 continue
             axes[i, j].plot(t, measured, "k", label="recorded")
@@ -1010,6 +1019,8 @@ def refit_corrections(recording: FootRecording, physics: Physics, opt: EIVOption
         start = toe_init(m, physics, np.concatenate([base.locals[0], np.zeros(m.K)]))
         hold = replace(fitted, fixed=physics.names, max_nfev=fitted.stage_nfev[1])
         nested = local_fit([m], hold, physics, [start])
+        if not hold.use_friction:
+            unfriction(nested, [start])
         res = min((res, nested), key=lambda r: r.cost)
     return stance_report(m, physics, res.locals[0]), m, res.locals[0]
 
