@@ -182,3 +182,14 @@ def test_a_wrong_belt_speed_is_found_as_a_drift(null_case):
     assert row["belt_velocity_error_m_s"] == pytest.approx(0.04, abs=0.01)
     assert row["normal_rmse_pct_bw"] <= 1.5 * truth["normal_noise_rms_pct_bw"]
     assert row["correction_rms_mm"] < 2.0
+
+
+@needs_data
+def test_validate_foot_says_which_models_the_estimated_fit_takes(null_case, tmp_path, capsys):
+    from gaitsim.cli import main
+
+    rec, _ = null_case
+    rec.write(tmp_path / "stance.csv")
+    assert main(["validate-foot", str(tmp_path), "--models", "foot_rigid3"]) == 2
+    err = capsys.readouterr().err
+    assert "fits foot_rigid2 and foot_toe" in err and "--kinematics prescribed for foot_rigid3" in err

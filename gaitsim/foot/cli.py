@@ -9,6 +9,9 @@ from ..core.reports import plain
 TITLE = "foot (gaitsim/foot): recordings, driven-foot fits, the heel pad"
 
 
+FOOT_MODELS_DEFAULT = ["foot_rigid2", "foot_rigid3", "foot_toe"]  # validate-foot: every model its kinematics can fit
+
+
 def _data_root():
     """The recordings folder, or None after saying it is missing."""
     from ..core.datafolder import data_dir
@@ -168,6 +171,16 @@ def _validate_foot(args) -> int:
             return 2
         subjects = _warnings_as_lines(load_all, root)
     say = (lambda m: None) if args.json else (lambda m: print(f"  {m}", file=sys.stderr, flush=True))
+    if args.kinematics == "estimated":
+        from .eiv import EIV_MODELS
+
+        others = [m for m in args.models if m not in EIV_MODELS]
+        if others and len(others) == len(args.models):
+            print(f"gaitsim: --kinematics estimated fits {' and '.join(EIV_MODELS)}; use --kinematics prescribed for "
+                  f"{', '.join(others)}", file=sys.stderr)
+            return 2
+        if others and args.models != FOOT_MODELS_DEFAULT:
+            print(f"note: {', '.join(others)}: fitted with --kinematics prescribed only; skipped", file=sys.stderr)
     rows = []
     for subject, stances in subjects.items():
         if len(stances) < 2:
@@ -287,7 +300,7 @@ def add_commands(sub) -> None:
     p.add_argument("--no-limits", action="store_true", help="do not penalize pad compression beyond the limits")
     p.add_argument("--friction", default="coulomb", choices=["coulomb", "bristle"],
                    help="bristle integrates a deflection per sphere along each stance")
-    p.add_argument("--models", nargs="+", default=["foot_rigid2", "foot_rigid3", "foot_toe"],
+    p.add_argument("--models", nargs="+", default=list(FOOT_MODELS_DEFAULT),
                    choices=["foot_rigid2", "foot_rigid3", "foot_toe"],
                    help="foot models to validate (default: all)")
     p.add_argument("--json", action="store_true")
