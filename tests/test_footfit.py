@@ -248,3 +248,9 @@ def test_driven_integration_rejects_bad_inputs():
     full, stats, _ = kernel.integrate_driven([3], t, q, 0 * q, 0 * q, y0, t)
     assert stats["status"] == 0 and full.shape == (11, kernel.ny)
     assert np.all(full[:, 1] == 0.5) and full[-1, 3] < 0 and np.all(full[:, foot.model.nx:] == 0)
+
+
+def test_the_cli_names_the_foot_models_the_fit_has():
+    from gaitsim.foot import cli, fit
+
+    assert cli.FOOT_MODEL_NAMES == list(fit.FOOT_MODELS)  # the CLI keeps its own copy to start fast

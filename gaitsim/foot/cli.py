@@ -9,7 +9,7 @@ from ..core.reports import plain
 TITLE = "foot (gaitsim/foot): recordings, driven-foot fits, the heel pad"
 
 
-FOOT_MODELS_DEFAULT = ["foot_rigid2", "foot_rigid3", "foot_toe"]  # validate-foot: every model its kinematics can fit
+FOOT_MODEL_NAMES = ["foot_rigid2", "foot_rigid3", "foot_toe"]  # fit.FOOT_MODELS, without importing the fit
 
 
 def _data_root():
@@ -66,9 +66,8 @@ def _recordings(args) -> int:
 def _fit_foot(args) -> int:
     from pathlib import Path
 
-    from .recording import by_subject, read_recordings
-
     from .eiv import EIV_MODELS
+    from .recording import by_subject, read_recordings
 
     recordings = read_recordings(args.recordings)
     if args.kinematics == "estimated" and args.model not in EIV_MODELS:
@@ -143,7 +142,7 @@ def _fit_estimated(args, group, out) -> dict:
                      "model markers with the recorded ones")
     if res.rigid is not None:
         notes.append(f"foot_toe started from the rigid foot's fit (cost {res.rigid.cost:.1f}); its own: {res.cost:.1f}")
-    if not res.message.startswith("`ftol`") and not res.message.startswith("`xtol`") and not res.message.startswith("`gtol`"):
+    if not res.converged:
         notes.append(f"the last fit stopped on: {res.message}")
     figure(res, group, out / f"fit_{res.physics.model}_{'+'.join(r.name for r in group)}_estimated.png")
     return {"stances": [r.name for r in group], "model": res.physics.model, "contact": "volumetric", "friction": "coulomb",
@@ -153,7 +152,7 @@ def _fit_estimated(args, group, out) -> dict:
             "params_at_bounds": res.at_bounds, "mu_identified": res.mu_identified,
             "mu_lower_bound": res.mu_lower_bound, "physics": res.physics.as_dict(),
             "held": list(opt.fixed), "per_stance": rows, "fit_s": res.wall_s,
-            "evaluations": res.nfev, "message": res.message, "cost": res.cost,
+            "evaluations": res.nfev, "message": res.message, "converged": res.converged, "cost": res.cost,
             "rigid_cost": res.rigid.cost if res.rigid is not None else None, "notes": notes}
 
 
@@ -179,7 +178,7 @@ def _validate_foot(args) -> int:
             print(f"gaitsim: --kinematics estimated fits {' and '.join(EIV_MODELS)}; use --kinematics prescribed for "
                   f"{', '.join(others)}", file=sys.stderr)
             return 2
-        if others and args.models != FOOT_MODELS_DEFAULT:
+        if others:
             print(f"note: {', '.join(others)}: fitted with --kinematics prescribed only; skipped", file=sys.stderr)
     rows = []
     for subject, stances in subjects.items():
@@ -187,7 +186,7 @@ def _validate_foot(args) -> int:
             print(f"note: {subject}: {len(stances)} usable stance(s), none to hold out: skipped", file=sys.stderr)
             continue
         if args.kinematics == "estimated":
-            from .eiv import EIV_MODELS, EIVOptions
+            from .eiv import EIVOptions
             from .eiv import held_out as held_out_estimated
 
             for model in [m for m in EIV_MODELS if m in args.models]:
@@ -278,7 +277,7 @@ def add_commands(sub) -> None:
                    help="estimated (default): smooth corrections to the recorded path fitted with the physics "
                         "(foot_rigid2, or foot_toe started from it); prescribed: the foot follows the smoothed recording")
     p.add_argument("--json", action="store_true", help="print the JSON report instead of a table")
-    p.add_argument("--model", default="foot_rigid2", choices=["foot_rigid2", "foot_rigid3", "foot_toe"],
+    p.add_argument("--model", default="foot_rigid2", choices=FOOT_MODEL_NAMES,
                    help="foot_toe: estimated, its toe angle is fitted under the MTP joint's balance; prescribed, "
                         "it is integrated in C along the stance")
     p.add_argument("--contact", default="volumetric", choices=["impact", "volumetric"])
@@ -300,9 +299,8 @@ def add_commands(sub) -> None:
     p.add_argument("--no-limits", action="store_true", help="do not penalize pad compression beyond the limits")
     p.add_argument("--friction", default="coulomb", choices=["coulomb", "bristle"],
                    help="bristle integrates a deflection per sphere along each stance")
-    p.add_argument("--models", nargs="+", default=list(FOOT_MODELS_DEFAULT),
-                   choices=["foot_rigid2", "foot_rigid3", "foot_toe"],
-                   help="foot models to validate (default: all)")
+    p.add_argument("--models", nargs="+", default=list(FOOT_MODEL_NAMES),
+                   choices=FOOT_MODEL_NAMES, help="foot models to validate (default: all)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_validate_foot)
 

@@ -61,9 +61,9 @@ PHYSICS_NAMES = ("log_k_heel", "log_k_meta", "log_a", "mu", "heel_x", "heel_y", 
 LOWER = np.array([np.log(1e7), np.log(1e7), np.log(0.01), 0.05, -0.14, -0.12, 0.04, -0.13])
 UPPER = np.array([np.log(1e10), np.log(1e10), np.log(5.0), 1.5, 0.02, 0.0, 0.26, 0.0])
 PHYSICS_STEPS = np.array([1e-4, 1e-4, 1e-4, 1e-5, 1e-6, 1e-6, 1e-6, 1e-6])
-# foot_toe adds a toe sphere (its stiffness: down to 1e5 N/m^3, a toe that carries under a newton,
-# which is the rigid foot again) and the MTP joint's spring (N m/rad)
-# and the toe sphere's centre in the toe frame (m from the MTP joint, x along the toe): 2-10 cm ahead
+# foot_toe adds a toe sphere's stiffness (down to 1e5 N/m^3: a toe that carries under a newton, the
+# rigid foot again), the MTP joint's spring (N m/rad) and the toe sphere's centre in the toe frame
+# (m from the MTP joint, x along the toe: 2-10 cm ahead)
 TOE_NAMES = ("log_k_toe", "log_k_mtp", "toe_x", "toe_y")
 TOE_LOWER = np.array([np.log(1e5), np.log(0.01), 0.02, -0.03])
 TOE_UPPER = np.array([np.log(1e10), np.log(500.0), 0.10, 0.01])
@@ -382,14 +382,20 @@ class StanceModel:
     def through_plate(self, g: np.ndarray) -> np.ndarray:
         return (self.ch.filter_forces(g, axis=0) if self.d.chain is not None else g)[self.iout]
 
-    def predict(self, ph: Physics, local: np.ndarray, system=None):
+    def signals(self, ph: Physics, local: np.ndarray, system=None):
         """Model signals at the recording's times (Fx, Fy with offsets, moment about the plate's
-        origin), the penetrations and the states on the fine grid."""
+        origin), the penetrations and the states on the fine grid, and with toes the toe contact's
+        moment about the MTP joint there (else None)."""
         s = self.states(local)
         g, pen = contact_forces(ph, s, system)
+        torque = g[:, 3] if self.toes else None
         g[:, 2] -= self.x0 * g[:, 1]
         out = self.through_plate(g[:, :3])
-        return out[:, 0] + local[0], out[:, 1] + local[1], out[:, 2], pen, s
+        return out[:, 0] + local[0], out[:, 1] + local[1], out[:, 2], pen, s, torque
+
+    def predict(self, ph: Physics, local: np.ndarray, system=None):
+        """signals without the toe's moment."""
+        return self.signals(ph, local, system)[:5]
 
     def toe_balance(self, ph: Physics, s: np.ndarray, torque: np.ndarray) -> np.ndarray:
         """The MTP joint's moment balance on the fine grid (N m): the toe contact's moment about the
@@ -397,12 +403,7 @@ class StanceModel:
         return torque - ph.k_mtp * s[:, 3] - MTP_DAMPING * s[:, 7]
 
     def force_residual(self, ph: Physics, local: np.ndarray, system=None) -> np.ndarray:
-        s = self.states(local)
-        g, _ = contact_forces(ph, s, system)
-        torque = g[:, 3] if self.toes else None
-        g[:, 2] -= self.x0 * g[:, 1]
-        out = self.through_plate(g[:, :3])
-        fx, fy, m = out[:, 0] + local[0], out[:, 1] + local[1], out[:, 2]
+        fx, fy, m, _, s, torque = self.signals(ph, local, system)
         d, w = self.d, self.force_w
         r = [w * (fy - d.fy) / self.fsig[1]]
         if self.opt.use_friction:
@@ -493,7 +494,7 @@ class LocalFit:
     nfev: int = 0
     at_bounds: list = field(default_factory=list)
     message: str = ""
-    start: str = ""  # which start of a multi-start stage won
+    converged: bool = False  # the solver stopped on a tolerance, not on its evaluation limit
 
 
 def local_fit(models: list[StanceModel], opt: EIVOptions, start: Physics, locals0: list | None = None) -> LocalFit:
@@ -569,7 +570,7 @@ def local_fit(models: list[StanceModel], opt: EIVOptions, start: Physics, locals
                             max_nfev=opt.max_nfev, ftol=opt.ftol, tr_solver="lsmr")
     ph, v, locs = split(sol.x)
     at = [names[k] for k in free if min(v[k] - lo[k], hi[k] - v[k]) < 1e-3 * (hi[k] - lo[k])]
-    return LocalFit(ph, locs, models, float(sol.cost), int(sol.nfev), at, str(sol.message))
+    return LocalFit(ph, locs, models, float(sol.cost), int(sol.nfev), at, str(sol.message), bool(sol.status > 0))
 
 
 def slip_init(m: StanceModel, ph: Physics, local: np.ndarray, ridge: float = 1e-3) -> np.ndarray:
@@ -716,6 +717,7 @@ class EIVResult:
     mu_profile_rise: list = field(default_factory=list)  # cost rise with mu held 0.1 below and above the fit
     cost: float = float("nan")  # half the sum of squared scaled residuals at the solution
     rigid: "EIVResult | None" = field(default=None, repr=False)  # foot_toe: the rigid foot's fit it started from
+    converged: bool = False  # the last fit stopped on a tolerance, not on its evaluation limit
 
     def parameters(self) -> FootParameters:
         return self.physics.foot_parameters()
@@ -726,11 +728,12 @@ def staged_fit(models: list[StanceModel], start: Physics, opt: EIVOptions, hold_
     """Stage 1: vertical force and COP, mu held; then slip_init; stage 2: everything.
     hold_physics: only offsets and corrections move (held-out stances)."""
     fixed = start.names if hold_physics else opt.fixed
-    if start.toes:  # the toe angle starts where the MTP joint balances the toe's contact
-        locals0 = [toe_init(m, start, loc) for m, loc in zip(models, locals0 or [m.start() for m in models])]
+    locals0 = locals0 or [m.start() for m in models]
+    if start.toes:  # the toe angle starts from the toe's own motion
+        locals0 = [toe_init(m, start, loc) for m, loc in zip(models, locals0)]
     o1 = replace(opt, use_friction=False, fixed=tuple(set(fixed) | {"mu"}), max_nfev=opt.stage_nfev[0])
     first = local_fit(models, o1, start, locals0)
-    unfriction(first, locals0 or [m.start() for m in models])
+    unfriction(first, locals0)
     if not opt.use_friction:
         return first
     return friction_stage(models, first, replace(opt, fixed=tuple(fixed), max_nfev=opt.stage_nfev[1]))
@@ -784,7 +787,7 @@ def mu_profile_rise(models: list[StanceModel], opt: EIVOptions, res: LocalFit, s
 
 def stance_report(m: StanceModel, ph: Physics, local: np.ndarray) -> dict:
     """Errors of one stance against its recording, and the size of its corrections."""
-    fx, fy, mom, pen, s = m.predict(ph, local)
+    fx, fy, mom, pen, s, torque = m.signals(ph, local)
     d, w = m.d, m.d.weight_n
     with np.errstate(invalid="ignore", divide="ignore"):
         cop = m.x0 + mom / fy
@@ -807,12 +810,11 @@ def stance_report(m: StanceModel, ph: Physics, local: np.ndarray) -> dict:
            "by_phase": phase_errors(d, fx, fy, cop, recorded, m.loaded)}
     if m.toes:
         theta = m.toe_angle(local)
-        g, _ = contact_forces(ph, s)
         toe_fy = contact_system(ph).kernel.contact_outputs(s)[:, 2, 5]
         row.update({"peak_toe_compression_mm": 1e3 * float(pen[:, 2].max()),
                     "toe_angle_range_deg": [float(np.degrees(theta.min())), float(np.degrees(theta.max()))],
                     "peak_toe_load_pct_bw": 100 * float(toe_fy.max()) / w,
-                    "toe_balance_rms_N_m": float(np.sqrt(np.mean(m.toe_balance(ph, s, g[:, 3]) ** 2)))})
+                    "toe_balance_rms_N_m": float(np.sqrt(np.mean(m.toe_balance(ph, s, torque) ** 2)))})
     return row
 
 
@@ -879,7 +881,7 @@ def fit_stances(recordings: list[FootRecording], opt: EIVOptions | None = None, 
                  if (d.fy > 0.2 * d.weight_n).any()), default=0.0)
     return EIVResult(res.physics, res.locals, models, [stance_report(m, res.physics, loc) for m, loc in zip(models, res.locals)],
                      res.at_bounds, min(mu_profile) > MU_PROFILE_RISE, sliding, max(0.0, ratio - STATIC_EXCESS), guess,
-                     time.perf_counter() - t0, res.nfev, res.message, mu_profile, res.cost, rigid)
+                     time.perf_counter() - t0, res.nfev, res.message, mu_profile, res.cost, rigid, res.converged)
 
 
 def total_cost(models: list[StanceModel], ph: Physics, locals_: list) -> float:
@@ -914,9 +916,9 @@ def toe_stage(models: list[StanceModel], rigid: "EIVResult", opt: EIVOptions, sa
         newton) on the softest MTP joint of the grid, the toe angle from the toe's own motion
         (toe_init), then the fit of everything: it descends from the rigid foot's cost, so foot_toe
         fits at least as well as the foot it contains;
-    (b) each stiffer MTP joint of the grid, a toe as stiff as the metatarsal sphere, a short fit of the vertical force and COP (a loaded
-        toe needs the hindfoot to rise: from the rigid corrections alone it presses too hard); the
-        best of them goes through friction_stage.
+    (b) each stiffer MTP joint of the grid, a toe as stiff as the metatarsal sphere, a short fit
+        of the vertical force and COP (a loaded toe needs the hindfoot to rise: from the rigid
+        corrections alone it presses too hard); the best of them goes through friction_stage.
     The winner is refined until it converges (opt.toe_final_nfev). With opt.toe_holds_hindfoot
     (default) the rigid foot's physics stay as fitted and only the toe's and the corrections move:
     freed, a single stance's fit moved the heel sphere 5 cm for a small gain, and the held-out
@@ -947,7 +949,6 @@ def toe_stage(models: list[StanceModel], rigid: "EIVResult", opt: EIVOptions, sa
     name, win = min(finals, key=lambda row: row[1].cost)
     final = local_fit(models, replace(opt, max_nfev=opt.toe_final_nfev), win.physics, win.locals)
     final.nfev += sum(res.nfev for _, res in finals) + sum(res.nfev for _, res in tried)
-    final.start = name
     return final
 
 
