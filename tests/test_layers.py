@@ -21,8 +21,9 @@ ALLOWED = {
     "plots": set(),
     "walking": {"walking", "core", "plots", "compiled"},
     "foot": {"foot", "core", "plots", "compiled"},
-    "studies": {"studies", "walking", "foot", "core", "plots", "compiled"},
-    "top": {"top", "core", "walking", "foot", "studies", "plots", "compiled"},
+    "diagnose": {"diagnose", "foot", "core", "plots", "compiled"},
+    "studies": {"studies", "walking", "foot", "diagnose", "core", "plots", "compiled"},
+    "top": {"top", "core", "walking", "foot", "diagnose", "studies", "plots", "compiled"},
 }
 
 

@@ -76,7 +76,19 @@ POSITION_STEPS, RATE_STEPS = np.array([1e-7, 1e-7, 1e-6, 1e-6]), np.array([1e-5,
 # tighter one costs a toe flat on the floor under a foot pitched 60 degrees: the rigid foot's start).
 TOE_BALANCE_SIGMA_NM = 0.05
 SIGMA_TOE_RAD = 5.0
-EIV_MODELS = ("foot_rigid2", "foot_toe")
+EIV_MODELS = ("foot_rigid2", "foot_toe")  # what fit-foot and validate-foot fit with estimated kinematics
+# foot_rigid3 adds a mid-foot sphere under the lateral arch (only the diagnosis adds it, to a fitted
+# rigid foot: gaitsim.foot.diagnose): its stiffness
+# (down to 1e5 N/m^3: a sphere that carries nothing, the rigid foot again) and its centre in the foot
+# frame, between the heel and the metatarsal head and at most 2 cm above the sole's line.
+MID_NAMES = ("log_k_mid", "mid_x", "mid_y")
+MID_LOWER = np.array([np.log(1e5), -0.06, -0.13])
+MID_UPPER = np.array([np.log(1e10), 0.14, 0.0])
+MID_STEPS = np.array([1e-4, 1e-6, 1e-6])
+# A time lag of the plate behind the markers (a measurement, not physics): the plate's record at t
+# holds the force of t - lag. Labs synchronise to a frame (5-10 ms) or not at all (tens of ms).
+LAG_NAMES = ("plate_lag_s",)
+LAG_LOWER, LAG_UPPER, LAG_STEPS = np.array([-0.05]), np.array([0.05]), np.array([1e-5])
 LOADED = 0.1  # share of body weight above which the COP (as a moment) is compared
 UNLOADED = 0.02  # below this share of body weight a sample is swing: force noise and zero offsets
 DEFAULT_MARKER_NOISE_M = 0.75e-3  # per coordinate, when the recording does not state it
@@ -90,7 +102,7 @@ _FEET: dict[str, DrivenFoot] = {}
 def foot(model: str = "foot_rigid2") -> DrivenFoot:
     """A model of the fit, volumetric contact and Coulomb friction: foot_rigid2 (the base) or
     foot_toe (the base with a toe segment on a spring-damper MTP joint at the metatarsal sphere)."""
-    if model not in EIV_MODELS:
+    if model not in EIV_MODELS + ("foot_rigid3",):
         raise ValueError(f"the estimated-kinematics fit takes {EIV_MODELS}, got {model!r}")
     if model not in _FEET:
         _FEET[model] = DrivenFoot(model, "volumetric")
@@ -109,7 +121,9 @@ def radii() -> tuple[float, float]:
 
 @dataclass
 class Physics:
-    """What the stances of a subject share. Sphere centres in the foot frame, m."""
+    """What the stances of a subject share. Sphere centres in the foot frame, m. The optional groups
+    (a toe, a mid-foot sphere, a plate lag) are what the diagnosis adds to the base; each is None when
+    absent, and the vector holds the base, then the groups present, in that order."""
     k_heel: float
     k_meta: float
     a: float
@@ -119,41 +133,103 @@ class Physics:
     k_toe: float | None = None  # foot_toe: the toe sphere's stiffness, N/m^3
     k_mtp: float | None = None  # and the MTP joint's, N m/rad
     toe: tuple | None = None  # and the toe sphere's centre in the toe frame, m from the MTP joint
+    k_mid: float | None = None  # foot_rigid3: the mid-foot sphere's stiffness, N/m^3
+    mid: tuple | None = None  # and its centre in the foot frame, m
+    lag_s: float | None = None  # the plate's time lag behind the markers, s (a measurement)
+
+    def __post_init__(self):
+        if self.toes and self.mids:
+            raise ValueError("no foot model has both a toe segment and a mid-foot sphere")
 
     @property
     def toes(self) -> bool:
         return self.k_toe is not None
 
     @property
+    def mids(self) -> bool:
+        return self.k_mid is not None
+
+    @property
+    def lagged(self) -> bool:
+        return self.lag_s is not None
+
+    @property
     def model(self) -> str:
-        return "foot_toe" if self.toes else "foot_rigid2"
+        return "foot_toe" if self.toes else "foot_rigid3" if self.mids else "foot_rigid2"
+
+    def _groups(self) -> list:
+        groups = [(PHYSICS_NAMES, LOWER, UPPER, PHYSICS_STEPS)]
+        if self.toes:
+            groups.append((TOE_NAMES, TOE_LOWER, TOE_UPPER, TOE_STEPS))
+        if self.mids:
+            groups.append((MID_NAMES, MID_LOWER, MID_UPPER, MID_STEPS))
+        if self.lagged:
+            groups.append((LAG_NAMES, LAG_LOWER, LAG_UPPER, LAG_STEPS))
+        return groups
 
     @property
     def names(self) -> tuple:
-        return PHYSICS_NAMES + TOE_NAMES if self.toes else PHYSICS_NAMES
+        return tuple(n for g in self._groups() for n in g[0])
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        if not self.toes:
-            return LOWER, UPPER
-        return np.concatenate([LOWER, TOE_LOWER]), np.concatenate([UPPER, TOE_UPPER])
+        groups = self._groups()
+        return np.concatenate([g[1] for g in groups]), np.concatenate([g[2] for g in groups])
 
     def steps(self) -> np.ndarray:
-        return np.concatenate([PHYSICS_STEPS, TOE_STEPS]) if self.toes else PHYSICS_STEPS
+        return np.concatenate([g[3] for g in self._groups()])
 
     def vector(self) -> np.ndarray:
         v = [np.log(self.k_heel), np.log(self.k_meta), np.log(self.a), self.mu, *self.heel, *self.meta]
-        return np.array(v + ([np.log(self.k_toe), np.log(self.k_mtp), *self.toe] if self.toes else []))
+        if self.toes:
+            v += [np.log(self.k_toe), np.log(self.k_mtp), *self.toe]
+        if self.mids:
+            v += [np.log(self.k_mid), *self.mid]
+        if self.lagged:
+            v += [self.lag_s]
+        return np.array(v, dtype=float)
+
+    def with_vector(self, v) -> "Physics":
+        """Physics with these groups from a vector laid out as vector()'s."""
+        v = [float(x) for x in v]
+        out = {"k_heel": np.exp(v[0]), "k_meta": np.exp(v[1]), "a": np.exp(v[2]), "mu": v[3], "heel": (v[4], v[5]),
+               "meta": (v[6], v[7])}
+        i = 8
+        if self.toes:
+            out.update(k_toe=np.exp(v[i]), k_mtp=np.exp(v[i + 1]), toe=(v[i + 2], v[i + 3]))
+            i += 4
+        if self.mids:
+            out.update(k_mid=np.exp(v[i]), mid=(v[i + 1], v[i + 2]))
+            i += 3
+        if self.lagged:
+            out.update(lag_s=v[i])
+        return replace(self, **{k: float(x) if isinstance(x, np.floating) else x for k, x in out.items()})
 
     @classmethod
     def from_vector(cls, v) -> "Physics":
-        toes = ((float(np.exp(v[8])), float(np.exp(v[9])), (float(v[10]), float(v[11]))) if len(v) > 8
-                else (None, None, None))
-        return cls(float(np.exp(v[0])), float(np.exp(v[1])), float(np.exp(v[2])), float(v[3]),
-                   (float(v[4]), float(v[5])), (float(v[6]), float(v[7])), *toes)
+        """Base physics (8 numbers) or with a toe (12)."""
+        template = cls(1.0, 1.0, 1.0, 0.5, (0.0, 0.0), (0.0, 0.0))
+        if len(v) > 8:
+            template = template.with_toes(1.0, 1.0)
+        return template.with_vector(v)
 
     def with_toes(self, k_toe: float, k_mtp: float, toe: tuple | None = None) -> "Physics":
         """These physics with a toe (its sphere where the model puts it, unless given)."""
         return replace(self, k_toe=float(k_toe), k_mtp=float(k_mtp), toe=tuple(toe or default_toe()[0]))
+
+    def with_midfoot(self, k_mid: float, mid: tuple) -> "Physics":
+        return replace(self, k_mid=float(k_mid), mid=(float(mid[0]), float(mid[1])))
+
+    def with_lag(self, lag_s: float = 0.0) -> "Physics":
+        return replace(self, lag_s=float(lag_s))
+
+    def base(self) -> "Physics":
+        """The rigid two-sphere foot of these physics, with no lag."""
+        return replace(self, k_toe=None, k_mtp=None, toe=None, k_mid=None, mid=None, lag_s=None)
+
+    def spheres(self) -> list[tuple]:
+        """(contact name, centre in the foot frame) of the spheres on the hindfoot, in the model's order."""
+        out = [("heel", self.heel)] + ([("midfoot", self.mid)] if self.mids else []) + [("metatarsal", self.meta)]
+        return out
 
     def foot_parameters(self) -> FootParameters:
         p = foot(self.model).base_params
@@ -163,6 +239,9 @@ class Physics:
         if self.toes:  # the toe rides on the MTP joint, which DrivenFoot moves with the metatarsal sphere
             stiffness["toe_tip"] = self.k_toe
             dx["toe_tip"], dy["toe_tip"] = self.toe[0] - p["toe_tip_x"], self.toe[1] - p["toe_tip_y"]
+        if self.mids:
+            stiffness["midfoot"] = self.k_mid
+            dx["midfoot"], dy["midfoot"] = self.mid[0] - p["midfoot_x"], self.mid[1] - p["midfoot_y"]
         return FootParameters(stiffness, self.a, self.mu, dx, dy)
 
     def as_dict(self) -> dict:
@@ -171,6 +250,10 @@ class Physics:
         if self.toes:
             out.update({"k_toe_N_m3": self.k_toe, "k_mtp_N_m_rad": self.k_mtp, "mtp_damping_N_m_s_rad": MTP_DAMPING,
                         "toe_centre_from_mtp_m": list(self.toe)})
+        if self.mids:
+            out.update({"k_mid_N_m3": self.k_mid, "mid_centre_m": list(self.mid)})
+        if self.lagged:
+            out["plate_lag_s"] = self.lag_s
         return out
 
 
@@ -194,7 +277,7 @@ def contact_forces(ph: Physics, states: np.ndarray, system=None) -> tuple[np.nda
     c, s = np.cos(states[:, 2]), np.sin(states[:, 2])
     fx, fy, mz = out[:, :, 4], out[:, :, 5], out[:, :, 6]
     m = np.zeros(len(states))
-    for i, (lx, ly) in enumerate((ph.heel, ph.meta)):
+    for i, (_, (lx, ly)) in enumerate(ph.spheres()):
         cx = states[:, 0] + c * lx - s * ly
         cy = states[:, 1] + s * lx + c * ly
         m += cx * fy[:, i] - cy * fx[:, i] + mz[:, i]
@@ -334,6 +417,8 @@ class StanceModel:
             self.offset0 = np.zeros(2)
             self.fsig = np.full(2, max(floor, 0.01 * d.weight_n))
         self.force_w = np.sqrt(min(1.0, 2 * ch.force_cutoff_hz / record_rate)) if d.chain is not None else 1.0
+        # Which recorded samples of Fy, Fx and the moment the fit sees (the diagnosis's cross-validation holds some out)
+        self.row_weight = np.ones((3, len(d.t)))
         self.loaded = d.fy > LOADED * d.weight_n
         if d.cop is not None:
             self.loaded &= np.isfinite(d.cop)
@@ -379,8 +464,16 @@ class StanceModel:
     def toe_angle(self, local: np.ndarray) -> np.ndarray:
         return self.B @ local[HEAD + 3 * self.K:]
 
-    def through_plate(self, g: np.ndarray) -> np.ndarray:
-        return (self.ch.filter_forces(g, axis=0) if self.d.chain is not None else g)[self.iout]
+    def through_plate(self, g: np.ndarray, lag_s: float | None = None) -> np.ndarray:
+        """Fine-grid forces as the plate records them: filtered, at the recording's times, and (with
+        a lag) the force of lag_s earlier, interpolated linearly between fine samples."""
+        f = self.ch.filter_forces(g, axis=0) if self.d.chain is not None else g
+        if not lag_s:
+            return f[self.iout]
+        at = np.clip(self.iout - lag_s * self.ch.plate_rate_hz, 0, len(f) - 1)
+        i0 = np.minimum(np.floor(at).astype(int), len(f) - 2)
+        w = (at - i0).reshape((-1,) + (1,) * (f.ndim - 1))
+        return f[i0] * (1 - w) + f[i0 + 1] * w
 
     def signals(self, ph: Physics, local: np.ndarray, system=None):
         """Model signals at the recording's times (Fx, Fy with offsets, moment about the plate's
@@ -390,7 +483,7 @@ class StanceModel:
         g, pen = contact_forces(ph, s, system)
         torque = g[:, 3] if self.toes else None
         g[:, 2] -= self.x0 * g[:, 1]
-        out = self.through_plate(g[:, :3])
+        out = self.through_plate(g[:, :3], ph.lag_s)
         return out[:, 0] + local[0], out[:, 1] + local[1], out[:, 2], pen, s, torque
 
     def predict(self, ph: Physics, local: np.ndarray, system=None):
@@ -404,13 +497,13 @@ class StanceModel:
 
     def force_residual(self, ph: Physics, local: np.ndarray, system=None) -> np.ndarray:
         fx, fy, m, _, s, torque = self.signals(ph, local, system)
-        d, w = self.d, self.force_w
-        r = [w * (fy - d.fy) / self.fsig[1]]
+        d, w = self.d, self.force_w * self.row_weight
+        r = [w[0] * (fy - d.fy) / self.fsig[1]]
         if self.opt.use_friction:
-            r.append(w * (fx - d.fx) / self.fsig[0])
+            r.append(w[1] * (fx - d.fx) / self.fsig[0])
         if self.opt.use_cop and d.cop is not None:
             m_rec = self.m_rec + local[2] * (d.t - self.t_mid) * d.fy  # the belt's error moves the recorded COP too
-            r.append(w * np.where(self.loaded, m - m_rec, 0.0) / self.msig)
+            r.append(w[2] * np.where(self.loaded, m - m_rec, 0.0) / self.msig)
         if self.toes:
             r.append(self.balance_w * self.toe_balance(ph, s, torque))
         return np.concatenate(r)
@@ -467,16 +560,16 @@ class StanceModel:
         for j in range(nch):  # position column j, rate column j + nch of the state
             fine.append(dg[j][:, :, None] * self.B[:, None, :] + dg[j + nch][:, :, None] * self.dB[:, None, :])
         fine = np.concatenate(fine, axis=2)  # (fine samples, outputs, 1 + nch K)
-        jc = self.through_plate(fine[:, :3, :])
-        n, w = len(self.d.t), self.force_w
-        rows = [w * jc[:, 1, :] / self.fsig[1]]
-        off = [np.column_stack([np.zeros(n), np.full(n, w / self.fsig[1])])]
+        jc = self.through_plate(fine[:, :3, :], ph.lag_s)
+        n, w = len(self.d.t), self.force_w * self.row_weight
+        rows = [w[0][:, None] * jc[:, 1, :] / self.fsig[1]]
+        off = [np.column_stack([np.zeros(n), w[0] / self.fsig[1]])]
         if self.opt.use_friction:
-            rows.append(w * jc[:, 0, :] / self.fsig[0])
-            off.append(np.column_stack([np.full(n, w / self.fsig[0]), np.zeros(n)]))
+            rows.append(w[1][:, None] * jc[:, 0, :] / self.fsig[0])
+            off.append(np.column_stack([w[1] / self.fsig[0], np.zeros(n)]))
         if self.opt.use_cop and self.d.cop is not None:
-            block = w * self.loaded[:, None] * jc[:, 2, :] / self.msig
-            block[:, 0] -= w * self.loaded * (self.d.t - self.t_mid) * self.d.fy / self.msig  # the recorded COP's drift
+            block = (w[2] * self.loaded)[:, None] * jc[:, 2, :] / self.msig
+            block[:, 0] -= w[2] * self.loaded * (self.d.t - self.t_mid) * self.d.fy / self.msig  # the recorded COP's drift
             rows.append(block)
             off.append(np.zeros((n, 2)))
         if self.toes:
@@ -522,7 +615,7 @@ def local_fit(models: list[StanceModel], opt: EIVOptions, start: Physics, locals
             loc[m.moving] = z[i:i + n]
             out.append(loc)
             i += n
-        return Physics.from_vector(v), v, out
+        return start.with_vector(v), v, out
 
     def fun(z):
         ph, _, locs = split(z)
@@ -538,7 +631,7 @@ def local_fit(models: list[StanceModel], opt: EIVOptions, start: Physics, locals
         for k in free:
             vp = v.copy()
             vp[k] += steps[k]
-            php = Physics.from_vector(vp)
+            php = start.with_vector(vp)
             sp = contact_system(php)
             physics_cols.append([(m.force_residual(php, loc, sp) - b) / steps[k]
                                  for m, loc, b in zip(models, locs, base)])
@@ -780,7 +873,7 @@ def mu_profile_rise(models: list[StanceModel], opt: EIVOptions, res: LocalFit, s
         if v[3] == res.physics.mu:
             rises.append(0.0)
             continue
-        trial = local_fit(models, held, Physics.from_vector(v), [loc.copy() for loc in res.locals])
+        trial = local_fit(models, held, res.physics.with_vector(v), [loc.copy() for loc in res.locals])
         rises.append(trial.cost - res.cost)
     return rises
 
@@ -802,12 +895,14 @@ def stance_report(m: StanceModel, ph: Physics, local: np.ndarray) -> dict:
            "correction_rms_mm": 1e3 * float(np.sqrt(np.mean(correction[loaded_fine, :2] ** 2))),
            "correction_angle_rms_deg": float(np.degrees(np.sqrt(np.mean(correction[loaded_fine, 2] ** 2)))),
            "peak_heel_compression_mm": 1e3 * float(pen[:, 0].max()),
-           "peak_meta_compression_mm": 1e3 * float(pen[:, 1].max()),
+           "peak_meta_compression_mm": 1e3 * float(pen[:, 2 if ph.mids else 1].max()),
            "force_noise_pct_bw": [100 * float(v) / w for v in m.fsig],
            "offsets_N": [float(local[0]), float(local[1])],
            "belt_velocity_error_m_s": float(local[2]) if d.treadmill else None,
            "chain": "stated" if d.chain is not None else "unknown (white prior)",
            "by_phase": phase_errors(d, fx, fy, cop, recorded, m.loaded)}
+    if ph.mids:
+        row["peak_mid_compression_mm"] = 1e3 * float(pen[:, 1].max())
     if m.toes:
         theta = m.toe_angle(local)
         toe_fy = contact_system(ph).kernel.contact_outputs(s)[:, 2, 5]
@@ -898,16 +993,24 @@ def toe_init(m: StanceModel, ph: Physics, local: np.ndarray) -> np.ndarray:
     stiff first-order law (its inertia is tiny): a balance solved sample by sample ignores the
     damper and starts the fit far off (measured: ten times the rigid foot's cost)."""
     local = local.copy()
-    system = contact_system(ph)
-    s = m.states(local)
-    a = np.gradient(s[:, 4:8], m.tf, axis=0)
-    full, stats, _ = system.kernel.integrate_driven([3], m.tf, s[:, :4], s[:, 4:8], a, np.zeros(2 + system.kernel.nz),
-                                                    m.tf, rtol=1e-6, atol=1e-8)
-    if stats["status"] != 0:
-        raise RuntimeError(f"{m.d.name}: the toe did not integrate: {stats['message']}")
+    full = toe_motion(ph, m.tf, m.states(local), m.d.name)
     k = m.K
     local[HEAD + 3 * k:] = np.linalg.solve(m.B.T @ m.B + 1e-9 * np.eye(k), m.B.T @ full[:, 3])
     return local
+
+
+def toe_motion(ph: Physics, t: np.ndarray, states: np.ndarray, name: str = "stance") -> np.ndarray:
+    """foot_toe states (n, 8) on the grid t: the hindfoot's columns of `states` prescribed, the toe
+    angle and rate integrated in C from rest (gs_driven)."""
+    system = contact_system(ph)
+    s = states if states.shape[1] == 8 else np.column_stack([states[:, :3], np.zeros(len(t)), states[:, 3:6],
+                                                             np.zeros(len(t))])
+    a = np.gradient(s[:, 4:8], t, axis=0)
+    full, stats, _ = system.kernel.integrate_driven([3], t, s[:, :4], s[:, 4:8], a, np.zeros(2 + system.kernel.nz),
+                                                    t, rtol=1e-6, atol=1e-8)
+    if stats["status"] != 0:
+        raise RuntimeError(f"{name}: the toe did not integrate: {stats['message']}")
+    return full[:, :8]
 
 
 def toe_stage(models: list[StanceModel], rigid: "EIVResult", opt: EIVOptions, say) -> LocalFit:

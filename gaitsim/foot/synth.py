@@ -135,8 +135,11 @@ class Truth:
 
 
 def make_truth(path: RealPath, k_heel: float = 2.5e8, k_meta: float = 6e8, damping: float = 0.8, mu: float = 0.6,
-               depths_m: tuple = (4e-3, 3e-3)) -> Truth:
-    """Plausible laws held, the sphere positions and a smooth path fitted to the real stance."""
+               depths_m: tuple = (4e-3, 3e-3), effect=None) -> Truth:
+    """Plausible laws held, the sphere positions and a smooth path fitted to the real stance.
+    effect(physics) -> physics adds what the base lacks (a toe, a mid-foot sphere: concealed-effect
+    truths); its parameters are held too, so the truth's path is the one that, with the effect,
+    carries the real stance's forces."""
     smooth = [make_smoothing_spline(path.t, v)(path.t) for v in (path.x, path.y, path.phi)]
     d = eiv.StanceData(path.name, path.t, *smooth, path.fx, path.fy, path.cop, path.weight_n, None, 2e-3)
     guess, _ = eiv.data_guess([d], damping=damping)
@@ -149,18 +152,27 @@ def make_truth(path: RealPath, k_heel: float = 2.5e8, k_meta: float = 6e8, dampi
         heights.append(ly + float(radius - (d.y[i] + s[i] * lx + c[i] * ly) - depth))
     start = eiv.Physics(k_heel, k_meta, damping, mu, (round(guess.heel[0], 3), round(heights[0], 3)),
                         (round(guess.meta[0], 3), round(heights[1], 3)))
+    if effect is not None:
+        start = effect(start)
+    held = tuple(n for n in start.names if n not in ("heel_x", "heel_y", "meta_x", "meta_y"))
     opt = eiv.EIVOptions(knot_spacing_s=0.020, knot_phase_s=0.005, sigma_correction_m=5e-3, sigma_correction_rad=0.05,
-                         cop_sigma_m=0.01, fixed=eiv.PHYSICS_NAMES[:4], force_sigma_n=(0.01 * path.weight_n,) * 2,
-                         stage_nfev=(100, 150), ftol=1e-8)  # a truth converges as far as it can go
+                         cop_sigma_m=0.01, fixed=held, force_sigma_n=(0.01 * path.weight_n,) * 2,
+                         stage_nfev=(100, 150), ftol=1e-8, model=start.model)  # a truth converges as far as it can go
     m = eiv.StanceModel(d, opt)
     res = eiv.staged_fit([m], start, opt)
     states = m.states(res.locals[0])
     forces, pen = eiv.contact_forces(res.physics, states)
+    forces = forces[:, :3]  # with toes, a fourth column: the toe's moment about the joint
     w = path.weight_n
     notes = {"truth_vs_real_normal_rmse_pct_bw": 100 * float(np.sqrt(np.mean((forces[m.iout, 1] - path.fy) ** 2))) / w,
              "truth_vs_real_friction_rmse_pct_bw": 100 * float(np.sqrt(np.mean((forces[m.iout, 0] - path.fx) ** 2))) / w,
-             "peak_heel_mm": 1e3 * float(pen[:, 0].max()), "peak_meta_mm": 1e3 * float(pen[:, 1].max())}
+             "peak_heel_mm": 1e3 * float(pen[:, 0].max()), "peak_meta_mm": 1e3 * float(pen[:, meta_index(res.physics)].max())}
     return Truth(res.physics, path, m.tf, states, forces, pen, notes)
+
+
+def meta_index(ph: eiv.Physics) -> int:
+    """The metatarsal sphere's column among the model's contacts."""
+    return [name for name, _ in ph.spheres()].index("metatarsal")
 
 
 @dataclass
@@ -181,9 +193,10 @@ def draw_lab(rng: np.random.Generator) -> Lab:
     return Lab(chain, marker_sigma_m=float(rng.uniform(0.5e-3, 1.0e-3)), plate_sigma_n=float(rng.uniform(2, 5)))
 
 
-def measure(truth: Truth, lab: Lab, rng: np.random.Generator, name: str) -> tuple[FootRecording, dict]:
+def measure(truth: Truth, lab: Lab, rng: np.random.Generator, name: str, lag_s: float = 0.0) -> tuple[FootRecording, dict]:
     """The truth seen through the lab: a foot recording (SYNTHETIC, with the lab's chain in its
-    header) and what the truth was (for the recovery bench, never for the fit)."""
+    header) and what the truth was (for the recovery bench, never for the fit). lag_s: the plate
+    records the force of lag_s earlier (its clock behind the markers')."""
     ch, tf, st = lab.chain, truth.t, truth.states
     p = truth.path
     t_out = np.arange(p.t_on - RECORD_MARGIN_S, p.t_off + RECORD_MARGIN_S + 1e-9, 1.0 / lab.record_rate_hz)
@@ -201,7 +214,7 @@ def measure(truth: Truth, lab: Lab, rng: np.random.Generator, name: str) -> tupl
     ankle = foot_fixed_point(markers["heel"], markers["meta"], -HEEL_MARKER)
     # The plate reports its moment about its own centre x0, near the foot.
     x0 = float(np.round(np.median(st[:, 0]), 2))
-    forces = truth.forces.copy()
+    forces = truth.forces.copy() if not lag_s else lagged(tf, truth.forces, lag_s)
     forces[:, 2] -= x0 * forces[:, 1]
     noise = np.column_stack([rng.normal(0, lab.plate_sigma_n, len(tf)), rng.normal(0, lab.plate_sigma_n, len(tf)),
                              rng.normal(0, lab.moment_sigma_nm, len(tf))])
@@ -214,7 +227,7 @@ def measure(truth: Truth, lab: Lab, rng: np.random.Generator, name: str) -> tupl
     meta = ch.header()
     meta.update(marker_noise_m=f"{lab.marker_sigma_m:.6g}", plate_origin_x_m=f"{x0:g}")
     rec = FootRecording(name, p.body_mass_kg, "right",
-                        f"SYNTHETIC (gaitsim synth): a rigid two-sphere foot driven by a real ankle path of {p.source}, "
+                        f"SYNTHETIC (gaitsim synth): a foot model driven by a real ankle path of {p.source}, "
                         "seen through a simulated lab", t_out, ankle[:, 0], ankle[:, 1], angle, fx, fy, cop, meta=meta,
                         notes=["synthetic: not a measurement"])
     rec.validate()
@@ -225,7 +238,7 @@ def measure(truth: Truth, lab: Lab, rng: np.random.Generator, name: str) -> tupl
                  "normal_noise_rms_pct_bw": 100 * float(np.sqrt(np.mean((fy - clean[:, 1] - offsets[1]) ** 2))) / w,
                  "friction_noise_rms_pct_bw": 100 * float(np.sqrt(np.mean((fx - clean[:, 0] - offsets[0]) ** 2))) / w,
                  "peak_heel_compression_mm": 1e3 * float(truth.penetration[fine, 0].max()),
-                 "peak_meta_compression_mm": 1e3 * float(truth.penetration[fine, 1].max()),
+                 "peak_meta_compression_mm": 1e3 * float(truth.penetration[fine, meta_index(truth.physics)].max()),
                  "states": st[fine]}
     return rec, truth_out
 
@@ -244,3 +257,97 @@ def null_case(path_name: str, seed: int) -> tuple[FootRecording, dict]:
     """One synthetic stance of the base class: the truth on `path_name`, a lab drawn from `seed`."""
     rng = np.random.default_rng(seed)
     return measure(truth_for(path_name), draw_lab(rng), rng, f"synthetic_{path_name}_{seed}")
+
+
+def lagged(t: np.ndarray, forces: np.ndarray, lag_s: float) -> np.ndarray:
+    """Forces as a plate lagging by lag_s records them: the force of t - lag_s at t."""
+    return np.column_stack([np.interp(t - lag_s, t, f) for f in forces.T])
+
+
+# Concealed effects: what a truth richer than the fit's base holds (gaitsim.foot.diagnose names
+# them). Their sizes are drawn from what a lab could meet; the laws of the truth are drawn too, so
+# that no two cases share a foot.
+EFFECTS = ("none", "midfoot", "toe", "plate_lag")
+
+
+def draw_laws(rng: np.random.Generator) -> dict:
+    """The truth's contact laws: stiffness, damping and friction drawn around the defaults."""
+    return {"k_heel": float(np.exp(rng.uniform(np.log(1.5e8), np.log(4e8)))),
+            "k_meta": float(np.exp(rng.uniform(np.log(4e8), np.log(9e8)))),
+            "damping": float(rng.uniform(0.5, 1.0)), "mu": float(rng.uniform(0.5, 0.8))}
+
+
+def draw_effect(effect: str, rng: np.random.Generator) -> dict:
+    """The size of one effect. midfoot: a sphere under the arch, between 40 and 65 % of the way from
+    the heel sphere to the metatarsal one, its lowest point 0.5-2.5 mm below the line under the
+    two (a low arch carries in mid-stance); toe: a toe on an MTP spring of 10-40 N m/rad; plate_lag:
+    the plate's clock 8-20 ms behind or ahead of the markers'."""
+    if effect == "none":
+        return {}
+    if effect == "midfoot":
+        return {"k_mid_N_m3": float(np.exp(rng.uniform(np.log(1.5e8), np.log(5e8)))),
+                "along": float(rng.uniform(0.4, 0.65)), "below_sole_mm": float(rng.uniform(0.5, 2.5))}
+    if effect == "toe":
+        (tx, ty), _ = eiv.default_toe()
+        return {"k_toe_N_m3": float(np.exp(rng.uniform(np.log(1e8), np.log(4e8)))),
+                "k_mtp_N_m_rad": float(rng.uniform(10.0, 40.0)),
+                "toe_centre_from_mtp_m": [float(tx + rng.uniform(-0.01, 0.01)), float(ty + rng.uniform(-0.002, 0.002))]}
+    if effect == "plate_lag":
+        return {"plate_lag_s": float(rng.choice([-1.0, 1.0]) * rng.uniform(0.008, 0.020))}
+    raise ValueError(f"effect must be one of {EFFECTS}, got {effect!r}")
+
+
+def add_effect(effect: str, size: dict):
+    """The transformation of the truth's start physics that puts the effect in (None: none)."""
+    if effect == "midfoot":
+        def midfoot(ph: eiv.Physics) -> eiv.Physics:
+            rh, rm = eiv.radii()
+            rmid = eiv.foot("foot_rigid3").base_params["midfoot_radius"]
+            u = size["along"]
+            x = ph.heel[0] + u * (ph.meta[0] - ph.heel[0])
+            sole = (1 - u) * (ph.heel[1] - rh) + u * (ph.meta[1] - rm)  # the line under the two spheres
+            return ph.with_midfoot(size["k_mid_N_m3"], (x, sole + rmid - 1e-3 * size["below_sole_mm"]))
+        return midfoot
+    if effect == "toe":
+        return lambda ph: ph.with_toes(size["k_toe_N_m3"], size["k_mtp_N_m_rad"], tuple(size["toe_centre_from_mtp_m"]))
+    return None
+
+
+def effect_size(truth: Truth, effect: str, size: dict) -> dict:
+    """How far the effect moves the truth's own signals (the same path with and without it): the
+    stance's normal force and COP. What the base's corrections absorb is measured by the bench."""
+    t, f = truth.t, truth.forces
+    if effect == "none":
+        other = f
+    elif effect == "plate_lag":
+        other = lagged(t, f, -size["plate_lag_s"])  # the unlagged plate, seen from the lagged one
+    else:
+        other, _ = eiv.contact_forces(truth.physics.base(), truth.states[:, [0, 1, 2, 4, 5, 6]] if truth.physics.toes
+                                      else truth.states)
+        other = other[:, :3]
+    w = truth.path.weight_n
+    stance = (t >= truth.path.t_on) & (t <= truth.path.t_off)
+    loaded = stance & (f[:, 1] > 0.1 * w) & (other[:, 1] > 0.1 * w)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        dcop = f[:, 2] / f[:, 1] - other[:, 2] / other[:, 1]
+    return {"normal_rms_pct_bw": 100 * float(np.sqrt(np.mean((f[stance, 1] - other[stance, 1]) ** 2))) / w,
+            "cop_rms_mm": 1e3 * float(np.sqrt(np.mean(dcop[loaded] ** 2))) if loaded.any() else 0.0}
+
+
+def effect_case(effect: str, path_name: str, seed: int) -> tuple[FootRecording, dict]:
+    """One SYNTHETIC stance with a concealed effect (or none): laws, effect size and lab drawn from
+    the seed, the truth built on a real path with the effect in it. The recording never says which
+    effect it holds; the returned key does (for gaitsim synth's key file and the bench)."""
+    if effect not in EFFECTS:
+        raise ValueError(f"effect must be one of {EFFECTS}, got {effect!r}")
+    rng = np.random.default_rng([seed, PATHS.index(path_name), EFFECTS.index(effect)])
+    laws = draw_laws(rng)
+    size = draw_effect(effect, rng)
+    truth = make_truth(real_path(path_name), **laws, effect=add_effect(effect, size))
+    lab = draw_lab(rng)
+    rec, out = measure(truth, lab, rng, f"stance_{rng.integers(1 << 30):09d}", lag_s=size.get("plate_lag_s", 0.0))
+    key = {"effect": effect, "size": size, "laws": laws, "path": path_name, "seed": seed,
+           "effect_on_truth": effect_size(truth, effect, size), "truth_physics": truth.physics.as_dict(),
+           "truth_vs_real": truth.notes, "lab": out["lab"], "offsets_N": out["offsets_N"],
+           "normal_noise_rms_pct_bw": out["normal_noise_rms_pct_bw"]}
+    return rec, key

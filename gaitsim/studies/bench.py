@@ -417,3 +417,93 @@ def format_foot_recovery(r: dict) -> str:
                  + f" over {r['mu_identified_cases']} case(s) that slide (target {t['mu_error']:g}); "
                  f"{r['wall_s_per_case']:.1f} s per case (median)")
     return "\n".join(lines)
+
+
+DIAGNOSE_TARGETS = {"accuracy": 0.9, "false_alarm_rate": 0.1, "wall_s_per_case": 60.0}
+
+
+def _diagnose_case(job: tuple) -> dict:
+    """One blind case: a SYNTHETIC stance with a concealed effect, diagnosed from the recording alone."""
+    import time
+
+    from ..foot import synth
+    from ..diagnose import diagnose
+
+    effect, path, seed = job
+    rec, key = synth.effect_case(effect, path, seed)
+    t0 = time.perf_counter()
+    d = diagnose([rec])
+    wall = time.perf_counter() - t0
+    named = d.added[0] if d.added else ("undetermined" if d.undetermined else "none")
+    right = [c for c in d.candidates if c.name == effect and c.accepted]
+    return {"effect": effect, "path": path, "seed": seed, "named": named, "added": d.added,
+            "undetermined": d.undetermined, "wall_s": wall, "effect_size": key["size"],
+            "effect_on_truth": key["effect_on_truth"], "residual_variance": d.residual_variance,
+            "base_errors": d.base_errors, "final_errors": d.final_errors,
+            "validation_improved": (bool(right[0].validation_after["cop_rmse_cm"] < right[0].validation_before["cop_rmse_cm"])
+                                    if right else None),
+            "candidates": [{"name": c.name, "round": c.round, "statistic": c.statistic, "threshold": c.threshold,
+                            "validation_gain": c.validation_gain, "accepted": c.accepted} for c in d.candidates],
+            "noise_pct_bw": key["normal_noise_rms_pct_bw"]}
+
+
+def bench_diagnose(effects=None, paths=("csu1", "csu2", "winter"), seeds=(1, 2), jobs: int = 2, progress=None) -> dict:
+    """Blind diagnoses of SYNTHETIC stances (gaitsim.foot.synth.effect_case): every effect and the null
+    case on each real ankle path and seed, on `jobs` processes (one BLAS thread each), and the
+    confusion matrix of what was named first against what was concealed."""
+    import concurrent.futures as cf
+    import multiprocessing as mp
+
+    from ..diagnose import CATALOG
+    from ..foot.synth import EFFECTS
+
+    effects = tuple(effects or EFFECTS)
+    work = [(e, p, s) for e in effects for p in paths for s in seeds]
+    say = progress or (lambda m: None)
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[var] = "1"  # the children start with one BLAS thread each
+    cases = []
+    with cf.ProcessPoolExecutor(max_workers=max(1, jobs), mp_context=mp.get_context("spawn")) as pool:
+        futures = {pool.submit(_diagnose_case, job): job for job in work}
+        for fut in cf.as_completed(futures):
+            c = fut.result()
+            cases.append(c)
+            say(f"[{len(cases)}/{len(work)}] {c['effect']} on {c['path']} seed {c['seed']}: named {c['named']} "
+                f"({c['wall_s']:.0f} s)")
+    cases.sort(key=lambda c: (effects.index(c["effect"]), c["path"], c["seed"]))
+    labels = [e.name for e in CATALOG] + ["none", "undetermined"]
+    confusion = {e: {lab: sum(1 for c in cases if c["effect"] == e and c["named"] == lab) for lab in labels} for e in effects}
+    effect_cases = [c for c in cases if c["effect"] != "none"]
+    null_cases = [c for c in cases if c["effect"] == "none"]
+    right = [c for c in effect_cases if c["named"] == c["effect"]]
+    wrong = [c for c in cases if c["named"] not in ("none", "undetermined", c["effect"])]
+    return {"synthetic": True, "accuracy": len(right) / len(effect_cases) if effect_cases else float("nan"),
+            "false_alarm_rate": (sum(1 for c in null_cases if c["added"]) / len(null_cases)) if null_cases else float("nan"),
+            "wrong_claim_rate": len(wrong) / len(cases), "undetermined_rate": sum(1 for c in cases if c["undetermined"]) / len(cases),
+            "improved_when_right": sum(1 for c in right if c["validation_improved"]) / len(right) if right else float("nan"),
+            "confusion": confusion, "labels": labels, "cases": cases,
+            "wall_s_per_case": float(np.median([c["wall_s"] for c in cases])),
+            "wall_s_max": float(max(c["wall_s"] for c in cases)), "targets": DIAGNOSE_TARGETS,
+            "paths": list(paths), "seeds": list(seeds), "effects": list(effects)}
+
+
+def format_diagnose(r: dict) -> str:
+    labels = r["labels"]
+    lines = ["SYNTHETIC concealed-effect stances (gaitsim synth), diagnosed blind from each recording alone",
+             "| concealed \\ named first | " + " | ".join(labels) + " |", "|---|" + "---|" * len(labels)]
+    for e, row in r["confusion"].items():
+        lines.append(f"| {e} | " + " | ".join(str(row[lab]) for lab in labels) + " |")
+    lines += ["", "| effect | path | seed | size | on the truth: normal (% BW) / COP (mm) | base fit: normal (% BW) / COP "
+              "(cm), variance | named | s |", "|---|---|---|---|---|---|---|---|"]
+    for c in r["cases"]:
+        size = ", ".join(f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}" for k, v in c["effect_size"].items()) or "-"
+        b = c["base_errors"]
+        lines.append(f"| {c['effect']} | {c['path']} | {c['seed']} | {size} | {c['effect_on_truth']['normal_rms_pct_bw']:.1f} / "
+                     f"{c['effect_on_truth']['cop_rms_mm']:.1f} | {b['normal_rmse_pct_bw']:.2f} / {b['cop_rmse_cm']:.2f}, "
+                     f"{c['residual_variance']:.2f} | {c['named']} | {c['wall_s']:.0f} |")
+    t = r["targets"]
+    lines.append(f"accuracy {r['accuracy']:.2f} (target >= {t['accuracy']}), false alarms {r['false_alarm_rate']:.2f} "
+                 f"(target <= {t['false_alarm_rate']}), wrong claims {r['wrong_claim_rate']:.2f}, undetermined "
+                 f"{r['undetermined_rate']:.2f}, validation improved when right {r['improved_when_right']:.2f}; "
+                 f"{r['wall_s_per_case']:.0f} s per case (median; max {r['wall_s_max']:.0f}; target {t['wall_s_per_case']:g})")
+    return "\n".join(lines)

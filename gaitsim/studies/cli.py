@@ -68,6 +68,18 @@ def _bench(args) -> int:
                                      progress=None if args.json else lambda m: print(m, file=sys.stderr, flush=True))
         print(json.dumps(plain(result), indent=2) if args.json else format_foot_recovery(result))
         return 0
+    if args.what == "diagnose":
+        from .bench import bench_diagnose, format_diagnose
+
+        seeds = tuple(range(1, args.seeds + 1))
+        if not args.json:
+            print(f"gaitsim bench diagnose: SYNTHETIC stances, every effect and the null case on {len(args.paths)} real "
+                  f"ankle paths x {len(seeds)} seeds, diagnosed blind on {args.jobs} processes (about a minute each) ...",
+                  file=sys.stderr)
+        result = bench_diagnose(paths=tuple(args.paths), seeds=seeds, jobs=args.jobs,
+                                progress=None if args.json else lambda m: print(m, file=sys.stderr, flush=True))
+        print(json.dumps(plain(result), indent=2) if args.json else format_diagnose(result))
+        return 0
     if args.what == "kernels":
         if not args.json:
             print("gaitsim bench kernels: timing the C kernels, then deriving, emitting and compiling "
@@ -91,10 +103,12 @@ def add_commands(sub) -> None:
     p.set_defaults(func=_passive)
 
     p = sub.add_parser("bench", help="benchmarks with their peers measured in the same run")
-    p.add_argument("what", choices=["kernels", "drop", "walk", "foot-recovery"])
-    p.add_argument("--seeds", type=int, default=2, help="foot-recovery: labs (seeds 0..N-1) per real ankle path")
+    p.add_argument("what", choices=["kernels", "drop", "walk", "foot-recovery", "diagnose"])
+    p.add_argument("--seeds", type=int, default=2,
+                   help="foot-recovery: labs (seeds 0..N-1) per real ankle path; diagnose: seeds 1..N per effect and path")
+    p.add_argument("--jobs", type=int, default=2, help="diagnose: cases run at once (one process each)")
     p.add_argument("--paths", nargs="+", default=["csu1", "csu2", "winter"], choices=["csu1", "csu2", "winter"],
-                   help="foot-recovery: the real ankle paths the synthetic truths are driven by")
+                   help="foot-recovery, diagnose: the real ankle paths the synthetic truths are driven by")
     p.add_argument("--no-prescribed", action="store_true", help="foot-recovery: skip the prescribed-kinematics peer")
     p.add_argument("--hide-chain", action="store_true",
                    help="foot-recovery: drop the lab's filters from the headers, as an unseen lab's files come")

@@ -1,0 +1,125 @@
+"""The catalog of the diagnosis: model transformations the errors-in-variables fit can carry,
+each with its physical (or measurement) explanation and the signature it leaves in the base's
+residual, and how each is fitted from the current model's solution."""
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ..foot import eiv
+
+QUICK_NFEV = 30  # each start of an entry's quick refit
+LAG_START_S = 0.010  # the plate lag's fits start this far on either side of zero
+
+
+@dataclass(frozen=True)
+class Entry:
+    """One model transformation of the catalog."""
+    name: str
+    kind: str  # "physics" or "measurement"
+    explanation: str
+    signature: str  # what it leaves in the base's residual
+    parameters: tuple  # (name, lower, upper, unit)
+    excludes: tuple = ()  # entries it cannot be combined with (no generated model has both)
+
+
+CATALOG = (
+    Entry("midfoot", "physics",
+          "a third contact sphere under the lateral arch (foot_rigid3): a low arch or a soft mid-foot carries load in "
+          "mid-stance that the heel and metatarsal spheres must otherwise carry",
+          "in mid-stance the base's normal force misses while the COP is under the mid-foot, and its COP is pulled "
+          "towards the heel or the metatarsal head",
+          (("k_mid", 1e5, 1e10, "N/m^3"), ("mid_x", eiv.MID_LOWER[1], eiv.MID_UPPER[1], "m, foot frame"),
+           ("mid_y", eiv.MID_LOWER[2], eiv.MID_UPPER[2], "m, foot frame")), ("toe",)),
+    Entry("toe", "physics",
+          "a toe segment on a spring-damper MTP joint at the metatarsal head (foot_toe): the toes carry load in "
+          "push-off and hold the COP ahead of the metatarsal head after the heel rises",
+          "in push-off and toe-off the base's COP lags behind the recorded one (the recorded COP ahead of the "
+          "metatarsal head) and its normal force ends early",
+          (("k_toe", 1e5, 1e10, "N/m^3"), ("k_mtp", 0.01, 500.0, "N m/rad"),
+           ("toe_x", eiv.TOE_LOWER[2], eiv.TOE_UPPER[2], "m from the MTP joint"),
+           ("toe_y", eiv.TOE_LOWER[3], eiv.TOE_UPPER[3], "m from the MTP joint")), ("midfoot",)),
+    Entry("plate_lag", "measurement",
+          "a time lag between the force plate and the motion capture (unsynchronised clocks or a filter's delay): "
+          "the plate's record at t holds the force of t - lag",
+          "errors of opposite sign where the force rises and where it falls (heel strike against push-off), a COP "
+          "error that follows the COP's speed",
+          (("plate_lag", eiv.LAG_LOWER[0], eiv.LAG_UPPER[0], "s"),)),
+)
+BY_NAME = {e.name: e for e in CATALOG}
+FIT_ORDER = ("plate_lag", "midfoot", "toe")  # cheapest first: a better valley an entry shows is found early
+# What would tell two entries apart when the data cannot
+SEPARATES = {frozenset(("midfoot", "toe")): "a pressure insole or a plate under the forefoot alone (where the load is "
+                                             "carried), or a marker on the hallux (the toe's angle)",
+             frozenset(("midfoot", "plate_lag")): "a synchronisation pulse recorded by both the plate and the cameras",
+             frozenset(("toe", "plate_lag")): "a synchronisation pulse recorded by both the plate and the cameras, "
+                                              "or a marker on the hallux"}
+
+
+def _best(fits: list) -> eiv.LocalFit:
+    return min(fits, key=lambda f: f.cost)
+
+
+def fit_entry(name: str, models: list, current: eiv.LocalFit, opt: eiv.EIVOptions, say) -> tuple[eiv.LocalFit, list]:
+    """The entry added to the current model and fitted from its solution: a few quick starts, the
+    best refined. Returns the fit and the models it was fitted on (foot_toe has its own)."""
+    ph0, locs0 = current.physics, [loc.copy() for loc in current.locals]
+    quick = replace(opt, max_nfev=QUICK_NFEV)
+    full = replace(opt, max_nfev=opt.stage_nfev[1])
+    if name == "midfoot":
+        rh, rm = eiv.radii()
+        rmid = eiv.foot("foot_rigid3").base_params["midfoot_radius"]
+        starts = [ph0.with_midfoot(np.exp(eiv.MID_LOWER[0]), (0.5 * (ph0.heel[0] + ph0.meta[0]), ph0.meta[1]))]  # nested
+        for u in (0.35, 0.5, 0.65):
+            x = ph0.heel[0] + u * (ph0.meta[0] - ph0.heel[0])
+            sole = (1 - u) * (ph0.heel[1] - rh) + u * (ph0.meta[1] - rm)
+            starts.append(ph0.with_midfoot(2e8, (x, sole + rmid)))
+        tried = [eiv.local_fit(models, quick, st, locs0) for st in starts]
+        best = _best(tried)
+        return eiv.local_fit(models, full, best.physics, best.locals), models
+    if name == "plate_lag":
+        # From the current solution the corrections have absorbed the lag: a lag started there meets
+        # them doubled and returns to zero (measured: a true 11.5 ms lag fitted as 4 ms at a higher
+        # cost). So the staged fit starts again from the recorded path, on either side of zero.
+        tried = [eiv.local_fit(models, quick, ph0.with_lag(0.0), locs0)]
+        tried += [eiv.staged_fit(models, ph0.with_lag(lag), opt) for lag in (-LAG_START_S, LAG_START_S)]
+        best = _best(tried)
+        return eiv.local_fit(models, full, best.physics, best.locals), models
+    if name == "toe":
+        # the toe stage of the foot fit, shortened: two loaded starts, a shorter last refinement
+        # The hindfoot is free here: the base's spheres moved to absorb what the toe carries, and held
+        # there the toe cannot take it back (measured on a toe truth: the toe fit ended above the base).
+        # The blocked cross-validation guards against what freeing it costs on a single stance.
+        toe_opt = replace(opt, model="foot_toe", mtp_stiffness_grid=(0.01, 10.0, 30.0), toe_final_nfev=80,
+                          toe_holds_hindfoot=False)
+        toe_models = [eiv.StanceModel(m.d, toe_opt) for m in models]
+        for tm, m in zip(toe_models, models):
+            tm.row_weight = m.row_weight
+        rigid = eiv.EIVResult(ph0, locs0, models, cost=current.cost)
+        return eiv.toe_stage(toe_models, rigid, toe_opt, say), toe_models
+    raise ValueError(f"no catalog entry {name!r}; the catalog: {[e.name for e in CATALOG]}")
+
+
+def without_entry(name: str, res: eiv.LocalFit, models: list) -> tuple[eiv.Physics, list]:
+    """An entry's solution with the entry taken out (the physics and corrections it ended with)."""
+    ph = res.physics
+    if name == "midfoot":
+        return replace(ph, k_mid=None, mid=None), [loc.copy() for loc in res.locals]
+    if name == "plate_lag":
+        return replace(ph, lag_s=None), [loc.copy() for loc in res.locals]
+    if name == "toe":
+        return (replace(ph, k_toe=None, k_mtp=None, toe=None),
+                [loc[:eiv.HEAD + 3 * m.K].copy() for loc, m in zip(res.locals, models)])
+    raise ValueError(name)
+
+
+def list_catalog() -> str:
+    lines = []
+    for e in CATALOG:
+        params = ", ".join(f"{n} [{lo:g}, {hi:g}] {unit}" for n, lo, hi, unit in e.parameters)
+        lines.append(f"{e.name} ({e.kind}): {e.explanation}.\n    signature: {e.signature}.\n    parameters: {params}")
+    lines.append("already in the base (never a candidate): the plate's zero offsets (Fx, Fy) and, on a treadmill, the "
+                 "belt speed's error are estimated with every fit; an offset of the driving ankle point in the foot is "
+                 "taken up exactly by the fitted sphere centres")
+    return "\n".join(lines)

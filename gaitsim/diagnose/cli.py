@@ -1,0 +1,96 @@
+"""Diagnosis commands: the mismatch diagnosis of foot fits, and the SYNTHETIC concealed-effect stances that prove it."""
+from __future__ import annotations
+
+import json
+import sys
+
+from ..core.reports import plain
+
+TITLE = "diagnose (gaitsim/diagnose): where a foot model misses, which physics it left out"
+SYNTH_EFFECTS = ["none", "midfoot", "toe", "plate_lag"]  # foot.synth.EFFECTS, without importing it
+
+
+def _diagnose(args) -> int:
+    from pathlib import Path
+
+    from ..foot.recording import by_subject, read_recordings
+    from .catalog import list_catalog
+    from .decide import diagnose
+    from .figures import figures
+
+    if args.list_catalog:
+        print(list_catalog())
+        return 0
+    if not args.recordings:
+        print("gaitsim: diagnose needs recording files or folders (or --list-catalog)", file=sys.stderr)
+        return 2
+    recordings = read_recordings(args.recordings)
+    groups = list(by_subject(recordings).values())
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    say = (lambda m: None) if args.json else (lambda m: print(f"  {m}", file=sys.stderr, flush=True))
+    reports = []
+    for group in groups:
+        bar = None
+        if not args.json:
+            from tqdm import tqdm
+
+            def bar(items):
+                return tqdm(items, desc="candidates", unit="entry", file=sys.stderr, leave=False)
+        d = diagnose(group, base=args.base, catalog=args.catalog, progress=say, candidates_bar=bar)
+        stem = "+".join(r.name for r in group)
+        d.figures = figures(d, group, out, stem)
+        report = d.as_dict()
+        reports.append(report)
+        if not args.json:
+            print(d.text())
+            print(f"figures: {', '.join(d.figures)}")
+    text = json.dumps(plain(reports if len(reports) > 1 else reports[0]), indent=2)
+    (out / "diagnosis.json").write_text(text)
+    if args.json:
+        print(text)
+    else:
+        print(f"wrote {out / 'diagnosis.json'}")
+    return 0
+
+
+def _synth(args) -> int:
+    from pathlib import Path
+
+    from ..foot.synth import effect_case
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    keys = Path(args.keys) if args.keys else out.parent / f"{out.name}_keys"
+    keys.mkdir(parents=True, exist_ok=True)
+    for seed in range(args.seed, args.seed + args.count):
+        rec, key = effect_case(args.effect, args.path, seed)
+        path = rec.write(out / f"{rec.name}.csv")
+        (keys / f"{rec.name}.json").write_text(json.dumps(plain(key), indent=2))
+        print(f"wrote {path} (SYNTHETIC; its truth in {keys / (rec.name + '.json')})")
+    return 0
+
+
+def add_commands(sub) -> None:
+    p = sub.add_parser("diagnose", help="where a foot model misses a recording, which physics it left out, added and validated")
+    p.add_argument("recordings", nargs="*", metavar="RECORDING",
+                   help="recording files or folders in the gaitsim foot format; stances of one '# subject:' are "
+                        "diagnosed together")
+    p.add_argument("--base", default="foot_rigid2", choices=["foot_rigid2"],
+                   help="the model the catalog's entries are added to (volumetric contact, Coulomb friction)")
+    p.add_argument("--catalog", nargs="+", default=None, metavar="ENTRY",
+                   help="only these catalog entries (default: all; see --list-catalog)")
+    p.add_argument("--list-catalog", action="store_true", help="print each catalog entry and its explanation")
+    p.add_argument("--json", action="store_true", help="print the JSON report (stdout stays JSON only)")
+    p.add_argument("--out", default="out/diagnose", help="folder for the JSON report and the figures")
+    p.set_defaults(func=_diagnose)
+
+    p = sub.add_parser("synth", help="SYNTHETIC stances with a concealed effect of the diagnosis catalog (or none)")
+    p.add_argument("--effect", required=True, choices=SYNTH_EFFECTS)
+    p.add_argument("--seed", type=int, default=0, help="first seed: laws, effect size and lab are drawn from it")
+    p.add_argument("--count", type=int, default=1, help="how many stances (seeds seed .. seed + count - 1)")
+    p.add_argument("--path", default="csu1", choices=["csu1", "csu2", "winter"],
+                   help="the real ankle path of ../shared/data that drives the truth")
+    p.add_argument("--out", default="out/synth", help="folder for the recordings (they never say their effect)")
+    p.add_argument("--keys", default=None, help="folder for the truth files (default: OUT_keys beside OUT)")
+    p.set_defaults(func=_synth)

@@ -1,0 +1,136 @@
+"""The mismatch diagnosis (gaitsim.diagnose) on SYNTHETIC stances with a concealed effect
+(gaitsim.foot.synth.effect_case): truths richer than the base, driven by a real ankle path from
+../shared/data/csu-hmc-leg2d-treadmill-walk, recorded through a simulated lab. Each case is
+diagnosed from its recording alone; the key is only read to check the answer. The cases are the
+first seed tried for each effect (seed 1 on csu1), not picked by their outcome."""
+import json
+
+import numpy as np
+import pytest
+
+from gaitsim import diagnose
+from gaitsim.core.datafolder import data_dir
+from gaitsim.diagnose import decide
+from gaitsim.foot import eiv, synth
+
+needs_data = pytest.mark.skipif(not data_dir().is_dir(), reason=f"recordings folder {data_dir()} absent (set GAITSIM_DATA)")
+# The toe entry is left out here: its fit does not yet find a concealed toe (the closing note of
+# the issue); the two others are the cheap part of the catalog.
+QUICK = ("plate_lag", "midfoot")
+
+
+@pytest.fixture(scope="module")
+def cases():
+    return {effect: synth.effect_case(effect, "csu1", 1) for effect in ("none", "midfoot", "plate_lag")}
+
+
+@needs_data
+def test_synthetic_files_never_say_their_effect(cases, tmp_path):
+    for effect, (rec, key) in cases.items():
+        assert key["effect"] == effect
+        path = rec.write(tmp_path / f"{rec.name}.csv")
+        text = path.read_text()
+        assert "SYNTHETIC" in text
+        for name in ("midfoot", "plate_lag", "toe", "lag", "effect"):
+            assert name not in text.lower(), f"{effect}: the recording mentions {name!r}"
+    sizes = {e: k["effect_on_truth"] for e, (_, k) in cases.items()}
+    assert sizes["none"]["normal_rms_pct_bw"] == 0.0
+    assert sizes["midfoot"]["normal_rms_pct_bw"] > 3.0 and sizes["plate_lag"]["cop_rms_mm"] > 5.0
+
+
+@needs_data
+def test_the_null_case_is_left_alone(cases):
+    rec, _ = cases["none"]
+    d = diagnose.diagnose([rec], catalog=QUICK)
+    assert d.added == [] and d.undetermined == []
+    assert d.residual_variance < 1.5
+    assert "nothing passed" in d.text()
+
+
+@needs_data
+def test_a_concealed_midfoot_is_named_added_and_validated(cases):
+    rec, key = cases["midfoot"]
+    d = diagnose.diagnose([rec], catalog=QUICK)
+    assert d.added == ["midfoot"], d.text()
+    mid = next(c for c in d.candidates if c.name == "midfoot" and c.accepted)
+    assert mid.statistic > mid.threshold and mid.validation_gain > decide.VALIDATION_SE
+    # held out, the COP and friction the fit did not see are predicted better with the mid-foot
+    assert mid.validation_after["cop_rmse_cm"] < mid.validation_before["cop_rmse_cm"]
+    assert d.final_errors["cop_rmse_cm"] < d.base_errors["cop_rmse_cm"]
+    assert d.final_physics["model"] == "foot_rigid3"
+
+
+@needs_data
+def test_a_plate_lag_is_named_as_measurement_with_its_size(cases):
+    rec, key = cases["plate_lag"]
+    d = diagnose.diagnose([rec], catalog=QUICK)
+    assert d.added[:1] == ["plate_lag"], d.text()
+    lag = next(c for c in d.candidates if c.name == "plate_lag" and c.accepted)
+    assert lag.kind == "measurement"
+    assert abs(d.final_physics["plate_lag_s"] - key["size"]["plate_lag_s"]) < 0.004
+
+
+@needs_data
+def test_a_recording_with_gaps_is_diagnosed(cases):
+    rec, _ = cases["none"]
+    keep = np.ones(len(rec.time_s), dtype=bool)
+    n = len(keep)
+    keep[n // 3: n // 3 + 6] = False  # 30 ms of stance lost, and a dropped sample in swing
+    keep[5] = False
+    cut = type(rec)(rec.name + "_gaps", rec.body_mass_kg, rec.side, rec.source,
+                    *(getattr(rec, k)[keep] for k in ("time_s", "ankle_x_m", "ankle_y_m", "foot_angle_rad", "grf_x_N",
+                                                       "grf_y_N", "cop_x_m")), meta=dict(rec.meta))
+    d = diagnose.diagnose([cut], catalog=("midfoot",))
+    assert d.added == []
+    assert np.isfinite(d.base_errors["normal_rmse_pct_bw"]) and d.base_errors["normal_rmse_pct_bw"] < 1.0
+
+
+def test_a_malformed_recording_fails_naming_file_and_line(tmp_path, capsys):
+    from gaitsim.cli import main
+
+    bad = tmp_path / "bad.csv"
+    bad.write_text("# gaitsim foot recording v1\n# body_mass_kg: 70\n# side: right\n"
+                   "time_s,ankle_x_m,ankle_y_m,foot_angle_rad,grf_x_N,grf_y_N\n0,0,0.1,0,0,0\n0.01,0,0.1,zero,0,0\n")
+    assert main(["diagnose", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert str(bad) in err and "line 6" in err and "foot_angle_rad" in err
+
+
+def test_the_catalog_lists_every_entry_with_its_explanation(capsys):
+    from gaitsim.cli import main
+    from gaitsim.diagnose.cli import SYNTH_EFFECTS
+
+    assert main(["diagnose", "--list-catalog"]) == 0
+    out = capsys.readouterr().out
+    for entry in diagnose.CATALOG:
+        assert f"{entry.name} ({entry.kind})" in out
+    assert tuple(SYNTH_EFFECTS) == synth.EFFECTS
+    assert set(synth.EFFECTS) - {"none"} == {e.name for e in diagnose.CATALOG}
+
+
+def test_an_unknown_catalog_entry_is_refused():
+    with pytest.raises(ValueError, match="not in the catalog"):
+        diagnose.diagnose([], catalog=("rolling",))
+
+
+@needs_data
+def test_synth_writes_recordings_and_keys_apart(tmp_path, capsys):
+    from gaitsim.cli import main
+
+    out = tmp_path / "cases"
+    assert main(["synth", "--effect", "plate_lag", "--seed", "3", "--out", str(out)]) == 0
+    (csv,) = out.glob("*.csv")
+    (key,) = (tmp_path / "cases_keys").glob("*.json")
+    assert csv.stem == key.stem and json.loads(key.read_text())["effect"] == "plate_lag"
+    assert "plate_lag" not in csv.read_text()
+
+
+def test_physics_groups_round_trip_through_their_vector():
+    ph = eiv.Physics(2e8, 5e8, 0.5, 0.6, (-0.01, -0.07), (0.17, -0.05))
+    for extended in (ph.with_midfoot(1e8, (0.08, -0.06)).with_lag(0.01), ph.with_toes(1e8, 20.0).with_lag(-0.02), ph):
+        back = extended.with_vector(extended.vector())
+        assert back.names == extended.names and np.allclose(back.vector(), extended.vector())
+        lo, hi = extended.bounds()
+        assert len(lo) == len(hi) == len(extended.names) == len(extended.steps())
+    with pytest.raises(ValueError, match="both a toe"):
+        ph.with_toes(1e8, 20.0).with_midfoot(1e8, (0.08, -0.06))
