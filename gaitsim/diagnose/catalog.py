@@ -57,6 +57,17 @@ SEPARATES = {frozenset(("midfoot", "toe")): "a pressure insole or a plate under 
                                               "or a marker on the hallux"}
 
 
+def too_small(name: str, ph: eiv.Physics, models: list) -> str:
+    """Why a fitted entry is below what the recording can resolve (empty when it is not): a plate
+    lag shorter than one sample of the record is within the record's own timing (its samples, and
+    the interpolation of markers and plate onto them), and labs synchronise to a frame."""
+    if name == "plate_lag":
+        dt = min(float(np.median(np.diff(m.d.t))) for m in models)
+        if abs(ph.lag_s) < dt:
+            return f"a lag of {1e3 * ph.lag_s:.1f} ms, shorter than one sample of the record ({1e3 * dt:.1f} ms)"
+    return ""
+
+
 def _best(fits: list) -> eiv.LocalFit:
     return min(fits, key=lambda f: f.cost)
 

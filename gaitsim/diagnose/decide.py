@@ -42,7 +42,7 @@ import numpy as np
 
 from ..foot import eiv
 from ..foot.recording import FootRecording
-from .catalog import BY_NAME, CATALOG, FIT_ORDER, SEPARATES, fit_entry, without_entry
+from .catalog import BY_NAME, CATALOG, FIT_ORDER, SEPARATES, fit_entry, too_small, without_entry
 from .locate import errors_of, locate
 
 BLOCK_S = 0.040  # held-out blocks of the blocked cross-validation
@@ -71,6 +71,7 @@ class Candidate:
     accepted: bool = False
     parameters: dict = field(default_factory=dict)
     cost: float = float("nan")
+    reference_cost: float = float("nan")  # the model without it: the current one, or refitted from its solution
     fit_s: float = 0.0
     round: int = 1
     note: str = ""
@@ -284,16 +285,19 @@ def diagnose(recordings: list[FootRecording], base: str = "foot_rigid2", catalog
             t1 = time.perf_counter()
             say(f"round {round_}: {name} ...")
             res, res_models = fit_entry(name, current_models, current, opt, say)
-            row = (name, res, res_models, time.perf_counter() - t1)
-            fits.append(row)
-            kept[name] = row
             # An entry's gain counts against the best model without it that we know: the current model
             # refitted from the entry's own solution with the entry taken out. A fit that found a lower
             # valley of the corrections through an entry is the optimizer's gain, not the entry's
-            # (measured: a lag on a null case escaped a sticking friction valley, 4x lower cost).
-            if res.cost < current.cost - 1.0 and base_refits < 1:
+            # (measured: a lag on a null case escaped a sticking friction valley, 4x lower cost; on
+            # CSU a "lag" of 0.2 ms gained 28).
+            null = None
+            if res.cost < current.cost - 1.0:
                 ph_null, locs_null = without_entry(name, res, res_models)
                 null = eiv.local_fit(current_models, replace(opt, max_nfev=opt.stage_nfev[1]), ph_null, locs_null)
+            row = (name, res, res_models, time.perf_counter() - t1, null)
+            fits.append(row)
+            kept[name] = row
+            if null is not None and base_refits < 1:
                 if null.cost < current.cost - 1.0:
                     base_refits += 1
                     say(f"round {round_}: the current model refitted from {name}'s solution without it: cost "
@@ -306,43 +310,54 @@ def diagnose(recordings: list[FootRecording], base: str = "foot_rigid2", catalog
                     break
         if restart:
             continue
-        for name, res, res_models, fit_s in fits:
+        for name, res, res_models, fit_s, null in fits:
             entry = BY_NAME[name]
-            t1 = time.perf_counter() - fit_s
             k = len(entry.parameters)
-            cand = Candidate(name, entry.kind, k, round=round_)
+            cand = Candidate(name, entry.kind, k, round=round_, fit_s=fit_s)
             cand.cost = res.cost
-            cand.statistic = 2 * (current.cost - res.cost) / variance
+            reference = null if null is not None and null.cost < current.cost else current
+            cand.reference_cost = reference.cost
+            cand.statistic = 2 * (reference.cost - res.cost) / variance
             cand.threshold = k * np.log(max(n_eff, 2.0))
             cand.passes_criterion = bool(cand.statistic > cand.threshold)
             cand.parameters = {key: v for key, v in res.physics.as_dict().items()
                                if key not in current.physics.as_dict() or key == "model"}
-            if cand.passes_criterion:
-                say(f"round {round_}: {name} passes the criterion ({cand.statistic:.1f} > {cand.threshold:.1f}); "
-                    "blocked cross-validation ...")
-                before, after, drops = blocked_cv(current_models, current, res_models, res, opt)
-                cand.validation_before, cand.validation_after = before, after
-                se = float(np.std(drops, ddof=1) / np.sqrt(len(drops))) if len(drops) > 1 else np.inf
-                cand.validation_gain = float(np.mean(drops) / se) if se > 0 else 0.0
-                cand.passes_validation = bool(np.mean(drops) > 0 and cand.validation_gain > VALIDATION_SE)
-            cand.fit_s = time.perf_counter() - t1
-            tried.append((cand, res, res_models))
+            tried.append((cand, res, res_models, reference))
             candidates.append(cand)
-        passing = sorted([row for row in tried if row[0].passes_criterion and row[0].passes_validation],
-                         key=lambda row: -row[0].statistic)
-        if not passing:
+        # Cross-validated from the strongest criterion down: the first that passes is the best; after it
+        # only those close enough to tie with it (and not addable beside it) need their own
+        best, penalty = None, np.log(max(n_eff, 2.0))
+        for row in sorted([r for r in tried if r[0].passes_criterion], key=lambda r: -r[0].statistic):
+            cand, res, res_models, reference = row
+            if best is not None and (best[0].statistic - cand.statistic >= penalty
+                                     or cand.name not in BY_NAME[best[0].name].excludes):
+                cand.note = f"not cross-validated: {best[0].name} passed first"
+                continue
+            t1 = time.perf_counter()
+            say(f"round {round_}: {cand.name} passes the criterion ({cand.statistic:.1f} > {cand.threshold:.1f}); "
+                "blocked cross-validation ...")
+            before, after, drops = blocked_cv(current_models, reference, res_models, res, opt)
+            cand.validation_before, cand.validation_after = before, after
+            se = float(np.std(drops, ddof=1) / np.sqrt(len(drops))) if len(drops) > 1 else np.inf
+            cand.validation_gain = float(np.mean(drops) / se) if se > 0 else 0.0
+            cand.passes_validation = bool(np.mean(drops) > 0 and cand.validation_gain > VALIDATION_SE)
+            cand.fit_s += time.perf_counter() - t1
+            if not cand.passes_validation:
+                continue
+            small = too_small(cand.name, res.physics, res_models)
+            if small:
+                cand.note = f"below resolution: {small}"
+                continue
+            if best is None:
+                best = row
+                continue
+            undetermined = [best[0].name, cand.name]  # both pass, too close to tell, and not addable together
+            why = ("both pass, and their criteria differ by less than one parameter's penalty; what would separate "
+                   f"them: {SEPARATES.get(frozenset(undetermined), 'another recording of the same subject')}")
+            best[0].note = cand.note = "undetermined"
             break
-        best = passing[0]
-        if len(passing) > 1:
-            second = passing[1][0]
-            tie = best[0].statistic - second.statistic < np.log(max(n_eff, 2.0))
-            compatible = second.name not in BY_NAME[best[0].name].excludes
-            if tie and not compatible:
-                undetermined = [best[0].name, second.name]
-                why = ("both pass, and their criteria differ by less than one parameter's penalty; what would separate "
-                       f"them: {SEPARATES.get(frozenset(undetermined), 'another recording of the same subject')}")
-                best[0].note = second.note = "undetermined"
-                break
+        if best is None or undetermined:
+            break
         best[0].accepted = True
         added.append(best[0].name)
         current, current_models = best[1], best[2]
