@@ -55,8 +55,19 @@ def base_splines(rec: FootRecording):
         if len(_SPLINES) > 256:
             _SPLINES.clear()
         # smoothing by generalized cross-validation
-        _SPLINES[key] = [make_smoothing_spline(t, signal) for signal in signals]
+        _SPLINES[key] = [_smoothing_spline(t, signal) for signal in signals]
     return _SPLINES[key]
+
+
+def _smoothing_spline(t: np.ndarray, signal: np.ndarray):
+    """make_smoothing_spline of the signal less its mean, the mean added back to the coefficients
+    (B-splines sum to one): the solve's round-off then scales with the signal's variation, not with
+    its distance from the origin (an ankle 1 m along the lab at rest otherwise moved at 1e-10 m/s,
+    enough for the steep Coulomb law near zero slip to push with a few 1e-4 N)."""
+    mean = float(np.mean(signal))
+    sp = make_smoothing_spline(t, signal - mean)
+    sp.c = sp.c + mean
+    return sp
 
 
 def foot_states(rec: FootRecording) -> np.ndarray:
