@@ -4,6 +4,16 @@ from __future__ import annotations
 import numpy as np
 
 
+def write_report(path, value, echo: bool, wrote: str) -> None:
+    """A command's JSON report written to `path`; printed whole when `echo` (--json: stdout holds the
+    JSON only), else the one line `wrote`."""
+    import json
+
+    text = json.dumps(plain(value), indent=2)
+    path.write_text(text)
+    print(text if echo else wrote)
+
+
 def plain(value):
     """numpy numbers and arrays as JSON numbers and lists, NaN and infinities as null (JSON has no
     NaN: a bare NaN token breaks every strict reader)."""

@@ -79,13 +79,8 @@ def fit_entry(name: str, models: list, current: eiv.LocalFit, opt: eiv.EIVOption
     quick = replace(opt, max_nfev=QUICK_NFEV)
     full = replace(opt, max_nfev=opt.stage_nfev[1])
     if name == "midfoot":
-        rh, rm = eiv.radii()
-        rmid = eiv.foot("foot_rigid3").base_params["midfoot_radius"]
         starts = [ph0.with_midfoot(np.exp(eiv.MID_LOWER[0]), (0.5 * (ph0.heel[0] + ph0.meta[0]), ph0.meta[1]))]  # nested
-        for u in (0.35, 0.5, 0.65):
-            x = ph0.heel[0] + u * (ph0.meta[0] - ph0.heel[0])
-            sole = (1 - u) * (ph0.heel[1] - rh) + u * (ph0.meta[1] - rm)
-            starts.append(ph0.with_midfoot(2e8, (x, sole + rmid)))
+        starts += [ph0.with_midfoot(2e8, ph0.midfoot_under_sole(u, 0.0)) for u in (0.35, 0.5, 0.65)]
         tried = [eiv.local_fit(models, quick, st, locs0) for st in starts]
         best = _best(tried)
         return eiv.local_fit(models, full, best.physics, best.locals), models

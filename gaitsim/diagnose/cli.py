@@ -4,7 +4,7 @@ from __future__ import annotations
 import json
 import sys
 
-from ..core.reports import plain
+from ..core.reports import plain, write_report
 
 TITLE = "diagnose (gaitsim/diagnose): where a foot model misses, which physics it left out"
 SYNTH_EFFECTS = ["none", "midfoot", "toe", "plate_lag"]  # foot.synth.EFFECTS, without importing it
@@ -45,12 +45,8 @@ def _diagnose(args) -> int:
         if not args.json:
             print(d.text())
             print(f"figures: {', '.join(d.figures)}")
-    text = json.dumps(plain(reports if len(reports) > 1 else reports[0]), indent=2)
-    (out / "diagnosis.json").write_text(text)
-    if args.json:
-        print(text)
-    else:
-        print(f"wrote {out / 'diagnosis.json'}")
+    write_report(out / "diagnosis.json", reports if len(reports) > 1 else reports[0], args.json,
+                 f"wrote {out / 'diagnosis.json'}")
     return 0
 
 

@@ -137,8 +137,7 @@ class Diagnosis:
 
 def _rows_in_noise(m: eiv.StanceModel) -> float:
     """Effective number of force samples of a stance: its rows divided by their correlation length."""
-    n = len(m.d.t) * (2 + (m.d.cop is not None and m.opt.use_cop))
-    return float(n * m.force_w ** 2)
+    return float(_n_force_rows(m) * m.force_w ** 2)
 
 
 def force_sse(models: list, ph: eiv.Physics, locals_: list) -> float:
@@ -211,7 +210,7 @@ def blocked_cv(models_a: list, fit_a: eiv.LocalFit, models_b: list, fit_b: eiv.L
         for models, fit in ((models_a, fit_a), (models_b, fit_b)):
             for m, (_, held) in zip(models, masks):
                 m.row_weight = np.vstack([np.ones(len(held)), np.ones(len(held)), ~held]).astype(float)  # the COP held out
-            if isinstance(fit.physics, eiv.Physics) and fit.physics.toes:
+            if fit.physics.toes:
                 cvo = replace(cv, model="foot_toe", fixed=tuple(set(cv.fixed) | set(eiv.PHYSICS_NAMES)))
             else:
                 cvo = cv

@@ -4,7 +4,7 @@ from __future__ import annotations
 import json
 import sys
 
-from ..core.reports import plain
+from ..core.reports import plain, write_report
 
 TITLE = "foot (gaitsim/foot): recordings, driven-foot fits, the heel pad"
 
@@ -94,12 +94,7 @@ def _fit_foot(args) -> int:
                   f"{report['fit_s']:.1f} |")
             for note in report.get("notes", []):
                 print(f"note: {'+'.join(report['stances'])}: {note}")
-    text = json.dumps(plain(reports), indent=2)
-    (out / "fit_foot.json").write_text(text)
-    if args.json:
-        print(text)
-    else:
-        print(f"wrote {out / 'fit_foot.json'} and the figures in {out}")
+    write_report(out / "fit_foot.json", reports, args.json, f"wrote {out / 'fit_foot.json'} and the figures in {out}")
     return 0
 
 

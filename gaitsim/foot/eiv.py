@@ -78,8 +78,7 @@ TOE_BALANCE_SIGMA_NM = 0.05
 SIGMA_TOE_RAD = 5.0
 EIV_MODELS = ("foot_rigid2", "foot_toe")  # what fit-foot and validate-foot fit with estimated kinematics
 # foot_rigid3 adds a mid-foot sphere under the lateral arch (only the diagnosis adds it, to a fitted
-# rigid foot: gaitsim.foot.diagnose): its stiffness
-# (down to 1e5 N/m^3: a sphere that carries nothing, the rigid foot again) and its centre in the foot
+# rigid foot: gaitsim.diagnose): its stiffness (down to 1e5 N/m^3: a sphere that carries nothing, the rigid foot again) and its centre in the foot
 # frame, between the heel and the metatarsal head and at most 2 cm above the sole's line.
 MID_NAMES = ("log_k_mid", "mid_x", "mid_y")
 MID_LOWER = np.array([np.log(1e5), -0.06, -0.13])
@@ -228,8 +227,20 @@ class Physics:
 
     def spheres(self) -> list[tuple]:
         """(contact name, centre in the foot frame) of the spheres on the hindfoot, in the model's order."""
-        out = [("heel", self.heel)] + ([("midfoot", self.mid)] if self.mids else []) + [("metatarsal", self.meta)]
-        return out
+        return [("heel", self.heel)] + ([("midfoot", self.mid)] if self.mids else []) + [("metatarsal", self.meta)]
+
+    def contact_index(self, name: str) -> int:
+        """The column of a hindfoot sphere among the model's contacts (penetrations, contact outputs)."""
+        return [n for n, _ in self.spheres()].index(name)
+
+    def midfoot_under_sole(self, along: float, below_sole_m: float) -> tuple:
+        """A mid-foot sphere's centre `along` the way from the heel sphere to the metatarsal one, its
+        lowest point below_sole_m under the line that touches the bottoms of the two."""
+        rh, rm = radii()
+        rmid = foot("foot_rigid3").base_params["midfoot_radius"]
+        x = self.heel[0] + along * (self.meta[0] - self.heel[0])
+        sole = (1 - along) * (self.heel[1] - rh) + along * (self.meta[1] - rm)
+        return x, sole + rmid - below_sole_m
 
     def foot_parameters(self) -> FootParameters:
         p = foot(self.model).base_params
@@ -895,14 +906,14 @@ def stance_report(m: StanceModel, ph: Physics, local: np.ndarray) -> dict:
            "correction_rms_mm": 1e3 * float(np.sqrt(np.mean(correction[loaded_fine, :2] ** 2))),
            "correction_angle_rms_deg": float(np.degrees(np.sqrt(np.mean(correction[loaded_fine, 2] ** 2)))),
            "peak_heel_compression_mm": 1e3 * float(pen[:, 0].max()),
-           "peak_meta_compression_mm": 1e3 * float(pen[:, 2 if ph.mids else 1].max()),
+           "peak_meta_compression_mm": 1e3 * float(pen[:, ph.contact_index("metatarsal")].max()),
            "force_noise_pct_bw": [100 * float(v) / w for v in m.fsig],
            "offsets_N": [float(local[0]), float(local[1])],
            "belt_velocity_error_m_s": float(local[2]) if d.treadmill else None,
            "chain": "stated" if d.chain is not None else "unknown (white prior)",
            "by_phase": phase_errors(d, fx, fy, cop, recorded, m.loaded)}
     if ph.mids:
-        row["peak_mid_compression_mm"] = 1e3 * float(pen[:, 1].max())
+        row["peak_mid_compression_mm"] = 1e3 * float(pen[:, ph.contact_index("midfoot")].max())
     if m.toes:
         theta = m.toe_angle(local)
         toe_fy = contact_system(ph).kernel.contact_outputs(s)[:, 2, 5]

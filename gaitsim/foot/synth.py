@@ -166,13 +166,8 @@ def make_truth(path: RealPath, k_heel: float = 2.5e8, k_meta: float = 6e8, dampi
     w = path.weight_n
     notes = {"truth_vs_real_normal_rmse_pct_bw": 100 * float(np.sqrt(np.mean((forces[m.iout, 1] - path.fy) ** 2))) / w,
              "truth_vs_real_friction_rmse_pct_bw": 100 * float(np.sqrt(np.mean((forces[m.iout, 0] - path.fx) ** 2))) / w,
-             "peak_heel_mm": 1e3 * float(pen[:, 0].max()), "peak_meta_mm": 1e3 * float(pen[:, meta_index(res.physics)].max())}
+             "peak_heel_mm": 1e3 * float(pen[:, 0].max()), "peak_meta_mm": 1e3 * float(pen[:, res.physics.contact_index("metatarsal")].max())}
     return Truth(res.physics, path, m.tf, states, forces, pen, notes)
-
-
-def meta_index(ph: eiv.Physics) -> int:
-    """The metatarsal sphere's column among the model's contacts."""
-    return [name for name, _ in ph.spheres()].index("metatarsal")
 
 
 @dataclass
@@ -238,7 +233,7 @@ def measure(truth: Truth, lab: Lab, rng: np.random.Generator, name: str, lag_s: 
                  "normal_noise_rms_pct_bw": 100 * float(np.sqrt(np.mean((fy - clean[:, 1] - offsets[1]) ** 2))) / w,
                  "friction_noise_rms_pct_bw": 100 * float(np.sqrt(np.mean((fx - clean[:, 0] - offsets[0]) ** 2))) / w,
                  "peak_heel_compression_mm": 1e3 * float(truth.penetration[fine, 0].max()),
-                 "peak_meta_compression_mm": 1e3 * float(truth.penetration[fine, meta_index(truth.physics)].max()),
+                 "peak_meta_compression_mm": 1e3 * float(truth.penetration[fine, truth.physics.contact_index("metatarsal")].max()),
                  "states": st[fine]}
     return rec, truth_out
 
@@ -264,7 +259,7 @@ def lagged(t: np.ndarray, forces: np.ndarray, lag_s: float) -> np.ndarray:
     return np.column_stack([np.interp(t - lag_s, t, f) for f in forces.T])
 
 
-# Concealed effects: what a truth richer than the fit's base holds (gaitsim.foot.diagnose names
+# Concealed effects: what a truth richer than the fit's base holds (gaitsim.diagnose names
 # them). Their sizes are drawn from what a lab could meet; the laws of the truth are drawn too, so
 # that no two cases share a foot.
 EFFECTS = ("none", "midfoot", "toe", "plate_lag")
@@ -300,14 +295,8 @@ def draw_effect(effect: str, rng: np.random.Generator) -> dict:
 def add_effect(effect: str, size: dict):
     """The transformation of the truth's start physics that puts the effect in (None: none)."""
     if effect == "midfoot":
-        def midfoot(ph: eiv.Physics) -> eiv.Physics:
-            rh, rm = eiv.radii()
-            rmid = eiv.foot("foot_rigid3").base_params["midfoot_radius"]
-            u = size["along"]
-            x = ph.heel[0] + u * (ph.meta[0] - ph.heel[0])
-            sole = (1 - u) * (ph.heel[1] - rh) + u * (ph.meta[1] - rm)  # the line under the two spheres
-            return ph.with_midfoot(size["k_mid_N_m3"], (x, sole + rmid - 1e-3 * size["below_sole_mm"]))
-        return midfoot
+        return lambda ph: ph.with_midfoot(size["k_mid_N_m3"],
+                                          ph.midfoot_under_sole(size["along"], 1e-3 * size["below_sole_mm"]))
     if effect == "toe":
         return lambda ph: ph.with_toes(size["k_toe_N_m3"], size["k_mtp_N_m_rad"], tuple(size["toe_centre_from_mtp_m"]))
     return None
