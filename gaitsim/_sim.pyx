@@ -27,6 +27,7 @@ cdef extern from "gaitsim_contact.h" nogil:
     ctypedef struct gs_contact:
         int normal, friction
         double radius, k, e, c_max, d_max, k_v, a, mu_s, mu_d, v_s, v_d
+        double restitution_excess, rolling_arm, rolling_rate
         gs_bristle bristle
         int z_index, input_fx
     ctypedef struct gs_system:
@@ -262,7 +263,11 @@ cdef class System:
             self.s.contact[i].friction = FRICTION_LAWS[c["friction"]]
             self.s.contact[i].radius = c["radius"]
             self.s.contact[i].input_fx = c["input_fx"]
-            for key in ("k", "e", "c_max", "d_max", "k_v", "a", "mu_s", "mu_d", "v_s", "v_d"):
+            self.s.contact[i].restitution_excess = 0.0
+            self.s.contact[i].rolling_arm = 0.0
+            self.s.contact[i].rolling_rate = 1.0
+            for key in ("k", "e", "c_max", "d_max", "k_v", "a", "restitution_excess", "rolling_arm", "rolling_rate",
+                        "mu_s", "mu_d", "v_s", "v_d"):
                 if key in c:
                     _set_field(&self.s.contact[i], key, c[key])
             if c["friction"] == "bristle":
@@ -443,6 +448,10 @@ def _check_contact(int i, dict c, int ninput):
     if not c["radius"] > 0:
         raise ValueError(f"{where}: radius must be positive")
     positive = {"impact": ("k", "e", "d_max"), "volumetric": ("k_v",)}[c["normal"]]
+    if c["normal"] == "volumetric" and "rolling_rate" in c:
+        positive += ("rolling_rate",)
+    if c.get("restitution_excess", 0.0) <= -1.0 or c.get("rolling_arm", 0.0) < 0.0:
+        raise ValueError(f"{where}: restitution_excess must exceed -1 and rolling_arm must not be negative")
     if c["friction"] == "coulomb":
         positive += ("v_s", "v_d")
     for key in positive:
@@ -464,6 +473,9 @@ cdef void _set_field(gs_contact *c, str key, double v):
     elif key == "d_max": c.d_max = v
     elif key == "k_v": c.k_v = v
     elif key == "a": c.a = v
+    elif key == "restitution_excess": c.restitution_excess = v
+    elif key == "rolling_arm": c.rolling_arm = v
+    elif key == "rolling_rate": c.rolling_rate = v
     elif key == "mu_s": c.mu_s = v
     elif key == "mu_d": c.mu_d = v
     elif key == "v_s": c.v_s = v

@@ -208,3 +208,51 @@ def test_bristle_deflection_along_a_prescribed_slip_history():
     assert z[-1] < 1e-4 * 1e-6  # unloaded: released (tau_release = 1 ms)
     with pytest.raises(ValueError, match="one length"):
         _sim.bristle_along(b, t, np.zeros(5), np.zeros(51))
+
+
+def test_volumetric_options_restitution_damping_and_rolling_resistance_match_numpy():
+    """The diagnosis's two law options (off by default): the damping while a sphere recovers,
+    a (1 + restitution_excess), and a rolling-resistance moment -arm fn tanh(omega / rate)."""
+    from gaitsim.core.model import load_model
+
+    model = load_model("foot_rigid2")
+    p = model.default_parameters()
+    s = load_settings()
+    rng = np.random.default_rng(3)
+    n = 400
+    # free foot states: ankle x, y, foot angle, then their rates; both spheres in or near contact
+    Y = np.column_stack([rng.uniform(-0.1, 0.1, n), rng.uniform(0.062, 0.074, n), rng.uniform(-0.03, 0.03, n),
+                         rng.normal(0, 0.3, n), rng.normal(0, 0.2, n), rng.normal(0, 3.0, n)])
+    plain = ContactSystem(model, np.asarray(p), "volumetric", "coulomb", s).contact_outputs(Y)
+    s["volumetric"].update(restitution_excess=1.5, rolling_arm=0.01, rolling_rate=0.5)
+    out = ContactSystem(model, np.asarray(p), "volumetric", "coulomb", s).contact_outputs(Y)
+    vol = s["volumetric"]
+    d, ddot = out["penetration"], out["penetration_rate"]
+    inside = d > 0
+    assert inside.sum() > 100 and (inside & (ddot < 0)).sum() > 50 and (inside & (ddot > 0)).sum() > 50
+    radius = np.array([p[f"{c}_radius"] for c in model.contact_names])
+    dd = np.clip(d, 0, 2 * radius)
+    volume = np.pi * dd ** 2 * (3 * radius - dd) / 3
+    a = np.where(ddot < 0, vol["a"] * (1 + vol["restitution_excess"]), vol["a"])
+    fn = np.where(inside, np.maximum(0.0, vol["k_v"] * volume * (1 + a * ddot)), 0.0)
+    np.testing.assert_allclose(out["normal_force"], fn, rtol=1e-12, atol=1e-9)
+    compressing = ddot >= 0  # compressing, the law is Gonthier's as written
+    np.testing.assert_allclose(out["normal_force"][compressing], plain["normal_force"][compressing], rtol=1e-14)
+    # The moment about the centre: the plain law's (friction at the centroid, the damping's rolling
+    # term with the recovering damping) and the rolling resistance on top
+    omega = Y[:, 5:6]
+    second = np.pi * dd ** 3 * (20 * radius ** 2 - 15 * radius * dd + 3 * dd ** 2) / 60
+    roll_plain = np.where(plain["normal_force"] > 0, -vol["k_v"] * vol["a"] * second * omega, 0.0)
+    roll = np.where(out["normal_force"] > 0, -vol["k_v"] * a * second * omega
+                    - vol["rolling_arm"] * out["normal_force"] * np.tanh(omega / vol["rolling_rate"]), 0.0)
+    lever_plain = (plain["mz"] - roll_plain)
+    lever = (out["mz"] - roll)
+    # what is left is the friction's moment: lever * ft, the same lever in both
+    both = (out["tangential_force"] != 0) & (plain["tangential_force"] != 0)
+    assert both.sum() > 50
+    np.testing.assert_allclose((lever / np.where(both, out["tangential_force"], 1.0))[both],
+                               (lever_plain / np.where(both, plain["tangential_force"], 1.0))[both], rtol=1e-9)
+    bad = dict(s)
+    bad["volumetric"] = dict(vol, restitution_excess=-1.0)
+    with pytest.raises(ContactSettingsError, match="restitution_excess"):
+        ContactSystem(model, np.asarray(p), "volumetric", "coulomb", bad)

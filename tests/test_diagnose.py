@@ -127,10 +127,50 @@ def test_synth_writes_recordings_and_keys_apart(tmp_path, capsys):
 
 def test_physics_groups_round_trip_through_their_vector():
     ph = eiv.Physics(2e8, 5e8, 0.5, 0.6, (-0.01, -0.07), (0.17, -0.05))
-    for extended in (ph.with_midfoot(1e8, (0.08, -0.06)).with_lag(0.01), ph.with_toes(1e8, 20.0).with_lag(-0.02), ph):
+    for extended in (ph.with_midfoot(1e8, (0.08, -0.06)).with_lag(0.01), ph.with_toes(1e8, 20.0).with_lag(-0.02), ph,
+                     ph.with_restitution(3.0).with_rolling(0.01).with_lag(0.005)):
         back = extended.with_vector(extended.vector())
         assert back.names == extended.names and np.allclose(back.vector(), extended.vector())
         lo, hi = extended.bounds()
         assert len(lo) == len(hi) == len(extended.names) == len(extended.steps())
     with pytest.raises(ValueError, match="both a toe"):
         ph.with_toes(1e8, 20.0).with_midfoot(1e8, (0.08, -0.06))
+
+
+@needs_data
+def test_a_concealed_rolling_resistance_is_named_as_physics():
+    rec, key = synth.effect_case("rolling_resistance", "csu1", 1)
+    assert key["effect_on_truth"]["cop_rms_mm"] > synth.DETECTABLE["cop_rms_mm"]
+    d = diagnose.diagnose([rec], catalog=("plate_lag", "rolling_resistance"))  # the lag: its nearest rival (a COP shift)
+    assert d.added[:1] == ["rolling_resistance"], d.text()
+    assert d.final_errors["cop_rmse_cm"] < d.base_errors["cop_rmse_cm"]
+    assert abs(d.final_physics["rolling_arm_m"] - 1e-3 * key["size"]["rolling_arm_mm"]) < 0.004
+
+
+@needs_data
+def test_a_damping_asymmetry_the_corrections_absorb_is_not_misnamed():
+    """A recovering damping twelve times the compressing one moves the truth's normal force by 4 %
+    BW, and the base's kinematic corrections take all of it up (the prototype's finding): the
+    diagnosis must not name anything else for it."""
+    rec, key = synth.effect_case("damping_asymmetry", "csu1", 1)
+    assert key["effect_on_truth"]["normal_rms_pct_bw"] > synth.DETECTABLE["normal_rms_pct_bw"]
+    d = diagnose.diagnose([rec], catalog=("damping_asymmetry", "rolling_resistance", "plate_lag"))
+    assert d.added in ([], ["damping_asymmetry"]), d.text()
+    if not d.added:  # it says how large an asymmetry this recording could have shown
+        damp = next(c for c in d.candidates if c.name == "damping_asymmetry")
+        assert "recovering damping" in damp.resolves and "could have shown" in d.text()
+
+
+@needs_data
+def test_a_subject_of_two_stances_is_validated_one_stance_out(tmp_path):
+    """Two SYNTHETIC stances of one subject (one foot with a rolling resistance, driven along CSU
+    stances 1 and 2, each through its own lab): the entry is checked on each stance left out in
+    turn, its COP predicted by physics fitted on the other."""
+    recs, key = synth.subject_case("rolling_resistance", ["csu1", "csu2"], 1)
+    assert len({r.subject for r in recs}) == 1 and len({r.name for r in recs}) == 2
+    assert all("rolling" not in r.write(tmp_path / f"{r.name}.csv").read_text() for r in recs)
+    d = diagnose.diagnose(recs, catalog=("rolling_resistance",))
+    assert "left out in turn" in d.validation
+    roll = next(c for c in d.candidates if c.name == "rolling_resistance")
+    assert d.added == ["rolling_resistance"], d.text()
+    assert roll.validation_after["cop_rmse_cm"] < roll.validation_before["cop_rmse_cm"]

@@ -23,12 +23,13 @@ NORMAL_LAWS = ("impact", "volumetric")
 FRICTION_LAWS = ("none", "coulomb", "bristle")
 _REQUIRED = {
     "impact": ("k", "e", "c_max", "d_max"),
-    "volumetric": ("k_v", "a"),
+    "volumetric": ("k_v", "a", "restitution_excess", "rolling_arm", "rolling_rate"),
     "coulomb": ("mu_s", "mu_d", "v_s", "v_d"),
     "bristle": ("mu_s", "mu_d", "v_stribeck", "sigma0", "sigma1", "sigma2", "beta", "tau_release"),
     "passive_joints": ("stiffness", "damping"),
 }
-_MAY_BE_ZERO = {"sigma1", "sigma2", "stiffness", "damping", "c_max", "a"}
+_MAY_BE_ZERO = {"sigma1", "sigma2", "stiffness", "damping", "c_max", "a", "restitution_excess", "rolling_arm"}
+_MAY_BE_NEGATIVE = {"restitution_excess": -1.0}  # fields with a lower bound other than zero (exclusive)
 
 
 class ContactSettingsError(ValueError):
@@ -52,7 +53,11 @@ def validate_settings(settings: dict, where: str = "contact settings") -> None:
             value = settings.get(table, {}).get(key)
             if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
                 raise ContactSettingsError(f"{where}: [{table}]: field '{key}' must be a finite number, got {value!r}")
-            if value < 0 or (value == 0 and key not in _MAY_BE_ZERO):
+            if key in _MAY_BE_NEGATIVE:
+                if not value > _MAY_BE_NEGATIVE[key]:
+                    raise ContactSettingsError(f"{where}: [{table}]: field '{key}' must exceed {_MAY_BE_NEGATIVE[key]}, "
+                                               f"got {value!r}")
+            elif value < 0 or (value == 0 and key not in _MAY_BE_ZERO):
                 raise ContactSettingsError(f"{where}: [{table}]: field '{key}' must be positive, got {value!r}")
     for table in ("coulomb", "bristle"):
         t = settings[table]

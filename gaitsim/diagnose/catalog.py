@@ -40,6 +40,21 @@ CATALOG = (
           (("k_toe", 1e5, 1e10, "N/m^3"), ("k_mtp", 0.01, 500.0, "N m/rad"),
            ("toe_x", eiv.TOE_LOWER[2], eiv.TOE_UPPER[2], "m from the MTP joint"),
            ("toe_y", eiv.TOE_LOWER[3], eiv.TOE_UPPER[3], "m from the MTP joint")), ("midfoot",)),
+    Entry("damping_asymmetry", "physics",
+          "the contact's damping differs between compression and recovery (the volumetric law's restitution "
+          "option): heel-pad and plantar tissue dissipate more energy on the way back than on the way in (or less), "
+          "which a law with one damping cannot hold",
+          "normal-force errors of opposite sign where a sphere is compressed (heel strike, loading) and where it "
+          "recovers (push-off, toe-off), largest where the penetration changes fastest",
+          (("restitution_damping_ratio", float(np.exp(eiv.RESTITUTION_LOWER[0])), float(np.exp(eiv.RESTITUTION_UPPER[0])),
+            "x the compressing damping"),)),
+    Entry("rolling_resistance", "physics",
+          "a rolling-resistance moment at every sphere (the volumetric law's rolling option): a soft layer (heel "
+          "pad, shoe sole) deforms ahead of a rolling contact and shifts its pressure forward, beyond what the "
+          "law's damping gives",
+          "a COP error in the direction of the foot's rotation while it rolls (heel rocker after heel strike, "
+          "forefoot rocker in push-off), none in flat-foot mid-stance; the normal force barely changes",
+          (("rolling_arm", eiv.ROLLING_LOWER[0], eiv.ROLLING_UPPER[0], "m"),)),
     Entry("plate_lag", "measurement",
           "a time lag between the force plate and the motion capture (unsynchronised clocks or a filter's delay): "
           "the plate's record at t holds the force of t - lag",
@@ -48,7 +63,7 @@ CATALOG = (
           (("plate_lag", eiv.LAG_LOWER[0], eiv.LAG_UPPER[0], "s"),)),
 )
 BY_NAME = {e.name: e for e in CATALOG}
-FIT_ORDER = ("plate_lag", "midfoot", "toe")  # cheapest first: a better valley an entry shows is found early
+FIT_ORDER = ("plate_lag", "rolling_resistance", "damping_asymmetry", "midfoot", "toe")  # cheapest first: a better valley an entry shows is found early
 # What would tell two entries apart when the data cannot
 SEPARATES = {frozenset(("midfoot", "toe")): "a pressure insole or a plate under the forefoot alone (where the load is "
                                              "carried), or a marker on the hallux (the toe's angle)",
@@ -68,8 +83,45 @@ def too_small(name: str, ph: eiv.Physics, models: list) -> str:
     return ""
 
 
+# One-number entries nested at a point: the vector name of their number and its value in the model
+# without them; the smallest size a recording resolves is read off the entry's fit (resolution()).
+NESTED_AT = {"damping_asymmetry": ("log_restitution_ratio", 0.0), "rolling_resistance": ("rolling_arm_m", 0.0),
+             "plate_lag": ("plate_lag_s", 0.0)}
+
+
+def resolution(name: str, fit: eiv.LocalFit, residual_sd: float, threshold: float) -> tuple[float, str]:
+    """How far from its nested value an entry's number must lie for this recording to pass the
+    criterion: its standard error at the entry's fit (the corrections free with it) times the
+    residual's standard deviation and sqrt(threshold), the curvature of the cost taken as constant.
+    Returns (that distance in vector units, the size in words); (nan, "") for entries of more numbers."""
+    if name not in NESTED_AT:
+        return float("nan"), ""
+    key, _ = NESTED_AT[name]
+    se = fit.standard_errors().get(key)
+    if se is None or not np.isfinite(se):
+        return float("nan"), ""
+    delta = se * residual_sd * np.sqrt(threshold)
+    if name == "damping_asymmetry":
+        top = float(np.exp(eiv.RESTITUTION_UPPER[0]))
+        if np.exp(delta) >= top:
+            return delta, f"no recovering damping within the catalog's range (up to {top:g}x the compressing one) would have shown"
+        return delta, (f"only a recovering damping above {np.exp(delta):.2g}x (or below {np.exp(-delta):.2g}x) the compressing one "
+                   "would have shown")
+    if name == "rolling_resistance":
+        if delta >= eiv.ROLLING_UPPER[0]:
+            return delta, f"no rolling arm within the catalog's range (up to {1e3 * eiv.ROLLING_UPPER[0]:g} mm) would have shown"
+        return delta, f"only a rolling arm above {1e3 * delta:.1f} mm would have shown"
+    return delta, f"only a plate lag beyond +-{1e3 * delta:.1f} ms would have shown"
+
+
 def _best(fits: list) -> eiv.LocalFit:
     return min(fits, key=lambda f: f.cost)
+
+
+def _from_starts(models: list, starts: list, locs0: list, quick: eiv.EIVOptions, full: eiv.EIVOptions) -> eiv.LocalFit:
+    """Quick refits from each start (the current corrections), the best refined."""
+    best = _best([eiv.local_fit(models, quick, st, locs0) for st in starts])
+    return eiv.local_fit(models, full, best.physics, best.locals)
 
 
 def fit_entry(name: str, models: list, current: eiv.LocalFit, opt: eiv.EIVOptions, say) -> tuple[eiv.LocalFit, list]:
@@ -81,9 +133,13 @@ def fit_entry(name: str, models: list, current: eiv.LocalFit, opt: eiv.EIVOption
     if name == "midfoot":
         starts = [ph0.with_midfoot(np.exp(eiv.MID_LOWER[0]), (0.5 * (ph0.heel[0] + ph0.meta[0]), ph0.meta[1]))]  # nested
         starts += [ph0.with_midfoot(2e8, ph0.midfoot_under_sole(u, 0.0)) for u in (0.35, 0.5, 0.65)]
-        tried = [eiv.local_fit(models, quick, st, locs0) for st in starts]
-        best = _best(tried)
-        return eiv.local_fit(models, full, best.physics, best.locals), models
+        return _from_starts(models, starts, locs0, quick, full), models
+    if name == "damping_asymmetry":  # nested (ratio 1) and one start on either side
+        starts = [ph0.with_restitution(r) for r in (1.0, 0.4, 2.5)]
+        return _from_starts(models, starts, locs0, quick, full), models
+    if name == "rolling_resistance":  # nested (no arm) and a centimetre
+        starts = [ph0.with_rolling(a) for a in (0.0, 0.01)]
+        return _from_starts(models, starts, locs0, quick, full), models
     if name == "plate_lag":
         # From the current solution the corrections have absorbed the lag: a lag started there meets
         # them doubled and returns to zero (measured: a true 11.5 ms lag fitted as 4 ms at a higher
@@ -114,6 +170,10 @@ def without_entry(name: str, res: eiv.LocalFit, models: list) -> tuple[eiv.Physi
         return replace(ph, k_mid=None, mid=None), [loc.copy() for loc in res.locals]
     if name == "plate_lag":
         return replace(ph, lag_s=None), [loc.copy() for loc in res.locals]
+    if name == "damping_asymmetry":
+        return replace(ph, restitution_ratio=None), [loc.copy() for loc in res.locals]
+    if name == "rolling_resistance":
+        return replace(ph, rolling_arm=None), [loc.copy() for loc in res.locals]
     if name == "toe":
         return (replace(ph, k_toe=None, k_mtp=None, toe=None),
                 [loc[:eiv.HEAD + 3 * m.K].copy() for loc, m in zip(res.locals, models)])
@@ -128,4 +188,6 @@ def list_catalog() -> str:
     lines.append("already in the base (never a candidate): the plate's zero offsets (Fx, Fy) and, on a treadmill, the "
                  "belt speed's error are estimated with every fit; an offset of the driving ankle point in the foot is "
                  "taken up exactly by the fitted sphere centres")
+    lines.append("not in the catalog yet: bristle (pre-sliding) friction, whose force depends on the slip's history and "
+                 "so does not fit the per-sample Jacobian of the errors-in-variables fit")
     return "\n".join(lines)

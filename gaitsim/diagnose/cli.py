@@ -7,7 +7,7 @@ import sys
 from ..core.reports import plain, write_report
 
 TITLE = "diagnose (gaitsim/diagnose): where a foot model misses, which physics it left out"
-SYNTH_EFFECTS = ["none", "midfoot", "toe", "plate_lag"]  # foot.synth.EFFECTS, without importing it
+SYNTH_EFFECTS = ["none", "midfoot", "toe", "damping_asymmetry", "rolling_resistance", "plate_lag"]  # foot.synth.EFFECTS, without importing it
 
 
 def _diagnose(args) -> int:
@@ -53,17 +53,24 @@ def _diagnose(args) -> int:
 def _synth(args) -> int:
     from pathlib import Path
 
-    from ..foot.synth import effect_case
+    from ..foot.synth import effect_case, subject_case
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     keys = Path(args.keys) if args.keys else out.parent / f"{out.name}_keys"
     keys.mkdir(parents=True, exist_ok=True)
+    paths = list(dict.fromkeys(args.path))
     for seed in range(args.seed, args.seed + args.count):
-        rec, key = effect_case(args.effect, args.path, seed)
-        path = rec.write(out / f"{rec.name}.csv")
-        (keys / f"{rec.name}.json").write_text(json.dumps(plain(key), indent=2))
-        print(f"wrote {path} (SYNTHETIC; its truth in {keys / (rec.name + '.json')})")
+        if len(paths) == 1:
+            rec, key = effect_case(args.effect, paths[0], seed)
+            recs, stem = [rec], rec.name
+        else:  # one subject, a stance on each path
+            recs, key = subject_case(args.effect, paths, seed)
+            stem = key["subject"]
+        for rec in recs:
+            print(f"wrote {rec.write(out / f'{rec.name}.csv')} (SYNTHETIC)")
+        (keys / f"{stem}.json").write_text(json.dumps(plain(key), indent=2))
+        print(f"  its truth: {keys / (stem + '.json')}")
     return 0
 
 
@@ -85,8 +92,9 @@ def add_commands(sub) -> None:
     p.add_argument("--effect", required=True, choices=SYNTH_EFFECTS)
     p.add_argument("--seed", type=int, default=0, help="first seed: laws, effect size and lab are drawn from it")
     p.add_argument("--count", type=int, default=1, help="how many stances (seeds seed .. seed + count - 1)")
-    p.add_argument("--path", default="csu1", choices=["csu1", "csu2", "winter"],
-                   help="the real ankle path of ../shared/data that drives the truth")
+    p.add_argument("--path", nargs="+", default=["csu1"], choices=["csu1", "csu2", "winter"],
+                   help="the real ankle path of ../shared/data that drives the truth; several: one subject with a "
+                        "stance on each (diagnosed with each stance left out in turn)")
     p.add_argument("--out", default="out/synth", help="folder for the recordings (they never say their effect)")
     p.add_argument("--keys", default=None, help="folder for the truth files (default: OUT_keys beside OUT)")
     p.set_defaults(func=_synth)

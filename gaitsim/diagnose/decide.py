@@ -23,7 +23,10 @@ belt's speed error are already among its unknowns). Then:
   them and not by the markers alone, whose error a stiff contact amplifies tenfold: held out, a
   Coulomb friction force jumps between sticking and sliding, measured 18 % BW), base and entry
   refitted without them from their full fits, and the held-out COP error must fall on average by
-  more than its standard error over the blocks (VALIDATION_SE);
+  more than its standard error over the blocks (VALIDATION_SE). With several stances of a subject
+  each stance is left out in turn instead (stance_out_cv): the physics refitted on the others,
+  the left-out stance's corrections refitted under them, its error scored per block by the same
+  rule;
 - when two entries pass and their criteria differ by less than one parameter's penalty, the data
   cannot tell them apart: both are reported as undetermined, with the measurement that would
   separate them, and neither is added;
@@ -42,7 +45,7 @@ import numpy as np
 
 from ..foot import eiv
 from ..foot.recording import FootRecording
-from .catalog import BY_NAME, CATALOG, FIT_ORDER, SEPARATES, fit_entry, too_small, without_entry
+from .catalog import BY_NAME, CATALOG, FIT_ORDER, SEPARATES, fit_entry, resolution, too_small, without_entry
 from .locate import errors_of, locate
 
 BLOCK_S = 0.040  # held-out blocks of the blocked cross-validation
@@ -75,6 +78,7 @@ class Candidate:
     fit_s: float = 0.0
     round: int = 1
     note: str = ""
+    resolves: str = ""  # the smallest size of it this recording would have passed the criterion with (one-number entries)
 
 
 @dataclass
@@ -122,6 +126,11 @@ class Diagnosis:
             lines.append("added: " + ", ".join(f"{n} ({kinds[n]})" for n in self.added))
         else:
             lines.append("added: nothing passed both tests")
+        blind = [f"{c.name}: {c.resolves}" for c in self.candidates if c.resolves and not c.accepted
+                 and not c.passes_criterion and c.round == 1]
+        if blind:
+            lines.append("what this recording could have shown (at the residual it has):")
+            lines += [f"  {b}" for b in blind]
         if self.undetermined:
             lines.append(f"cannot tell apart: {' / '.join(self.undetermined)}: {self.undetermined_why}")
         b, f = self.base_errors, self.final_errors
@@ -163,15 +172,15 @@ def _blocks(m: eiv.StanceModel) -> np.ndarray:
     return idx
 
 
-def _held_out_sse(models: list, ph: eiv.Physics, locals_: list, masks: list) -> list:
-    """Per held-out block, the scaled residual's sum of squares of the held-out channel, the COP
-    (the fit saw the block's forces)."""
+def _held_out_sse(models: list, ph: eiv.Physics, locals_: list, masks: list, first_channel: int = 2) -> list:
+    """Per held-out block, the scaled residual's sum of squares of the held-out channels: from
+    first_channel on of (Fy, Fx, moment); by default the COP's moment (the fit saw the block's forces)."""
     out = {}
     system = eiv.contact_system(ph)
     for si, (m, loc, (blocks, held)) in enumerate(zip(models, locals_, masks)):
         saved = m.row_weight
         m.row_weight = np.ones((3, len(m.d.t)))
-        r = m.force_residual(ph, loc, system)[:_n_force_rows(m)].reshape(-1, len(m.d.t))[2:]  # the moment rows
+        r = m.force_residual(ph, loc, system)[:_n_force_rows(m)].reshape(-1, len(m.d.t))[first_channel:]
         m.row_weight = saved
         for b in np.unique(blocks[held]):
             out[(si, int(b))] = float(np.sum(r[:, blocks == b] ** 2))
@@ -210,11 +219,7 @@ def blocked_cv(models_a: list, fit_a: eiv.LocalFit, models_b: list, fit_b: eiv.L
         for models, fit in ((models_a, fit_a), (models_b, fit_b)):
             for m, (_, held) in zip(models, masks):
                 m.row_weight = np.vstack([np.ones(len(held)), np.ones(len(held)), ~held]).astype(float)  # the COP held out
-            if fit.physics.toes:
-                cvo = replace(cv, model="foot_toe", fixed=tuple(set(cv.fixed) | set(eiv.PHYSICS_NAMES)))
-            else:
-                cvo = cv
-            refit = eiv.local_fit(models, cvo, fit.physics, [loc.copy() for loc in fit.locals])
+            refit = eiv.local_fit(models, _cv_options(cv, fit.physics), fit.physics, [loc.copy() for loc in fit.locals])
             for m in models:
                 m.row_weight = np.ones((3, len(m.d.t)))
             results.append((models, refit))
@@ -225,6 +230,44 @@ def blocked_cv(models_a: list, fit_a: eiv.LocalFit, models_b: list, fit_b: eiv.L
         ea.append(_held_out_errors(results[0][0], results[0][1].physics, results[0][1].locals, held))
         eb.append(_held_out_errors(results[1][0], results[1][1].physics, results[1][1].locals, held))
     pool = lambda rows: {k: float(np.sqrt(np.mean([r[k] ** 2 for r in rows]))) for k in rows[0]}  # noqa: E731
+    return pool(ea), pool(eb), np.array(drops)
+
+
+def _cv_options(cv: eiv.EIVOptions, ph: eiv.Physics) -> eiv.EIVOptions:
+    """A fold's options: with a toe, the hindfoot held (the toe's fit starts from the rigid foot's)."""
+    if ph.toes:
+        return replace(cv, model="foot_toe", fixed=tuple(set(cv.fixed) | set(eiv.PHYSICS_NAMES)))
+    return cv
+
+
+def stance_out_cv(models_a: list, fit_a: eiv.LocalFit, models_b: list, fit_b: eiv.LocalFit, opt: eiv.EIVOptions) -> tuple:
+    """Held-out error of model a (the current one) and b (with the entry), one stance left out at a
+    time: the physics refitted on the other stances (from the full fit), then only the held-out
+    stance's offsets and corrections refitted under them, to all its signals (the first way of
+    gaitsim.foot.eiv.held_out: physics that carry over need smaller corrections and fit better),
+    compared per BLOCK_S block of its loaded stance over the three channels. Its COP alone left
+    unseen was tried first and failed on a concealed rolling resistance of two stances (-0.5 SE): a
+    whole stance's COP unseen leaves its x corrections to the friction of a sticking foot, which
+    holds them to no better than the COP error itself. Returns (errors a, errors b, per-block drop
+    a - b in scaled SSE)."""
+    cv = replace(opt, max_nfev=CV_NFEV)
+    drops, ea, eb = [], [], []
+    for i in range(len(models_a)):
+        blocks = _blocks(models_a[i])
+        mask = (blocks, blocks >= 0)
+        results = []
+        for models, fit in ((models_a, fit_a), (models_b, fit_b)):
+            cvo = _cv_options(cv, fit.physics)
+            train = [m for j, m in enumerate(models) if j != i]
+            refit = eiv.local_fit(train, cvo, fit.physics, [loc.copy() for j, loc in enumerate(fit.locals) if j != i])
+            held = models[i]
+            alone = eiv.local_fit([held], replace(cvo, fixed=refit.physics.names), refit.physics, [fit.locals[i].copy()])
+            results.append(([held], alone))
+        sse = [_held_out_sse(ms, r.physics, r.locals, [mask], first_channel=0) for ms, r in results]
+        drops += [a - b for a, b in zip(*sse)]
+        ea.append(_held_out_errors(results[0][0], results[0][1].physics, results[0][1].locals, [mask[1]]))
+        eb.append(_held_out_errors(results[1][0], results[1][1].physics, results[1][1].locals, [mask[1]]))
+    pool = lambda rows: {k: float(np.sqrt(np.nanmean([r[k] ** 2 for r in rows]))) for k in rows[0]}  # noqa: E731
     return pool(ea), pool(eb), np.array(drops)
 
 
@@ -262,10 +305,12 @@ def diagnose(recordings: list[FootRecording], base: str = "foot_rigid2", catalog
     # on a null case, each by the same cost)
     current = polish_base(models, fit, opt)
     current_models = models
+    # Several stances of a subject: each left out in turn; one stance: blocks of it, over time
+    validate = stance_out_cv if len(models) >= 2 else blocked_cv
     n_eff = sum(_rows_in_noise(m) for m in models)
-    sse = force_sse(models, fit.physics, fit.locals)
+    sse = force_sse(models, current.physics, current.locals)  # of the polished base: the unpolished one may sit in a worse valley
     variance = max(1.0, sse / n_eff)
-    say(f"base: cost {fit.cost:.1f}, residual variance {variance:.2f} x noise over {n_eff:.0f} effective samples")
+    say(f"base: cost {current.cost:.1f}, residual variance {variance:.2f} x noise over {n_eff:.0f} effective samples")
     candidates, added, undetermined, why = [], [], [], ""
     best_base = current  # the base as well as we can fit it (an entry's solution may show a better one)
     remaining = list(names)
@@ -289,8 +334,11 @@ def diagnose(recordings: list[FootRecording], base: str = "foot_rigid2", catalog
             # valley of the corrections through an entry is the optimizer's gain, not the entry's
             # (measured: a lag on a null case escaped a sticking friction valley, 4x lower cost; on
             # CSU a "lag" of 0.2 ms gained 28).
+            # Only an entry that passes against the current model needs it: the null refit can only lower
+            # the reference, and so the entry's gain.
             null = None
-            if res.cost < current.cost - 1.0:
+            passes_current = 2 * (current.cost - res.cost) / variance > len(BY_NAME[name].parameters) * np.log(max(n_eff, 2.0))
+            if passes_current:
                 ph_null, locs_null = without_entry(name, res, res_models)
                 null = eiv.local_fit(current_models, replace(opt, max_nfev=opt.stage_nfev[1]), ph_null, locs_null)
             row = (name, res, res_models, time.perf_counter() - t1, null)
@@ -319,6 +367,7 @@ def diagnose(recordings: list[FootRecording], base: str = "foot_rigid2", catalog
             cand.statistic = 2 * (reference.cost - res.cost) / variance
             cand.threshold = k * np.log(max(n_eff, 2.0))
             cand.passes_criterion = bool(cand.statistic > cand.threshold)
+            _, cand.resolves = resolution(name, res, float(np.sqrt(variance)), cand.threshold)
             cand.parameters = {key: v for key, v in res.physics.as_dict().items()
                                if key not in current.physics.as_dict() or key == "model"}
             tried.append((cand, res, res_models, reference))
@@ -335,7 +384,7 @@ def diagnose(recordings: list[FootRecording], base: str = "foot_rigid2", catalog
             t1 = time.perf_counter()
             say(f"round {round_}: {cand.name} passes the criterion ({cand.statistic:.1f} > {cand.threshold:.1f}); "
                 "blocked cross-validation ...")
-            before, after, drops = blocked_cv(current_models, reference, res_models, res, opt)
+            before, after, drops = validate(current_models, reference, res_models, res, opt)
             cand.validation_before, cand.validation_after = before, after
             se = float(np.std(drops, ddof=1) / np.sqrt(len(drops))) if len(drops) > 1 else np.inf
             cand.validation_gain = float(np.mean(drops) / se) if se > 0 else 0.0
@@ -374,5 +423,9 @@ def diagnose(recordings: list[FootRecording], base: str = "foot_rigid2", catalog
     return Diagnosis([r.name for r in recordings], base, n_eff, variance, rows, findings, candidates, added,
                      undetermined, why, best_base.physics.as_dict(), current.physics.as_dict(), base_errors, final_errors,
                      remaining_words, time.perf_counter() - t0,
-                     f"criterion k ln(n_eff) on the base's residual variance, and blocked cross-validation over time "
-                     f"({FOLDS} folds of {1e3 * BLOCK_S:.0f} ms blocks)", fits=(best_base, current, current_models))
+                     "criterion k ln(n_eff) on the base's residual variance, and "
+                     + (f"each of the {len(models)} stances left out in turn (the physics of the others, per "
+                        f"{1e3 * BLOCK_S:.0f} ms block)"
+                        if len(models) >= 2 else
+                        f"blocked cross-validation over time ({FOLDS} folds of {1e3 * BLOCK_S:.0f} ms blocks)"),
+                     fits=(best_base, current, current_models))

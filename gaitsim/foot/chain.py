@@ -19,6 +19,7 @@ Without them the chain is unknown and the fit compares unfiltered model signals 
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -26,6 +27,12 @@ from scipy.interpolate import CubicSpline
 from scipy.signal import butter, filtfilt
 
 from .recording import FootRecording, RecordingError
+
+
+@functools.lru_cache(maxsize=64)
+def _butter(order: int, wn: float):
+    """Butterworth coefficients, designed once per (order, cutoff): the fits filter thousands of times."""
+    return butter(order, wn)
 
 HEADER_KEYS = {"marker_rate_hz": "marker_rate_hz", "marker_filter_hz": "marker_cutoff_hz",
                "marker_filter_order": "marker_order", "plate_rate_hz": "plate_rate_hz",
@@ -84,7 +91,7 @@ class MeasurementChain:
             raise RecordingError(f"{rec.name}: {exc}") from None
 
     def _ba(self, cutoff: float, rate: float, order: int):
-        return butter(order, cutoff / (rate / 2.0))
+        return _butter(order, cutoff / (rate / 2.0))
 
     def filter_markers(self, x: np.ndarray, axis: int = 0) -> np.ndarray:
         """Zero-lag low-pass of samples taken at the marker rate."""

@@ -88,6 +88,16 @@ MID_STEPS = np.array([1e-4, 1e-6, 1e-6])
 # holds the force of t - lag. Labs synchronise to a frame (5-10 ms) or not at all (tens of ms).
 LAG_NAMES = ("plate_lag_s",)
 LAG_LOWER, LAG_UPPER, LAG_STEPS = np.array([-0.05]), np.array([0.05]), np.array([1e-5])
+# Two options of the volumetric law (gaitsim_contact.h; only the diagnosis adds them, shared by every
+# sphere): the damping while a sphere recovers as a ratio to the compressing damping (0.2-5: heel-pad
+# tissue dissipates far more on the way back than a symmetric law allows, or less), and a
+# rolling-resistance arm (0-3 cm: where a soft layer's pressure shifts ahead of a rolling sphere).
+RESTITUTION_NAMES = ("log_restitution_ratio",)
+RESTITUTION_LOWER, RESTITUTION_UPPER = np.array([np.log(0.2)]), np.array([np.log(20.0)])
+RESTITUTION_STEPS = np.array([1e-4])
+ROLLING_NAMES = ("rolling_arm_m",)
+ROLLING_LOWER, ROLLING_UPPER, ROLLING_STEPS = np.array([0.0]), np.array([0.03]), np.array([1e-6])
+ROLLING_RATE = 1.0  # rad/s: the moment's tanh scale, held (gaitsim/data/contact.toml)
 LOADED = 0.1  # share of body weight above which the COP (as a moment) is compared
 UNLOADED = 0.02  # below this share of body weight a sample is swing: force noise and zero offsets
 DEFAULT_MARKER_NOISE_M = 0.75e-3  # per coordinate, when the recording does not state it
@@ -110,7 +120,7 @@ def foot(model: str = "foot_rigid2") -> DrivenFoot:
 
 def contact_system(ph: "Physics"):
     """The ContactSystem of these physics' model (foot_toe when they have toes)."""
-    return foot(ph.model)._system(ph.foot_parameters(), ph.k_mtp)
+    return foot(ph.model)._system(ph.foot_parameters(), ph.k_mtp, ph.law_options())
 
 
 def radii() -> tuple[float, float]:
@@ -134,6 +144,8 @@ class Physics:
     toe: tuple | None = None  # and the toe sphere's centre in the toe frame, m from the MTP joint
     k_mid: float | None = None  # foot_rigid3: the mid-foot sphere's stiffness, N/m^3
     mid: tuple | None = None  # and its centre in the foot frame, m
+    restitution_ratio: float | None = None  # the recovering damping over the compressing one
+    rolling_arm: float | None = None  # the rolling-resistance arm, m
     lag_s: float | None = None  # the plate's time lag behind the markers, s (a measurement)
 
     def __post_init__(self):
@@ -162,6 +174,10 @@ class Physics:
             groups.append((TOE_NAMES, TOE_LOWER, TOE_UPPER, TOE_STEPS))
         if self.mids:
             groups.append((MID_NAMES, MID_LOWER, MID_UPPER, MID_STEPS))
+        if self.restitution_ratio is not None:
+            groups.append((RESTITUTION_NAMES, RESTITUTION_LOWER, RESTITUTION_UPPER, RESTITUTION_STEPS))
+        if self.rolling_arm is not None:
+            groups.append((ROLLING_NAMES, ROLLING_LOWER, ROLLING_UPPER, ROLLING_STEPS))
         if self.lagged:
             groups.append((LAG_NAMES, LAG_LOWER, LAG_UPPER, LAG_STEPS))
         return groups
@@ -183,6 +199,10 @@ class Physics:
             v += [np.log(self.k_toe), np.log(self.k_mtp), *self.toe]
         if self.mids:
             v += [np.log(self.k_mid), *self.mid]
+        if self.restitution_ratio is not None:
+            v += [np.log(self.restitution_ratio)]
+        if self.rolling_arm is not None:
+            v += [self.rolling_arm]
         if self.lagged:
             v += [self.lag_s]
         return np.array(v, dtype=float)
@@ -199,6 +219,12 @@ class Physics:
         if self.mids:
             out.update(k_mid=np.exp(v[i]), mid=(v[i + 1], v[i + 2]))
             i += 3
+        if self.restitution_ratio is not None:
+            out.update(restitution_ratio=np.exp(v[i]))
+            i += 1
+        if self.rolling_arm is not None:
+            out.update(rolling_arm=v[i])
+            i += 1
         if self.lagged:
             out.update(lag_s=v[i])
         return replace(self, **{k: float(x) if isinstance(x, np.floating) else x for k, x in out.items()})
@@ -221,9 +247,25 @@ class Physics:
     def with_lag(self, lag_s: float = 0.0) -> "Physics":
         return replace(self, lag_s=float(lag_s))
 
+    def with_restitution(self, ratio: float = 1.0) -> "Physics":
+        return replace(self, restitution_ratio=float(ratio))
+
+    def with_rolling(self, arm_m: float = 0.0) -> "Physics":
+        return replace(self, rolling_arm=float(arm_m))
+
+    def law_options(self) -> dict:
+        """The volumetric law's options these physics set (empty: Gonthier's law as written)."""
+        out = {}
+        if self.restitution_ratio is not None:
+            out["restitution_excess"] = self.restitution_ratio - 1.0
+        if self.rolling_arm is not None:
+            out.update(rolling_arm=max(0.0, self.rolling_arm), rolling_rate=ROLLING_RATE)
+        return out
+
     def base(self) -> "Physics":
-        """The rigid two-sphere foot of these physics, with no lag."""
-        return replace(self, k_toe=None, k_mtp=None, toe=None, k_mid=None, mid=None, lag_s=None)
+        """The rigid two-sphere foot of these physics, with Gonthier's law as written and no lag."""
+        return replace(self, k_toe=None, k_mtp=None, toe=None, k_mid=None, mid=None, restitution_ratio=None,
+                       rolling_arm=None, lag_s=None)
 
     def spheres(self) -> list[tuple]:
         """(contact name, centre in the foot frame) of the spheres on the hindfoot, in the model's order."""
@@ -263,6 +305,10 @@ class Physics:
                         "toe_centre_from_mtp_m": list(self.toe)})
         if self.mids:
             out.update({"k_mid_N_m3": self.k_mid, "mid_centre_m": list(self.mid)})
+        if self.restitution_ratio is not None:
+            out["restitution_damping_ratio"] = self.restitution_ratio
+        if self.rolling_arm is not None:
+            out["rolling_arm_m"] = self.rolling_arm
         if self.lagged:
             out["plate_lag_s"] = self.lag_s
         return out
@@ -599,6 +645,24 @@ class LocalFit:
     at_bounds: list = field(default_factory=list)
     message: str = ""
     converged: bool = False  # the solver stopped on a tolerance, not on its evaluation limit
+    jac: np.ndarray | None = field(default=None, repr=False)  # at the solution: free physics, then the locals
+    free: tuple = ()  # the names of the free physics, the Jacobian's first columns
+
+    def standard_errors(self) -> dict:
+        """Each free physics number's standard error (vector units: logs for stiffness) in noise
+        units, the stances' corrections free with it: sqrt of the diagonal of (J^T J)^-1. Multiply
+        by the residual's standard deviation (in noise units) for the error at that residual."""
+        if self.jac is None or not self.free:
+            return {}
+        # columns scaled to unit norm first: positions in metres against a stiff contact make the raw
+        # information matrix so ill-conditioned that a pseudo-inverse drops the weak directions, which
+        # are the ones that matter here (measured: a damping ratio's error 3000x too small)
+        scale = np.linalg.norm(self.jac, axis=0)
+        scale[scale == 0] = 1.0
+        js = self.jac / scale
+        cov = np.linalg.pinv(js.T @ js, rcond=1e-12, hermitian=True)
+        var = np.diag(cov)[:len(self.free)] / scale[:len(self.free)] ** 2
+        return {n: float(np.sqrt(max(c, 0.0))) for n, c in zip(self.free, var)}
 
 
 def local_fit(models: list[StanceModel], opt: EIVOptions, start: Physics, locals0: list | None = None) -> LocalFit:
@@ -674,7 +738,8 @@ def local_fit(models: list[StanceModel], opt: EIVOptions, start: Physics, locals
                             max_nfev=opt.max_nfev, ftol=opt.ftol, tr_solver="lsmr")
     ph, v, locs = split(sol.x)
     at = [names[k] for k in free if min(v[k] - lo[k], hi[k] - v[k]) < 1e-3 * (hi[k] - lo[k])]
-    return LocalFit(ph, locs, models, float(sol.cost), int(sol.nfev), at, str(sol.message), bool(sol.status > 0))
+    return LocalFit(ph, locs, models, float(sol.cost), int(sol.nfev), at, str(sol.message), bool(sol.status > 0),
+                    sol.jac if isinstance(sol.jac, np.ndarray) else None, tuple(names[k] for k in free))
 
 
 def slip_init(m: StanceModel, ph: Physics, local: np.ndarray, ridge: float = 1e-3) -> np.ndarray:

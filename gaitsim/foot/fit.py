@@ -164,8 +164,9 @@ class DrivenFoot:
             fp.dy[n] = float(rotated[i, 1] + shift[1] - default[i, 1])
         return fp
 
-    def _system(self, fp: FootParameters, mtp_stiffness: float | None = None) -> ContactSystem:
-        """The contact system of these parameters; mtp_stiffness (N m/rad) replaces TOE_JOINT's."""
+    def _system(self, fp: FootParameters, mtp_stiffness: float | None = None, law: dict | None = None) -> ContactSystem:
+        """The contact system of these parameters; mtp_stiffness (N m/rad) replaces TOE_JOINT's; law:
+        fields of the normal law's table set for every sphere (its options, e.g. rolling_arm)."""
         moved = {f"{c}_x": self.base_params[f"{c}_x"] + fp.dx[c] for c in self.contacts}
         moved.update({f"{c}_y": self.base_params[f"{c}_y"] + fp.dy[c] for c in self.contacts})
         if self.has_toes:  # the MTP joint sits at the metatarsal sphere's centre and moves with it
@@ -174,6 +175,7 @@ class DrivenFoot:
         p = self.base_params.replace(**moved)
         settings = {k: dict(v) for k, v in self.settings.items()}
         settings[self.normal]["c_max" if self.normal == "impact" else "a"] = fp.damping
+        settings[self.normal].update(law or {})
         for table in ("coulomb", "bristle"):
             settings[table]["mu_d"], settings[table]["mu_s"] = fp.mu, fp.mu + STATIC_EXCESS
         key = "k" if self.normal == "impact" else "k_v"

@@ -262,7 +262,11 @@ def lagged(t: np.ndarray, forces: np.ndarray, lag_s: float) -> np.ndarray:
 # Concealed effects: what a truth richer than the fit's base holds (gaitsim.diagnose names
 # them). Their sizes are drawn from what a lab could meet; the laws of the truth are drawn too, so
 # that no two cases share a foot.
-EFFECTS = ("none", "midfoot", "toe", "plate_lag")
+EFFECTS = ("none", "midfoot", "toe", "damping_asymmetry", "rolling_resistance", "plate_lag")
+# The issue's detectability threshold: an effect moves the truth's own stance (the same path with and
+# without it) by at least this in the normal force or the COP, RMS; a smaller draw is drawn again.
+DETECTABLE = {"normal_rms_pct_bw": 3.0, "cop_rms_mm": 5.0}
+REDRAWS = 10
 
 
 def draw_laws(rng: np.random.Generator) -> dict:
@@ -275,8 +279,13 @@ def draw_laws(rng: np.random.Generator) -> dict:
 def draw_effect(effect: str, rng: np.random.Generator) -> dict:
     """The size of one effect. midfoot: a sphere under the arch, between 40 and 65 % of the way from
     the heel sphere to the metatarsal one, its lowest point 0.5-2.5 mm below the line under the
-    two (a low arch carries in mid-stance); toe: a toe on an MTP spring of 10-40 N m/rad; plate_lag:
-    the plate's clock 8-20 ms behind or ahead of the markers'."""
+    two (a low arch carries in mid-stance); toe: a toe on an MTP spring of 10-40 N m/rad;
+    damping_asymmetry: the recovering damping 6-15 times the compressing one (a pad that recovers
+    slowly: the force falls ahead of the elastic law in push-off; a recovering damping below the
+    compressing one moves a stance's force by under 1 % BW, measured at a fifth on csu1, and no lab
+    resolves it); rolling_resistance: a rolling arm of 6-14 mm at every sphere; plate_lag: the
+    plate's clock 8-20 ms behind or ahead of the markers'. effect_case redraws a size whose effect
+    is below DETECTABLE."""
     if effect == "none":
         return {}
     if effect == "midfoot":
@@ -287,6 +296,10 @@ def draw_effect(effect: str, rng: np.random.Generator) -> dict:
         return {"k_toe_N_m3": float(np.exp(rng.uniform(np.log(1e8), np.log(4e8)))),
                 "k_mtp_N_m_rad": float(rng.uniform(10.0, 40.0)),
                 "toe_centre_from_mtp_m": [float(tx + rng.uniform(-0.01, 0.01)), float(ty + rng.uniform(-0.002, 0.002))]}
+    if effect == "damping_asymmetry":
+        return {"restitution_damping_ratio": float(np.exp(rng.uniform(np.log(6.0), np.log(15.0))))}
+    if effect == "rolling_resistance":
+        return {"rolling_arm_mm": float(rng.uniform(6.0, 14.0))}
     if effect == "plate_lag":
         return {"plate_lag_s": float(rng.choice([-1.0, 1.0]) * rng.uniform(0.008, 0.020))}
     raise ValueError(f"effect must be one of {EFFECTS}, got {effect!r}")
@@ -299,6 +312,10 @@ def add_effect(effect: str, size: dict):
                                           ph.midfoot_under_sole(size["along"], 1e-3 * size["below_sole_mm"]))
     if effect == "toe":
         return lambda ph: ph.with_toes(size["k_toe_N_m3"], size["k_mtp_N_m_rad"], tuple(size["toe_centre_from_mtp_m"]))
+    if effect == "damping_asymmetry":
+        return lambda ph: ph.with_restitution(size["restitution_damping_ratio"])
+    if effect == "rolling_resistance":
+        return lambda ph: ph.with_rolling(1e-3 * size["rolling_arm_mm"])
     return None
 
 
@@ -323,6 +340,20 @@ def effect_size(truth: Truth, effect: str, size: dict) -> dict:
             "cop_rms_mm": 1e3 * float(np.sqrt(np.mean(dcop[loaded] ** 2))) if loaded.any() else 0.0}
 
 
+def _truths_with(effect: str, path_names: list, laws: dict, rng: np.random.Generator) -> tuple[dict, list, list]:
+    """One effect size, the truths it makes on each real path, and the effect on each; a size below
+    DETECTABLE on any path is drawn again."""
+    paths = [real_path(p) for p in path_names]
+    for _ in range(REDRAWS):
+        size = draw_effect(effect, rng)
+        truths = [make_truth(p, **laws, effect=add_effect(effect, size)) for p in paths]
+        on = [effect_size(t, effect, size) for t in truths]
+        if effect == "none" or all(o["normal_rms_pct_bw"] >= DETECTABLE["normal_rms_pct_bw"]
+                                   or o["cop_rms_mm"] >= DETECTABLE["cop_rms_mm"] for o in on):
+            return size, truths, on
+    raise RuntimeError(f"{effect} on {path_names}: no size drawn in {REDRAWS} tries moves every stance by {DETECTABLE}")
+
+
 def effect_case(effect: str, path_name: str, seed: int) -> tuple[FootRecording, dict]:
     """One SYNTHETIC stance with a concealed effect (or none): laws, effect size and lab drawn from
     the seed, the truth built on a real path with the effect in it. The recording never says which
@@ -331,12 +362,36 @@ def effect_case(effect: str, path_name: str, seed: int) -> tuple[FootRecording, 
         raise ValueError(f"effect must be one of {EFFECTS}, got {effect!r}")
     rng = np.random.default_rng([seed, PATHS.index(path_name), EFFECTS.index(effect)])
     laws = draw_laws(rng)
-    size = draw_effect(effect, rng)
-    truth = make_truth(real_path(path_name), **laws, effect=add_effect(effect, size))
+    size, (truth,), (on_truth,) = _truths_with(effect, [path_name], laws, rng)
     lab = draw_lab(rng)
     rec, out = measure(truth, lab, rng, f"stance_{rng.integers(1 << 30):09d}", lag_s=size.get("plate_lag_s", 0.0))
     key = {"effect": effect, "size": size, "laws": laws, "path": path_name, "seed": seed,
-           "effect_on_truth": effect_size(truth, effect, size), "truth_physics": truth.physics.as_dict(),
+           "effect_on_truth": on_truth, "truth_physics": truth.physics.as_dict(),
            "truth_vs_real": truth.notes, "lab": out["lab"], "offsets_N": out["offsets_N"],
            "normal_noise_rms_pct_bw": out["normal_noise_rms_pct_bw"]}
     return rec, key
+
+
+def subject_case(effect: str, path_names: list, seed: int) -> tuple[list[FootRecording], dict]:
+    """Several SYNTHETIC stances of one subject: one foot (laws and effect drawn from the seed)
+    driven along each real path, each stance seen through its own lab draw (the same plate lag on
+    all: one lab's clocks), the recordings sharing a `# subject:` header and nothing else."""
+    if effect not in EFFECTS:
+        raise ValueError(f"effect must be one of {EFFECTS}, got {effect!r}")
+    unknown = [p for p in path_names if p not in PATHS]
+    if unknown or len(path_names) < 2:
+        raise ValueError(f"a subject needs two or more real paths of {PATHS}, got {path_names}")
+    rng = np.random.default_rng([seed, 1000 + sum(1 << PATHS.index(p) for p in path_names), EFFECTS.index(effect)])
+    laws = draw_laws(rng)
+    size, truths, on = _truths_with(effect, list(path_names), laws, rng)
+    subject = f"subject_{rng.integers(1 << 30):09d}"
+    recs, labs = [], []
+    for truth in truths:
+        rec, out = measure(truth, draw_lab(rng), rng, f"stance_{rng.integers(1 << 30):09d}",
+                           lag_s=size.get("plate_lag_s", 0.0))
+        rec.subject = subject
+        recs.append(rec)
+        labs.append(out["lab"])
+    key = {"effect": effect, "size": size, "laws": laws, "paths": list(path_names), "seed": seed, "subject": subject,
+           "effect_on_truth": on, "truth_physics": [t.physics.as_dict() for t in truths], "labs": labs}
+    return recs, key

@@ -37,6 +37,9 @@ gs_cap gs_sphere_cap(double R, double d);
 /* Volumetric normal force (Gonthier 2004): f_n = max(0, k_v V(d) (1 + a ddot)); zero when d <= 0.
  * k_v in N/m^3, a in s/m, ddot the penetration rate (positive compressing). */
 double gs_volumetric_force(double R, double d, double ddot, double k_v, double a);
+/* The damping of a contact at penetration rate ddot: a compressing, a (1 + restitution_excess)
+ * recovering (continuous: the damping term vanishes at ddot = 0). */
+double gs_volumetric_damping(double ddot, double a, double restitution_excess);
 
 /* Elasto-plastic bristle friction (Dupont et al. 2002), per unit normal force.
  * z: bristle deflection (m); v: slip velocity. Steady-state friction coefficient
@@ -68,6 +71,13 @@ typedef struct gs_contact {
     double radius;         /* m (from the model parameters) */
     double k, e, c_max, d_max;          /* IMPACT: N/m^e, -, N s/m, m */
     double k_v, a;                      /* volumetric: N/m^3, s/m */
+    /* Volumetric options, all zero for Gonthier's law as written (a zeroed struct is that law):
+     * restitution_excess: the damping while the penetration recovers is a (1 + restitution_excess)
+     *   (soft tissue loses more, or less, energy on the way back than on the way in);
+     * rolling_arm: a rolling-resistance moment -rolling_arm fn tanh(omega / rolling_rate) about the
+     *   sphere's centre, the normal force's point shifted rolling_arm ahead in the rolling direction
+     *   (the hysteresis of a soft layer; m), on top of the damping's own -k_v a J omega. */
+    double restitution_excess, rolling_arm, rolling_rate;
     double mu_s, mu_d, v_s, v_d;        /* Coulomb: -, -, m/s (stiction), m/s (sliding) */
     gs_bristle bristle;
     int z_index;           /* bristle state index after the model state, or -1 */

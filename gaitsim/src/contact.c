@@ -54,6 +54,11 @@ double gs_volumetric_force(double R, double d, double ddot, double k_v, double a
     return fn > 0.0 ? fn : 0.0;
 }
 
+double gs_volumetric_damping(double ddot, double a, double restitution_excess)
+{
+    return ddot < 0.0 ? a * (1.0 + restitution_excess) : a;
+}
+
 static double bristle_steady(const gs_bristle *b, double v)
 {
     double r = v / b->v_stribeck;
@@ -129,10 +134,13 @@ static void contact_forces(const gs_contact *c, const double *kin, double z, dou
         gs_cap cap = gs_sphere_cap(R, d);
         lever = (d > 0.0) ? py + cap.centroid_depth : R;  /* the volume's centroid */
         /* v_cn: penetration rate of the body point at the centroid = the centre's, for a sphere */
-        fn = gs_volumetric_force(R, d, ddot, c->k_v, c->a);
+        const double a = gs_volumetric_damping(ddot, c->a, c->restitution_excess);
+        fn = gs_volumetric_force(R, d, ddot, c->k_v, a);
         if (fn > 0.0)  /* separating fast enough to clip the pressure: no rolling torque either */
-            roll = -c->k_v * c->a * cap.second_moment * omega;
+            roll = -c->k_v * a * cap.second_moment * omega;
     }
+    if (c->rolling_arm > 0.0 && fn > 0.0)
+        roll -= c->rolling_arm * fn * tanh(omega / c->rolling_rate);
     /* Slip: velocity of the body point at the force point, omega x (0, -lever) = (omega lever, 0). */
     const double slip = vx + omega * lever;
     double mu = 0.0;

@@ -74,10 +74,11 @@ def _bench(args) -> int:
         seeds = tuple(range(1, args.seeds + 1))
         if not args.json:
             print(f"gaitsim bench diagnose: SYNTHETIC stances, every effect and the null case on {len(args.paths)} real "
-                  f"ankle paths x {len(seeds)} seeds, diagnosed blind on {args.jobs} processes (about a minute each) ...",
+                  f"ankle paths x {len(seeds)} seeds, diagnosed blind on {args.jobs} processes (two to four minutes each) ...",
                   file=sys.stderr)
+        # progress goes to stderr also with --json: a run of many minutes is never silent, and stdout stays JSON
         result = bench_diagnose(paths=tuple(args.paths), seeds=seeds, jobs=args.jobs,
-                                progress=None if args.json else lambda m: print(m, file=sys.stderr, flush=True))
+                                progress=lambda m: print(m, file=sys.stderr, flush=True))
         print(json.dumps(plain(result), indent=2) if args.json else format_diagnose(result))
         return 0
     if args.what == "kernels":
