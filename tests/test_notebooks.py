@@ -16,6 +16,10 @@ def test_notebook_runs(path, tmp_path, monkeypatch):
     if not data_dir().is_dir():
         pytest.skip(f"recordings folder {data_dir()} absent (set GAITSIM_DATA)")
     monkeypatch.setenv("MPLBACKEND", "Agg")
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        # one BLAS thread in the kernel: a suite run beside other work oversubscribed the cores and a
+        # 10 s cell took over 300 s (measured in a fresh-clone CI run beside two diagnoses)
+        monkeypatch.setenv(var, "1")
     nb = nbformat.read(path, as_version=4)
     nbclient.NotebookClient(nb, timeout=300, kernel_name="python3",
                             resources={"metadata": {"path": str(path.parent)}}).execute()
