@@ -83,35 +83,34 @@ def too_small(name: str, ph: eiv.Physics, models: list) -> str:
     return ""
 
 
-# One-number entries nested at a point: the vector name of their number and its value in the model
-# without them; the smallest size a recording resolves is read off the entry's fit (resolution()).
-NESTED_AT = {"damping_asymmetry": ("log_restitution_ratio", 0.0), "rolling_resistance": ("rolling_arm_m", 0.0),
-             "plate_lag": ("plate_lag_s", 0.0)}
+# One-number entries, nested at zero of their number (vector name): the smallest size a recording
+# resolves is read off the entry's fit (resolution()).
+NESTED_AT_ZERO = {"damping_asymmetry": "log_restitution_ratio", "rolling_resistance": "rolling_arm_m",
+                  "plate_lag": "plate_lag_s"}
 
 
-def resolution(name: str, fit: eiv.LocalFit, residual_sd: float, threshold: float) -> tuple[float, str]:
-    """How far from its nested value an entry's number must lie for this recording to pass the
-    criterion: its standard error at the entry's fit (the corrections free with it) times the
-    residual's standard deviation and sqrt(threshold), the curvature of the cost taken as constant.
-    Returns (that distance in vector units, the size in words); (nan, "") for entries of more numbers."""
-    if name not in NESTED_AT:
-        return float("nan"), ""
-    key, _ = NESTED_AT[name]
-    se = fit.standard_errors().get(key)
+def resolution(name: str, fit: eiv.LocalFit, residual_sd: float, threshold: float) -> str:
+    """How far from zero an entry's number must lie for this recording to pass the criterion: its
+    standard error at the entry's fit (the corrections free with it) times the residual's standard
+    deviation and sqrt(threshold), the curvature of the cost taken as constant. In words; empty for
+    entries of more numbers."""
+    if name not in NESTED_AT_ZERO:
+        return ""
+    se = fit.standard_errors().get(NESTED_AT_ZERO[name])
     if se is None or not np.isfinite(se):
-        return float("nan"), ""
+        return ""
     delta = se * residual_sd * np.sqrt(threshold)
     if name == "damping_asymmetry":
         top = float(np.exp(eiv.RESTITUTION_UPPER[0]))
         if np.exp(delta) >= top:
-            return delta, f"no recovering damping within the catalog's range (up to {top:g}x the compressing one) would have shown"
-        return delta, (f"only a recovering damping above {np.exp(delta):.2g}x (or below {np.exp(-delta):.2g}x) the compressing one "
+            return f"no recovering damping within the catalog's range (up to {top:g}x the compressing one) would have shown"
+        return (f"only a recovering damping above {np.exp(delta):.2g}x (or below {np.exp(-delta):.2g}x) the compressing one "
                    "would have shown")
     if name == "rolling_resistance":
         if delta >= eiv.ROLLING_UPPER[0]:
-            return delta, f"no rolling arm within the catalog's range (up to {1e3 * eiv.ROLLING_UPPER[0]:g} mm) would have shown"
-        return delta, f"only a rolling arm above {1e3 * delta:.1f} mm would have shown"
-    return delta, f"only a plate lag beyond +-{1e3 * delta:.1f} ms would have shown"
+            return f"no rolling arm within the catalog's range (up to {1e3 * eiv.ROLLING_UPPER[0]:g} mm) would have shown"
+        return f"only a rolling arm above {1e3 * delta:.1f} mm would have shown"
+    return f"only a plate lag beyond +-{1e3 * delta:.1f} ms would have shown"
 
 
 def _best(fits: list) -> eiv.LocalFit:

@@ -233,6 +233,11 @@ def blocked_cv(models_a: list, fit_a: eiv.LocalFit, models_b: list, fit_b: eiv.L
     return pool(ea), pool(eb), np.array(drops)
 
 
+def _criterion(cost_drop: float, k: int, variance: float, n_eff: float) -> tuple[float, float]:
+    """The information criterion: 2 (cost drop) / residual variance, against k ln(n_eff)."""
+    return 2 * cost_drop / variance, k * np.log(max(n_eff, 2.0))
+
+
 def _cv_options(cv: eiv.EIVOptions, ph: eiv.Physics) -> eiv.EIVOptions:
     """A fold's options: with a toe, the hindfoot held (the toe's fit starts from the rigid foot's)."""
     if ph.toes:
@@ -337,8 +342,8 @@ def diagnose(recordings: list[FootRecording], base: str = "foot_rigid2", catalog
             # Only an entry that passes against the current model needs it: the null refit can only lower
             # the reference, and so the entry's gain.
             null = None
-            passes_current = 2 * (current.cost - res.cost) / variance > len(BY_NAME[name].parameters) * np.log(max(n_eff, 2.0))
-            if passes_current:
+            statistic, threshold = _criterion(current.cost - res.cost, len(BY_NAME[name].parameters), variance, n_eff)
+            if statistic > threshold:
                 ph_null, locs_null = without_entry(name, res, res_models)
                 null = eiv.local_fit(current_models, replace(opt, max_nfev=opt.stage_nfev[1]), ph_null, locs_null)
             row = (name, res, res_models, time.perf_counter() - t1, null)
@@ -364,10 +369,9 @@ def diagnose(recordings: list[FootRecording], base: str = "foot_rigid2", catalog
             cand.cost = res.cost
             reference = null if null is not None and null.cost < current.cost else current
             cand.reference_cost = reference.cost
-            cand.statistic = 2 * (reference.cost - res.cost) / variance
-            cand.threshold = k * np.log(max(n_eff, 2.0))
+            cand.statistic, cand.threshold = _criterion(reference.cost - res.cost, k, variance, n_eff)
             cand.passes_criterion = bool(cand.statistic > cand.threshold)
-            _, cand.resolves = resolution(name, res, float(np.sqrt(variance)), cand.threshold)
+            cand.resolves = resolution(name, res, float(np.sqrt(variance)), cand.threshold)
             cand.parameters = {key: v for key, v in res.physics.as_dict().items()
                                if key not in current.physics.as_dict() or key == "model"}
             tried.append((cand, res, res_models, reference))
@@ -383,7 +387,7 @@ def diagnose(recordings: list[FootRecording], base: str = "foot_rigid2", catalog
                 continue
             t1 = time.perf_counter()
             say(f"round {round_}: {cand.name} passes the criterion ({cand.statistic:.1f} > {cand.threshold:.1f}); "
-                "blocked cross-validation ...")
+                "held-out validation ...")
             before, after, drops = validate(current_models, reference, res_models, res, opt)
             cand.validation_before, cand.validation_after = before, after
             se = float(np.std(drops, ddof=1) / np.sqrt(len(drops))) if len(drops) > 1 else np.inf
