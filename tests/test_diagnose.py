@@ -14,14 +14,14 @@ from gaitsim.diagnose import decide
 from gaitsim.foot import eiv, synth
 
 needs_data = pytest.mark.skipif(not data_dir().is_dir(), reason=f"recordings folder {data_dir()} absent (set GAITSIM_DATA)")
-# The toe entry is left out here: its fit does not yet find a concealed toe (the closing note of
-# the issue); the two others are the cheap part of the catalog.
+# The cheap part of the catalog; the toe (its fit the slowest) has a test of its own.
 QUICK = ("plate_lag", "midfoot")
 
 
 @pytest.fixture(scope="module")
 def cases():
-    return {effect: synth.effect_case(effect, "csu1", 1) for effect in ("none", "midfoot", "plate_lag")}
+    # without the generator's base refit (tested below on its own): the diagnosis fits the base anyway
+    return {effect: synth.effect_case(effect, "csu1", 1, refit_check=False) for effect in ("none", "midfoot", "plate_lag")}
 
 
 @needs_data
@@ -118,10 +118,11 @@ def test_synth_writes_recordings_and_keys_apart(tmp_path, capsys):
     from gaitsim.cli import main
 
     out = tmp_path / "cases"
-    assert main(["synth", "--effect", "plate_lag", "--seed", "3", "--out", str(out)]) == 0
+    assert main(["synth", "--effect", "plate_lag", "--seed", "3", "--out", str(out), "--no-refit-check"]) == 0
     (csv,) = out.glob("*.csv")
     (key,) = (tmp_path / "cases_keys").glob("*.json")
-    assert csv.stem == key.stem and json.loads(key.read_text())["effect"] == "plate_lag"
+    truth = json.loads(key.read_text())
+    assert csv.stem == key.stem and truth["effect"] == "plate_lag" and "left_after_refit" not in truth
     assert "plate_lag" not in csv.read_text()
 
 
@@ -139,8 +140,10 @@ def test_physics_groups_round_trip_through_their_vector():
 
 @needs_data
 def test_a_concealed_rolling_resistance_is_named_as_physics():
-    rec, key = synth.effect_case("rolling_resistance", "csu1", 1)
+    rec, key = synth.effect_case("rolling_resistance", "csu1", 1)  # the generator's base refit leaves it above threshold
     assert key["effect_on_truth"]["cop_rms_mm"] > synth.DETECTABLE["cop_rms_mm"]
+    assert key["left_after_refit"]["cop_rms_mm"] >= synth.DETECTABLE_AFTER_REFIT["cop_rms_mm"]
+    assert 0 <= key["absorbed_pct"]["cop_rms_mm"] < 100
     d = diagnose.diagnose([rec], catalog=("plate_lag", "rolling_resistance"))  # the lag: its nearest rival (a COP shift)
     assert d.added[:1] == ["rolling_resistance"], d.text()
     assert d.final_errors["cop_rmse_cm"] < d.base_errors["cop_rmse_cm"]
@@ -152,7 +155,7 @@ def test_a_damping_asymmetry_the_corrections_absorb_is_not_misnamed():
     """A recovering damping twelve times the compressing one moves the truth's normal force by 4 %
     BW, and the base's kinematic corrections take all of it up (the prototype's finding): the
     diagnosis must not name anything else for it."""
-    rec, key = synth.effect_case("damping_asymmetry", "csu1", 1)
+    rec, key = synth.effect_case("damping_asymmetry", "csu1", 1, refit_check=False)
     assert key["effect_on_truth"]["normal_rms_pct_bw"] > synth.DETECTABLE["normal_rms_pct_bw"]
     d = diagnose.diagnose([rec], catalog=("damping_asymmetry", "rolling_resistance", "plate_lag"))
     assert d.added in ([], ["damping_asymmetry"]), d.text()
@@ -162,11 +165,34 @@ def test_a_damping_asymmetry_the_corrections_absorb_is_not_misnamed():
 
 
 @needs_data
+def test_a_concealed_toe_is_named_against_its_rival_the_midfoot():
+    """A toe on an MTP spring of 37 N m/rad (SYNTHETIC, csu1 seed 1) leaves the COP behind in
+    toe-off; a mid-foot sphere also lowers the cost there (the base's nearest rival for it), but
+    the toe's fit, started from the recorded path too, must lower it more and validate."""
+    rec, key = synth.effect_case("toe", "csu1", 1, refit_check=False)
+    d = diagnose.diagnose([rec], catalog=("midfoot", "toe"))
+    assert d.added[:1] == ["toe"], d.text()
+    toe = next(c for c in d.candidates if c.name == "toe")
+    assert toe.validation_after["cop_rmse_cm"] < toe.validation_before["cop_rmse_cm"]
+    assert d.final_errors["cop_rmse_cm"] < d.base_errors["cop_rmse_cm"]
+
+
+@needs_data
+def test_the_generator_refuses_an_effect_the_base_refit_takes_up(monkeypatch):
+    """The same damping asymmetry, checked as the generator checks every case: the base refitted
+    to it leaves less than the detectability threshold after the refit, so no such case is made."""
+    monkeypatch.setattr(synth, "REFIT_DRAWS", 1)
+    with pytest.raises(synth.Undetectable, match="taken up by the base's refit") as refused:
+        synth.effect_case("damping_asymmetry", "csu1", 1)
+    assert "absorbed" in str(refused.value)
+
+
+@needs_data
 def test_a_subject_of_two_stances_is_validated_one_stance_out(tmp_path):
     """Two SYNTHETIC stances of one subject (one foot with a rolling resistance, driven along CSU
     stances 1 and 2, each through its own lab): the entry is checked on each stance left out in
     turn, its COP predicted by physics fitted on the other."""
-    recs, key = synth.subject_case("rolling_resistance", ["csu1", "csu2"], 1)
+    recs, key = synth.subject_case("rolling_resistance", ["csu1", "csu2"], 1, refit_check=False)
     assert len({r.subject for r in recs}) == 1 and len({r.name for r in recs}) == 2
     assert all("rolling" not in r.write(tmp_path / f"{r.name}.csv").read_text() for r in recs)
     d = diagnose.diagnose(recs, catalog=("rolling_resistance",))

@@ -11,6 +11,10 @@ from ..foot import eiv
 
 QUICK_NFEV = 30  # each start of an entry's quick refit
 LAG_START_S = 0.010  # the plate lag's fits start this far on either side of zero
+# The toe's starts: its sphere's stiffness (N/m^3) and the MTP joint's (N m/rad), from the current
+# solution and staged from the recorded path
+TOE_STARTS = ((1e7, 3.0), (3e7, 10.0))
+TOE_STAGED_STARTS = ((1e8, 10.0), (3e8, 30.0))
 
 
 @dataclass(frozen=True)
@@ -148,17 +152,28 @@ def fit_entry(name: str, models: list, current: eiv.LocalFit, opt: eiv.EIVOption
         best = _best(tried)
         return eiv.local_fit(models, full, best.physics, best.locals), models
     if name == "toe":
-        # the toe stage of the foot fit, shortened: two loaded starts, a shorter last refinement
-        # The hindfoot is free here: the base's spheres moved to absorb what the toe carries, and held
-        # there the toe cannot take it back (measured on a toe truth: the toe fit ended above the base).
-        # The blocked cross-validation guards against what freeing it costs on a single stance.
-        toe_opt = replace(opt, model="foot_toe", mtp_stiffness_grid=(0.01, 10.0, 30.0), toe_final_nfev=80,
-                          toe_holds_hindfoot=False)
+        # foot_toe's own models (a fourth channel, the toe angle, held by the MTP balance); every start
+        # sets the toe angle from the toe's own motion (toe_init). The hindfoot is free: the base
+        # moved its metatarsal sphere ahead to catch the push-off COP that the toe carries (measured:
+        # 1-3 cm on SYNTHETIC toe truths), and its corrections bent the path to it. So, as for the
+        # lag, two kinds of start: from the current solution (the nested toe, which carries under a
+        # newton on the softest joint, and soft toes on soft joints), and staged fits from the
+        # recorded path (loaded toes on stiffer joints), which ended 2-4 times lower on two of three
+        # toe truths and higher on the third. The blocked cross-validation guards against what
+        # freeing the hindfoot costs on a single stance.
+        toe_opt = replace(opt, model="foot_toe")
         toe_models = [eiv.StanceModel(m.d, toe_opt) for m in models]
         for tm, m in zip(toe_models, models):
             tm.row_weight = m.row_weight
-        rigid = eiv.EIVResult(ph0, locs0, models, cost=current.cost)
-        return eiv.toe_stage(toe_models, rigid, toe_opt, say), toe_models
+        quick_toe = replace(toe_opt, max_nfev=QUICK_NFEV)
+        tried = []
+        for st in [ph0.with_toes(np.exp(eiv.TOE_LOWER[0]), np.exp(eiv.TOE_LOWER[1]))] + [ph0.with_toes(*k) for k in TOE_STARTS]:
+            locs = [eiv.toe_init(tm, st, np.concatenate([loc, np.zeros(tm.K)])) for tm, loc in zip(toe_models, locs0)]
+            tried.append(eiv.local_fit(toe_models, quick_toe, st, locs))
+        staged = replace(toe_opt, stage_nfev=(2 * QUICK_NFEV, 2 * QUICK_NFEV))
+        tried += [eiv.staged_fit(toe_models, ph0.with_toes(*k), staged) for k in TOE_STAGED_STARTS]
+        best = _best(tried)
+        return eiv.local_fit(toe_models, replace(full, model="foot_toe"), best.physics, best.locals), toe_models
     raise ValueError(f"no catalog entry {name!r}; the catalog: {[e.name for e in CATALOG]}")
 
 

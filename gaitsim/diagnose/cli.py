@@ -53,25 +53,33 @@ def _diagnose(args) -> int:
 def _synth(args) -> int:
     from pathlib import Path
 
-    from ..foot.synth import effect_case, subject_case
+    from ..foot.synth import Undetectable, effect_case, subject_case
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     keys = Path(args.keys) if args.keys else out.parent / f"{out.name}_keys"
     keys.mkdir(parents=True, exist_ok=True)
     paths = list(dict.fromkeys(args.path))
+    written = 0
     for seed in range(args.seed, args.seed + args.count):
-        if len(paths) == 1:
-            rec, key = effect_case(args.effect, paths[0], seed)
-            recs, stem = [rec], rec.name
-        else:  # one subject, a stance on each path
-            recs, key = subject_case(args.effect, paths, seed)
-            stem = key["subject"]
+        print(f"seed {seed}: drawing {args.effect} on {', '.join(paths)}"
+              + ("" if args.no_refit_check else " (each size checked by a base refit, about a minute)"), flush=True)
+        try:
+            if len(paths) == 1:
+                rec, key = effect_case(args.effect, paths[0], seed, refit_check=not args.no_refit_check)
+                recs, stem = [rec], rec.name
+            else:  # one subject, a stance on each path
+                recs, key = subject_case(args.effect, paths, seed, refit_check=not args.no_refit_check)
+                stem = key["subject"]
+        except Undetectable as e:
+            print(f"seed {seed}: nothing written: {e}", file=sys.stderr)
+            continue
+        written += 1
         for rec in recs:
             print(f"wrote {rec.write(out / f'{rec.name}.csv')} (SYNTHETIC)")
         (keys / f"{stem}.json").write_text(json.dumps(plain(key), indent=2))
         print(f"  its truth: {keys / (stem + '.json')}")
-    return 0
+    return 0 if written else 1
 
 
 def add_commands(sub) -> None:
@@ -97,4 +105,7 @@ def add_commands(sub) -> None:
                         "stance on each (diagnosed with each stance left out in turn)")
     p.add_argument("--out", default="out/synth", help="folder for the recordings (they never say their effect)")
     p.add_argument("--keys", default=None, help="folder for the truth files (default: OUT_keys beside OUT)")
+    p.add_argument("--no-refit-check", action="store_true",
+                   help="skip the base refit that shows each effect is left above the detectability threshold "
+                        "after it (fast; sizes then meet only the threshold on the truth's own path)")
     p.set_defaults(func=_synth)

@@ -51,8 +51,6 @@ from .locate import errors_of, locate
 BLOCK_S = 0.040  # held-out blocks of the blocked cross-validation
 FOLDS = 3
 CV_NFEV = 40  # a fold's refit starts from the full fit: a few dozen evaluations reach its minimum
-BASE_NFEV = 300  # the base's last refinement runs to convergence
-MU_RESTARTS = (0.9,)  # friction coefficients the base's friction stage starts again from
 # The held-out COP error must fall by more than its own noise: one standard error of the mean drop
 # over the held-out blocks (an effect at heel strike or push-off lowers a few blocks a lot and
 # leaves the rest alone, so the spread is wide by nature)
@@ -276,20 +274,6 @@ def stance_out_cv(models_a: list, fit_a: eiv.LocalFit, models_b: list, fit_b: ei
     return pool(ea), pool(eb), np.array(drops)
 
 
-def polish_base(models: list, fit: eiv.EIVResult, opt: eiv.EIVOptions) -> eiv.LocalFit:
-    """The base as well as we can fit it: its fit run on to convergence, and its friction stage
-    started again from a high friction coefficient (a stance that sticks only bounds mu from
-    below, and a fit whose friction stage began below the stance's force ratio stays in a valley
-    where the foot slides; measured on a null case: cost 246 -> 63 from mu = 0.9)."""
-    runs = [eiv.LocalFit(fit.physics, fit.locals, models, fit.cost),
-            eiv.local_fit(models, replace(opt, max_nfev=BASE_NFEV), fit.physics, [loc.copy() for loc in fit.locals])]
-    for mu in MU_RESTARTS:
-        if mu > fit.physics.mu:
-            start = eiv.LocalFit(replace(fit.physics, mu=mu), [loc.copy() for loc in fit.locals], models, 0.0)
-            runs.append(eiv.friction_stage(models, start, replace(opt, max_nfev=opt.stage_nfev[1])))
-    return min(runs, key=lambda r: r.cost)
-
-
 def diagnose(recordings: list[FootRecording], base: str = "foot_rigid2", catalog: tuple | None = None,
              opt: eiv.EIVOptions | None = None, progress=None, candidates_bar=None) -> Diagnosis:
     """Fit the base, locate its mismatch, try the catalog's entries, accept what both tests agree on."""
@@ -308,7 +292,7 @@ def diagnose(recordings: list[FootRecording], base: str = "foot_rigid2", catalog
     # The base runs on to convergence first: an entry refitted from a base stopped at its evaluation
     # limit gains what more evaluations would have given the base (measured: three entries passing
     # on a null case, each by the same cost)
-    current = polish_base(models, fit, opt)
+    current = eiv.polished(models, fit, opt)
     current_models = models
     # Several stances of a subject: each left out in turn; one stance: blocks of it, over time
     validate = stance_out_cv if len(models) >= 2 else blocked_cv

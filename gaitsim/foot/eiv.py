@@ -71,10 +71,15 @@ TOE_STEPS = np.array([1e-4, 1e-4, 1e-6, 1e-6])
 # State steps of the per-sample Jacobian: ankle x, y (m), foot angle (rad)[, toe angle (rad)], then the rates
 POSITION_STEPS, RATE_STEPS = np.array([1e-7, 1e-7, 1e-6, 1e-6]), np.array([1e-5, 1e-5, 1e-4, 1e-4])
 # The toes' inertia (4.7e-5 kg m^2, foot_toe.toml) is neglected: the MTP spring-damper holds the toe
-# contact's moment at every sample, a residual at this scale (N m; the inertia torque at 100 rad/s^2
-# is 0.005). The toe angle has no marker: a ridge at this size (rad) only keeps it bounded (a
-# tighter one costs a toe flat on the floor under a foot pitched 60 degrees: the rigid foot's start).
-TOE_BALANCE_SIGMA_NM = 0.05
+# contact's moment at every sample, a residual at this scale (N m). Its scale is what the toe
+# angle's spline (the corrections' knots) can hold: a toe moved by its joint (integrated in C along
+# a stance) and then fitted by the basis violates the balance by 0.4-2.4 N m RMS, mostly where the
+# toe lands and its stiff response is faster than the knots (three SYNTHETIC toe truths, peak toe
+# moments 7-31 N m). At 0.05 N m the fit could not reach such a toe: from its truth's own physics
+# and kinematics it ended above the rigid foot (3400 against 1215). The toe angle has no marker: a
+# ridge at SIGMA_TOE_RAD only keeps it bounded (a tighter one costs a toe flat on the floor under a
+# foot pitched 60 degrees: the rigid foot's start).
+TOE_BALANCE_SIGMA_NM = 0.5
 SIGMA_TOE_RAD = 5.0
 EIV_MODELS = ("foot_rigid2", "foot_toe")  # what fit-foot and validate-foot fit with estimated kinematics
 # foot_rigid3 adds a mid-foot sphere under the lateral arch (only the diagnosis adds it, to a fitted
@@ -1060,6 +1065,24 @@ def total_cost(models: list[StanceModel], ph: Physics, locals_: list) -> float:
     system = contact_system(ph)
     return 0.5 * float(sum(np.sum(m.force_residual(ph, loc, system) ** 2) + np.sum(m.prior_residual(loc) ** 2)
                            for m, loc in zip(models, locals_)))
+
+
+POLISH_NFEV = 300  # polished(): the last refinement runs to convergence
+POLISH_MU_RESTARTS = (0.9,)  # and the friction stage starts again from these friction coefficients
+
+
+def polished(models: list, fit: EIVResult, opt: EIVOptions) -> LocalFit:
+    """A fit as well as we can make it: run on to convergence, and its friction stage
+    started again from a high friction coefficient (a stance that sticks only bounds mu from
+    below, and a fit whose friction stage began below the stance's force ratio stays in a valley
+    where the foot slides; measured on a null case: cost 246 -> 63 from mu = 0.9)."""
+    runs = [LocalFit(fit.physics, fit.locals, models, fit.cost),
+            local_fit(models, replace(opt, max_nfev=POLISH_NFEV), fit.physics, [loc.copy() for loc in fit.locals])]
+    for mu in POLISH_MU_RESTARTS:
+        if mu > fit.physics.mu:
+            start = LocalFit(replace(fit.physics, mu=mu), [loc.copy() for loc in fit.locals], models, 0.0)
+            runs.append(friction_stage(models, start, replace(opt, max_nfev=opt.stage_nfev[1])))
+    return min(runs, key=lambda r: r.cost)
 
 
 def toe_init(m: StanceModel, ph: Physics, local: np.ndarray) -> np.ndarray:

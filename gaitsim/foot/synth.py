@@ -161,6 +161,10 @@ def make_truth(path: RealPath, k_heel: float = 2.5e8, k_meta: float = 6e8, dampi
     m = eiv.StanceModel(d, opt)
     res = eiv.staged_fit([m], start, opt)
     states = m.states(res.locals[0])
+    if res.physics.toes:
+        # The fit holds the toe's balance only to its residual's scale (eiv.TOE_BALANCE_SIGMA_NM); the
+        # truth's toe moves as its joint makes it: integrated along the fitted hindfoot path.
+        states = eiv.toe_motion(res.physics, m.tf, states, path.name)
     forces, pen = eiv.contact_forces(res.physics, states)
     forces = forces[:, :3]  # with toes, a fourth column: the toe's moment about the joint
     w = path.weight_n
@@ -234,7 +238,7 @@ def measure(truth: Truth, lab: Lab, rng: np.random.Generator, name: str, lag_s: 
                  "friction_noise_rms_pct_bw": 100 * float(np.sqrt(np.mean((fx - clean[:, 0] - offsets[0]) ** 2))) / w,
                  "peak_heel_compression_mm": 1e3 * float(truth.penetration[fine, 0].max()),
                  "peak_meta_compression_mm": 1e3 * float(truth.penetration[fine, truth.physics.contact_index("metatarsal")].max()),
-                 "states": st[fine]}
+                 "states": st[fine], "clean_normal_N": clean[:, 1], "clean_moment_N_m": clean[:, 2]}
     return rec, truth_out
 
 
@@ -264,9 +268,23 @@ def lagged(t: np.ndarray, forces: np.ndarray, lag_s: float) -> np.ndarray:
 # that no two cases share a foot.
 EFFECTS = ("none", "midfoot", "toe", "damping_asymmetry", "rolling_resistance", "plate_lag")
 # The issue's detectability threshold: an effect moves the truth's own stance (the same path with and
-# without it) by at least this in the normal force or the COP, RMS; a smaller draw is drawn again.
+# without it) by at least this in the normal force or the COP (RMS, the COP's weighted by the
+# load); a smaller draw is drawn again.
 DETECTABLE = {"normal_rms_pct_bw": 3.0, "cop_rms_mm": 5.0}
 REDRAWS = 10
+# And what the base cannot take up: the base (foot_rigid2, kinematics estimated) refitted to the
+# recording, against the truth's noise-free plate signals (left_after_refit). A null case's refit
+# leaves what the noise makes of the fit: 0.15-0.17 % BW and 0.6-1.0 mm on the CSU paths (seed 1),
+# so an effect must leave twice that. On Winter's path the null's refit leaves 0.28 % BW and 3.8 mm
+# of COP (its fit misses the truth there by more than elsewhere), above this threshold: a Winter
+# case passes it more easily than it should. A size whose remainder is below it is drawn again,
+# at most REFIT_DRAWS times (each costs a base fit), then the case is refused (Undetectable).
+DETECTABLE_AFTER_REFIT = {"normal_rms_pct_bw": 0.3, "cop_rms_mm": 2.0}
+REFIT_DRAWS = 3
+
+
+class Undetectable(ValueError):
+    """No size drawn for an effect on these paths leaves DETECTABLE_AFTER_REFIT after the base's refit."""
 
 
 def draw_laws(rng: np.random.Generator) -> dict:
@@ -337,7 +355,16 @@ def effect_size(truth: Truth, effect: str, size: dict) -> dict:
     with np.errstate(invalid="ignore", divide="ignore"):
         dcop = f[:, 2] / f[:, 1] - other[:, 2] / other[:, 1]
     return {"normal_rms_pct_bw": 100 * float(np.sqrt(np.mean((f[stance, 1] - other[stance, 1]) ** 2))) / w,
-            "cop_rms_mm": 1e3 * float(np.sqrt(np.mean(dcop[loaded] ** 2))) if loaded.any() else 0.0}
+            "cop_rms_mm": _loaded_cop_rms_mm(dcop[loaded], f[loaded, 1] / w)}
+
+
+def _loaded_cop_rms_mm(dcop: np.ndarray, load_bw: np.ndarray) -> float:
+    """A COP difference's RMS (mm) weighted by the load (the normal force squared, as BW): under a
+    light load the COP of any fit wanders by millimetres (a null case's refit on Winter's path:
+    3.4 mm unweighted over the samples above a tenth of body weight)."""
+    if not len(dcop):
+        return 0.0
+    return 1e3 * float(np.sqrt(np.sum(load_bw ** 2 * dcop ** 2) / np.sum(load_bw ** 2)))
 
 
 def _truths_with(effect: str, path_names: list, laws: dict, rng: np.random.Generator) -> tuple[dict, list, list]:
@@ -354,28 +381,77 @@ def _truths_with(effect: str, path_names: list, laws: dict, rng: np.random.Gener
     raise RuntimeError(f"{effect} on {path_names}: no size drawn in {REDRAWS} tries moves every stance by {DETECTABLE}")
 
 
-def effect_case(effect: str, path_name: str, seed: int) -> tuple[FootRecording, dict]:
+def left_after_refit(model: eiv.StanceModel, fit: eiv.LocalFit, clean: dict) -> dict:
+    """What a refitted base leaves of an effect: its normal force (the fitted zero offset taken
+    off) and COP against the truth's noise-free plate signals (measure's clean_*), RMS over the
+    stance, the COP's weighted by the load (_loaded_cop_rms_mm), as effect_size measures both."""
+    _, fy, moment, _, _ = model.predict(fit.physics, fit.locals[0])
+    fy = fy - fit.locals[0][1]
+    w = model.d.weight_n
+    clean_fy = clean["clean_normal_N"]
+    stance = clean_fy > 0.02 * w
+    loaded = (clean_fy > 0.1 * w) & (fy > 0.1 * w)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        dcop = moment / fy - clean["clean_moment_N_m"] / clean_fy  # both about the plate's origin
+    return {"normal_rms_pct_bw": 100 * float(np.sqrt(np.mean((fy - clean_fy)[stance] ** 2))) / w,
+            "cop_rms_mm": _loaded_cop_rms_mm(dcop[loaded], clean_fy[loaded] / w)}
+
+
+def refit_base(recs: list[FootRecording]) -> tuple[list, eiv.LocalFit]:
+    """The diagnosis's base refitted to these recordings, as it fits them (polished)."""
+    opt = eiv.EIVOptions()
+    fit = eiv.fit_stances(recs, opt)
+    return fit.models, eiv.polished(fit.models, fit, opt)
+
+
+def detectable_after_refit(left: dict) -> bool:
+    return (left["normal_rms_pct_bw"] >= DETECTABLE_AFTER_REFIT["normal_rms_pct_bw"]
+            or left["cop_rms_mm"] >= DETECTABLE_AFTER_REFIT["cop_rms_mm"])
+
+
+def absorbed(on_truth: dict, left: dict) -> dict:
+    """The share of an effect the base's refit takes up, per signal (percent of its size on the truth's path)."""
+    return {k: round(100 * max(0.0, 1 - left[k] / on_truth[k]), 1) if on_truth[k] > 0 else None for k in left}
+
+
+def effect_case(effect: str, path_name: str, seed: int, refit_check: bool = True) -> tuple[FootRecording, dict]:
     """One SYNTHETIC stance with a concealed effect (or none): laws, effect size and lab drawn from
     the seed, the truth built on a real path with the effect in it. The recording never says which
-    effect it holds; the returned key does (for gaitsim synth's key file and the bench)."""
+    effect it holds; the returned key does (for gaitsim synth's key file and the bench), with what
+    the base's refit leaves of the effect and how much of it the refit absorbs. refit_check: a
+    size the refit takes up below DETECTABLE_AFTER_REFIT is drawn again (Undetectable after
+    REFIT_DRAWS); without it only the truth's own rule (DETECTABLE) holds and no base is fitted."""
     if effect not in EFFECTS:
         raise ValueError(f"effect must be one of {EFFECTS}, got {effect!r}")
     rng = np.random.default_rng([seed, PATHS.index(path_name), EFFECTS.index(effect)])
     laws = draw_laws(rng)
-    size, (truth,), (on_truth,) = _truths_with(effect, [path_name], laws, rng)
-    lab = draw_lab(rng)
-    rec, out = measure(truth, lab, rng, f"stance_{rng.integers(1 << 30):09d}", lag_s=size.get("plate_lag_s", 0.0))
-    key = {"effect": effect, "size": size, "laws": laws, "path": path_name, "seed": seed,
-           "effect_on_truth": on_truth, "truth_physics": truth.physics.as_dict(),
-           "truth_vs_real": truth.notes, "lab": out["lab"], "offsets_N": out["offsets_N"],
-           "normal_noise_rms_pct_bw": out["normal_noise_rms_pct_bw"]}
-    return rec, key
+    tried = []
+    for _ in range(REFIT_DRAWS):
+        size, (truth,), (on_truth,) = _truths_with(effect, [path_name], laws, rng)
+        lab = draw_lab(rng)
+        rec, out = measure(truth, lab, rng, f"stance_{rng.integers(1 << 30):09d}", lag_s=size.get("plate_lag_s", 0.0))
+        key = {"effect": effect, "size": size, "laws": laws, "path": path_name, "seed": seed,
+               "effect_on_truth": on_truth, "truth_physics": truth.physics.as_dict(),
+               "truth_vs_real": truth.notes, "lab": out["lab"], "offsets_N": out["offsets_N"],
+               "normal_noise_rms_pct_bw": out["normal_noise_rms_pct_bw"]}
+        if not refit_check or effect == "none":
+            return rec, key
+        models, base = refit_base([rec])
+        left = left_after_refit(models[0], base, out)
+        key.update(left_after_refit=left, absorbed_pct=absorbed(on_truth, left))
+        if detectable_after_refit(left):
+            return rec, key
+        tried.append((size, left, key["absorbed_pct"]))
+    raise Undetectable(f"{effect} on {path_name} (seed {seed}): every size drawn is taken up by the base's refit below "
+                       f"{DETECTABLE_AFTER_REFIT}: " + "; ".join(f"{sz} leaves {lf} (absorbed {ab} %)" for sz, lf, ab in tried))
 
 
-def subject_case(effect: str, path_names: list, seed: int) -> tuple[list[FootRecording], dict]:
+def subject_case(effect: str, path_names: list, seed: int, refit_check: bool = True) -> tuple[list[FootRecording], dict]:
     """Several SYNTHETIC stances of one subject: one foot (laws and effect drawn from the seed)
     driven along each real path, each stance seen through its own lab draw (the same plate lag on
-    all: one lab's clocks), the recordings sharing a `# subject:` header and nothing else."""
+    all: one lab's clocks), the recordings sharing a `# subject:` header and nothing else. With
+    refit_check, the effect must be left after the base's refit on one stance at least (each
+    stance refitted alone, as effect_case does)."""
     if effect not in EFFECTS:
         raise ValueError(f"effect must be one of {EFFECTS}, got {effect!r}")
     unknown = [p for p in path_names if p not in PATHS]
@@ -383,15 +459,29 @@ def subject_case(effect: str, path_names: list, seed: int) -> tuple[list[FootRec
         raise ValueError(f"a subject needs two or more real paths of {PATHS}, got {path_names}")
     rng = np.random.default_rng([seed, 1000 + sum(1 << PATHS.index(p) for p in path_names), EFFECTS.index(effect)])
     laws = draw_laws(rng)
-    size, truths, on = _truths_with(effect, list(path_names), laws, rng)
-    subject = f"subject_{rng.integers(1 << 30):09d}"
-    recs, labs = [], []
-    for truth in truths:
-        rec, out = measure(truth, draw_lab(rng), rng, f"stance_{rng.integers(1 << 30):09d}",
-                           lag_s=size.get("plate_lag_s", 0.0))
-        rec.subject = subject
-        recs.append(rec)
-        labs.append(out["lab"])
-    key = {"effect": effect, "size": size, "laws": laws, "paths": list(path_names), "seed": seed, "subject": subject,
-           "effect_on_truth": on, "truth_physics": [t.physics.as_dict() for t in truths], "labs": labs}
-    return recs, key
+    tried = []
+    for _ in range(REFIT_DRAWS):
+        size, truths, on = _truths_with(effect, list(path_names), laws, rng)
+        subject = f"subject_{rng.integers(1 << 30):09d}"
+        recs, labs, outs = [], [], []
+        for truth in truths:
+            rec, out = measure(truth, draw_lab(rng), rng, f"stance_{rng.integers(1 << 30):09d}",
+                               lag_s=size.get("plate_lag_s", 0.0))
+            rec.subject = subject
+            recs.append(rec)
+            labs.append(out["lab"])
+            outs.append(out)
+        key = {"effect": effect, "size": size, "laws": laws, "paths": list(path_names), "seed": seed, "subject": subject,
+               "effect_on_truth": on, "truth_physics": [t.physics.as_dict() for t in truths], "labs": labs}
+        if not refit_check or effect == "none":
+            return recs, key
+        left = []
+        for rec, out in zip(recs, outs):
+            models, base = refit_base([rec])
+            left.append(left_after_refit(models[0], base, out))
+        key.update(left_after_refit=left, absorbed_pct=[absorbed(o, lf) for o, lf in zip(on, left)])
+        if any(detectable_after_refit(lf) for lf in left):
+            return recs, key
+        tried.append((size, left))
+    raise Undetectable(f"{effect} on {list(path_names)} (seed {seed}): every size drawn is taken up by the base's refit "
+                       f"below {DETECTABLE_AFTER_REFIT} on every stance: " + "; ".join(f"{sz} leaves {lf}" for sz, lf in tried))

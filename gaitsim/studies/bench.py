@@ -430,7 +430,10 @@ def _diagnose_case(job: tuple) -> dict:
     from ..diagnose import diagnose
 
     effect, path, seed = job
-    rec, key = synth.effect_case(effect, path, seed)
+    try:
+        rec, key = synth.effect_case(effect, path, seed)
+    except synth.Undetectable as e:  # no case to diagnose: reported apart, never scored
+        return {"effect": effect, "path": path, "seed": seed, "undetectable": str(e)}
     t0 = time.perf_counter()
     d = diagnose([rec])
     wall = time.perf_counter() - t0
@@ -444,7 +447,8 @@ def _diagnose_case(job: tuple) -> dict:
                                     if right else None),
             "candidates": [{"name": c.name, "round": c.round, "statistic": c.statistic, "threshold": c.threshold,
                             "validation_gain": c.validation_gain, "accepted": c.accepted} for c in d.candidates],
-            "noise_pct_bw": key["normal_noise_rms_pct_bw"]}
+            "noise_pct_bw": key["normal_noise_rms_pct_bw"], "left_after_refit": key.get("left_after_refit"),
+            "absorbed_pct": key.get("absorbed_pct")}
 
 
 def bench_diagnose(effects=None, paths=("csu1", "csu2", "winter"), seeds=(1, 2), jobs: int = 2, progress=None) -> dict:
@@ -455,6 +459,7 @@ def bench_diagnose(effects=None, paths=("csu1", "csu2", "winter"), seeds=(1, 2),
     import multiprocessing as mp
 
     from ..diagnose import CATALOG
+    from ..foot import synth
     from ..foot.synth import EFFECTS
 
     effects = tuple(effects or EFFECTS)
@@ -468,9 +473,11 @@ def bench_diagnose(effects=None, paths=("csu1", "csu2", "winter"), seeds=(1, 2),
         for fut in cf.as_completed(futures):
             c = fut.result()
             cases.append(c)
-            say(f"[{len(cases)}/{len(work)}] {c['effect']} on {c['path']} seed {c['seed']}: named {c['named']} "
-                f"({c['wall_s']:.0f} s)")
+            done = f"[{len(cases)}/{len(work)}] {c['effect']} on {c['path']} seed {c['seed']}: "
+            say(done + (f"named {c['named']} ({c['wall_s']:.0f} s)" if "named" in c else "no detectable size (not scored)"))
     cases.sort(key=lambda c: (effects.index(c["effect"]), c["path"], c["seed"]))
+    undetectable = [c for c in cases if "undetectable" in c]
+    cases = [c for c in cases if "undetectable" not in c]
     labels = [e.name for e in CATALOG] + ["none", "undetermined"]
     confusion = {e: {lab: sum(1 for c in cases if c["effect"] == e and c["named"] == lab) for lab in labels} for e in effects}
     effect_cases = [c for c in cases if c["effect"] != "none"]
@@ -484,7 +491,8 @@ def bench_diagnose(effects=None, paths=("csu1", "csu2", "winter"), seeds=(1, 2),
             "confusion": confusion, "labels": labels, "cases": cases,
             "wall_s_per_case": float(np.median([c["wall_s"] for c in cases])),
             "wall_s_max": float(max(c["wall_s"] for c in cases)), "targets": DIAGNOSE_TARGETS,
-            "paths": list(paths), "seeds": list(seeds), "effects": list(effects)}
+            "paths": list(paths), "seeds": list(seeds), "effects": list(effects), "undetectable": undetectable,
+            "detectable_after_refit": synth.DETECTABLE_AFTER_REFIT}
 
 
 def format_diagnose(r: dict) -> str:
@@ -493,14 +501,18 @@ def format_diagnose(r: dict) -> str:
              "| concealed \\ named first | " + " | ".join(labels) + " |", "|---|" + "---|" * len(labels)]
     for e, row in r["confusion"].items():
         lines.append(f"| {e} | " + " | ".join(str(row[lab]) for lab in labels) + " |")
-    lines += ["", "| effect | path | seed | size | on the truth: normal (% BW) / COP (mm) | base fit: normal (% BW) / COP "
-              "(cm), variance | named | s |", "|---|---|---|---|---|---|---|---|"]
+    lines += ["", "| effect | path | seed | size | on the truth: normal (% BW) / COP (mm) | left after the base's refit: "
+              "normal (% BW) / COP (mm) | base fit: normal (% BW) / COP (cm), variance | named | s |",
+              "|---|---|---|---|---|---|---|---|---|"]
     for c in r["cases"]:
         size = ", ".join(f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}" for k, v in c["effect_size"].items()) or "-"
-        b = c["base_errors"]
+        b, left = c["base_errors"], c.get("left_after_refit") or {}
         lines.append(f"| {c['effect']} | {c['path']} | {c['seed']} | {size} | {c['effect_on_truth']['normal_rms_pct_bw']:.1f} / "
-                     f"{c['effect_on_truth']['cop_rms_mm']:.1f} | {b['normal_rmse_pct_bw']:.2f} / {b['cop_rmse_cm']:.2f}, "
+                     f"{c['effect_on_truth']['cop_rms_mm']:.1f} | {left.get('normal_rms_pct_bw', float('nan')):.2f} / "
+                     f"{left.get('cop_rms_mm', float('nan')):.1f} | {b['normal_rmse_pct_bw']:.2f} / {b['cop_rmse_cm']:.2f}, "
                      f"{c['residual_variance']:.2f} | {c['named']} | {c['wall_s']:.0f} |")
+    for c in r.get("undetectable", []):
+        lines.append(f"not scored: {c['undetectable']}")
     t = r["targets"]
     lines.append(f"accuracy {r['accuracy']:.2f} (target >= {t['accuracy']}), false alarms {r['false_alarm_rate']:.2f} "
                  f"(target <= {t['false_alarm_rate']}), wrong claims {r['wrong_claim_rate']:.2f}, undetermined "
