@@ -489,8 +489,8 @@ def bench_diagnose(effects=None, paths=("csu1", "csu2", "winter"), seeds=(1, 2),
             "wrong_claim_rate": len(wrong) / len(cases), "undetermined_rate": sum(1 for c in cases if c["undetermined"]) / len(cases),
             "improved_when_right": sum(1 for c in right if c["validation_improved"]) / len(right) if right else float("nan"),
             "confusion": confusion, "labels": labels, "cases": cases,
-            "wall_s_per_case": float(np.median([c["wall_s"] for c in cases])),
-            "wall_s_max": float(max(c["wall_s"] for c in cases)), "targets": DIAGNOSE_TARGETS,
+            "wall_s_per_case": float(np.median([c["wall_s"] for c in cases])) if cases else float("nan"),
+            "wall_s_max": max((c["wall_s"] for c in cases), default=float("nan")), "targets": DIAGNOSE_TARGETS,
             "paths": list(paths), "seeds": list(seeds), "effects": list(effects), "undetectable": undetectable,
             "detectable_after_refit": synth.DETECTABLE_AFTER_REFIT}
 
