@@ -429,7 +429,6 @@ class EIVOptions:
     model: str = "foot_rigid2"  # or foot_toe (EIV_MODELS)
     mtp_stiffness_grid: tuple = (0.01, 3.0, 10.0, 30.0)  # N m/rad the toe stage starts from; 0.01: the rigid foot
     toe_final_nfev: int = 200  # the toe stage's last fit runs to convergence
-    toe_holds_hindfoot: bool = True  # foot_toe adds its toe to the rigid foot's physics (toe_stage)
     # A fit stops when a step lowers the cost by less than this share of it: at the cost of two real
     # stances (about 3000) that is 0.03, far below one sigma of the cost (a change of 0.5)
     ftol: float = 1e-5
@@ -1121,12 +1120,12 @@ def toe_stage(models: list[StanceModel], rigid: "EIVResult", opt: EIVOptions, sa
     (b) each stiffer MTP joint of the grid, a toe as stiff as the metatarsal sphere, a short fit
         of the vertical force and COP (a loaded toe needs the hindfoot to rise: from the rigid
         corrections alone it presses too hard); the best of them goes through friction_stage.
-    The winner is refined until it converges (opt.toe_final_nfev). With opt.toe_holds_hindfoot
-    (default) the rigid foot's physics stay as fitted and only the toe's and the corrections move:
-    freed, a single stance's fit moved the heel sphere 5 cm for a small gain, and the held-out
-    stance of the other foot missed by 33 % BW at heel strike (opensim-gait2354-subject01-walk)."""
-    if opt.toe_holds_hindfoot:
-        opt = replace(opt, fixed=tuple(set(opt.fixed) | set(PHYSICS_NAMES)))
+    The winner is refined until it converges (opt.toe_final_nfev). The rigid foot's physics stay
+    as fitted and only the toe's and the corrections move: freed, a single stance's fit moved the
+    heel sphere 5 cm for a small gain, and the held-out stance of the other foot missed by 33 % BW
+    at heel strike (opensim-gait2354-subject01-walk). (The diagnosis's toe entry, which frees the
+    hindfoot, has its own starts: gaitsim.diagnose.catalog.)"""
+    opt = replace(opt, fixed=tuple(set(opt.fixed) | set(PHYSICS_NAMES)))
     softest, *stiffer = opt.mtp_stiffness_grid
     ph = rigid.physics.with_toes(float(np.exp(TOE_LOWER[0])), softest)  # a toe that carries under a newton
     locs = [toe_init(m, ph, np.concatenate([loc, np.zeros(m.K)])) for m, loc in zip(models, rigid.locals)]

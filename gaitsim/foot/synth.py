@@ -404,6 +404,15 @@ def refit_base(recs: list[FootRecording]) -> tuple[list, eiv.LocalFit]:
     return fit.models, eiv.polished(fit.models, fit, opt)
 
 
+def _left_after_refits(recs: list[FootRecording], outs: list[dict]) -> list[dict]:
+    """left_after_refit of each recording, the base refitted to it alone."""
+    left = []
+    for rec, out in zip(recs, outs):
+        models, base = refit_base([rec])
+        left.append(left_after_refit(models[0], base, out))
+    return left
+
+
 def detectable_after_refit(left: dict) -> bool:
     return (left["normal_rms_pct_bw"] >= DETECTABLE_AFTER_REFIT["normal_rms_pct_bw"]
             or left["cop_rms_mm"] >= DETECTABLE_AFTER_REFIT["cop_rms_mm"])
@@ -436,8 +445,7 @@ def effect_case(effect: str, path_name: str, seed: int, refit_check: bool = True
                "normal_noise_rms_pct_bw": out["normal_noise_rms_pct_bw"]}
         if not refit_check or effect == "none":
             return rec, key
-        models, base = refit_base([rec])
-        left = left_after_refit(models[0], base, out)
+        (left,) = _left_after_refits([rec], [out])
         key.update(left_after_refit=left, absorbed_pct=absorbed(on_truth, left))
         if detectable_after_refit(left):
             return rec, key
@@ -475,10 +483,7 @@ def subject_case(effect: str, path_names: list, seed: int, refit_check: bool = T
                "effect_on_truth": on, "truth_physics": [t.physics.as_dict() for t in truths], "labs": labs}
         if not refit_check or effect == "none":
             return recs, key
-        left = []
-        for rec, out in zip(recs, outs):
-            models, base = refit_base([rec])
-            left.append(left_after_refit(models[0], base, out))
+        left = _left_after_refits(recs, outs)
         key.update(left_after_refit=left, absorbed_pct=[absorbed(o, lf) for o, lf in zip(on, left)])
         if any(detectable_after_refit(lf) for lf in left):
             return recs, key
