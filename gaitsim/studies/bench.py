@@ -460,9 +460,8 @@ def bench_diagnose(effects=None, paths=("csu1", "csu2", "winter"), seeds=(1, 2),
 
     from ..diagnose import CATALOG
     from ..foot import synth
-    from ..foot.synth import EFFECTS
 
-    effects = tuple(effects or EFFECTS)
+    effects = tuple(effects or synth.EFFECTS)
     work = [(e, p, s) for e in effects for p in paths for s in seeds]
     say = progress or (lambda m: None)
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
