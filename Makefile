@@ -7,7 +7,7 @@ BUILD_INPUTS := pyproject.toml tools/setup.sh $(wildcard gaitsim/*.pyx gaitsim/i
                 $(wildcard generated/*/*.c) $(wildcard generated/*/*.h)
 STAMP  := $(VENV)/.installed
 
-.PHONY: setup generate check-generated test run bench clean
+.PHONY: setup generate check-generated test fuzz run bench clean
 
 setup: $(STAMP)
 
@@ -28,6 +28,11 @@ check-generated: setup
 
 test: setup check-generated
 	$(PY) -m pytest
+
+# The property-based tests of the input boundary (readers, specs, the API), with thousands of examples
+# each instead of the suite's few dozen.
+fuzz: setup
+	HYPOTHESIS_PROFILE=fuzz $(PY) -m pytest -m fuzz -p no:cacheprovider
 
 # The main job on its built-in default: walk ten steps (files and figures in out/walk).
 run: setup
