@@ -48,12 +48,21 @@ def main(argv=None) -> int:
         parser.print_help(sys.stderr)
         return 2
     args = parser.parse_args(argv)
-    from .core.parameters import ParameterFileError
+    from .core.outputs import record_invocation
 
+    record_invocation(argv, args)
     try:
         return args.func(args)
-    except (ParameterFileError, FileNotFoundError, ValueError) as exc:  # settings errors are ValueErrors
+    except ValueError as exc:  # every input and output error the package raises is a ValueError
         print(f"gaitsim: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a file the command reads is missing or unreadable: its name and why, one line
+        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+        print(f"gaitsim: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 2
+    except MemoryError:
+        print(f"gaitsim: out of memory running `gaitsim {' '.join(argv)}`; ask for less (fewer steps, samples "
+              "or a coarser output)", file=sys.stderr)
         return 2
 
 

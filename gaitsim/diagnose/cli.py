@@ -2,8 +2,11 @@
 from __future__ import annotations
 
 import json
+import os
 import sys
+import time
 
+from ..core.argtypes import integer
 from ..core.reports import plain, write_report
 
 TITLE = "diagnose (gaitsim/diagnose): where a foot model misses, which physics it left out"
@@ -11,8 +14,7 @@ SYNTH_EFFECTS = ["none", "midfoot", "toe", "damping_asymmetry", "rolling_resista
 
 
 def _diagnose(args) -> int:
-    from pathlib import Path
-
+    from ..core.outputs import check_target, in_target, output_folder
     from ..foot.recording import by_subject, read_recordings
     from .catalog import list_catalog
     from .decide import diagnose
@@ -24,42 +26,66 @@ def _diagnose(args) -> int:
     if not args.recordings:
         print("gaitsim: diagnose needs recording files or folders (or --list-catalog)", file=sys.stderr)
         return 2
+    target = check_target(args.out)
     recordings = read_recordings(args.recordings)
     groups = list(by_subject(recordings).values())
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     say = (lambda m: None) if args.json else (lambda m: print(f"  {m}", file=sys.stderr, flush=True))
     reports = []
-    for group in groups:
-        bar = None
-        if not args.json:
-            from tqdm import tqdm
+    with output_folder(target, args.recordings) as out:
+        for group in groups:
+            bar = None
+            if not args.json:
+                from tqdm import tqdm
 
-            def bar(items):
-                return tqdm(items, desc="candidates", unit="entry", file=sys.stderr, leave=False)
-        d = diagnose(group, base=args.base, catalog=args.catalog, progress=say, candidates_bar=bar)
-        stem = "+".join(r.name for r in group)
-        d.figures = figures(d, group, out, stem)
-        report = d.as_dict()
-        reports.append(report)
-        if not args.json:
-            print(d.text())
-            print(f"figures: {', '.join(d.figures)}")
-    write_report(out / "diagnosis.json", reports if len(reports) > 1 else reports[0], args.json,
-                 f"wrote {out / 'diagnosis.json'}")
+                def bar(items):
+                    return tqdm(items, desc="candidates", unit="entry", file=sys.stderr, leave=False)
+            d = diagnose(group, base=args.base, catalog=args.catalog, progress=say, candidates_bar=bar)
+            stem = "+".join(r.name for r in group)
+            d.figures = [str(in_target(f, out, target)) for f in figures(d, group, out, stem)]
+            report = d.as_dict()
+            reports.append(report)
+            if not args.json:
+                print(d.text())
+                print(f"figures: {', '.join(d.figures)}")
+        write_report(out / "diagnosis.json", reports if len(reports) > 1 else reports[0], args.json,
+                     f"wrote {target / 'diagnosis.json'} and {target / 'run.json'}")
     return 0
 
 
 def _synth(args) -> int:
+    from contextlib import ExitStack
     from pathlib import Path
 
+    from ..core.outputs import check_target, output_folder
     from ..foot.synth import Undetectable, effect_case, subject_case
 
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    keys = Path(args.keys) if args.keys else out.parent / f"{out.name}_keys"
-    keys.mkdir(parents=True, exist_ok=True)
+    target = check_target(args.out)
+    keys_target = check_target(Path(args.keys) if args.keys else target.parent / f"{target.name}_keys")
+    if keys_target.resolve() == target.resolve():
+        raise ValueError(f"--keys {keys_target}: the truth files must not sit beside the recordings they describe")
     paths = list(dict.fromkeys(args.path))
+    written = 0
+    # Two folders, each replaced whole, but not both in one rename: their run.json files carry the
+    # same run id, so a scorer can tell recordings and keys of one run from a mixture.
+    run_id = f"synth-{os.getpid()}-{time.time_ns()}"
+    try:
+        with ExitStack() as stack:
+            out = stack.enter_context(output_folder(target, extra={"run_id": run_id, "keys": str(keys_target)}))
+            keys = stack.enter_context(output_folder(keys_target, extra={"run_id": run_id, "recordings": str(target)}))
+            written = _synth_cases(args, paths, out, keys, target, keys_target, effect_case, subject_case, Undetectable)
+            if not written:
+                raise _NothingWritten
+    except _NothingWritten:
+        print(f"gaitsim synth: no case passed; {target} and {keys_target} are left as they were", file=sys.stderr)
+        return 1
+    return 0
+
+
+class _NothingWritten(Exception):
+    """No case passed: leave the previous folders as they were."""
+
+
+def _synth_cases(args, paths, out, keys, target, keys_target, effect_case, subject_case, Undetectable) -> int:
     written = 0
     for seed in range(args.seed, args.seed + args.count):
         print(f"seed {seed}: drawing {args.effect} on {', '.join(paths)}"
@@ -76,10 +102,11 @@ def _synth(args) -> int:
             continue
         written += 1
         for rec in recs:
-            print(f"wrote {rec.write(out / f'{rec.name}.csv')} (SYNTHETIC)")
+            rec.write(out / f"{rec.name}.csv")
+            print(f"wrote {target / (rec.name + '.csv')} (SYNTHETIC)")
         (keys / f"{stem}.json").write_text(json.dumps(plain(key), indent=2))
-        print(f"  its truth: {keys / (stem + '.json')}")
-    return 0 if written else 1
+        print(f"  its truth: {keys_target / (stem + '.json')}")
+    return written
 
 
 def add_commands(sub) -> None:
@@ -98,8 +125,8 @@ def add_commands(sub) -> None:
 
     p = sub.add_parser("synth", help="SYNTHETIC stances with a concealed effect of the diagnosis catalog (or none)")
     p.add_argument("--effect", required=True, choices=SYNTH_EFFECTS)
-    p.add_argument("--seed", type=int, default=0, help="first seed: laws, effect size and lab are drawn from it")
-    p.add_argument("--count", type=int, default=1, help="how many stances (seeds seed .. seed + count - 1)")
+    p.add_argument("--seed", type=integer(0, 2**32 - 1), default=0, help="first seed: laws, effect size and lab are drawn from it")
+    p.add_argument("--count", type=integer(1, 10_000), default=1, help="how many stances (seeds seed .. seed + count - 1)")
     p.add_argument("--path", nargs="+", default=["csu1"], choices=["csu1", "csu2", "winter"],
                    help="the real ankle path of ../shared/data that drives the truth; several: one subject with a "
                         "stance on each (diagnosed with each stance left out in turn)")

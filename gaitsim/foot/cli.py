@@ -36,27 +36,30 @@ def _warnings_as_lines(fn, *args):
 
 
 def _recordings(args) -> int:
-    from .datasets import export_all, load_all
+    from ..core.outputs import check_target, output_folder
+    from .datasets import LOADERS, load_all
     from .recording import read_recording
     from .regions import regions_figure
 
     root = _data_root()
     if root is None:
         return 2
+    target = check_target(args.out)
+    subjects = _warnings_as_lines(load_all, root)
+    inputs = [root / folder for folder in LOADERS]
     if args.action == "regions":
-        from pathlib import Path
-
-        recs = [r for stances in _warnings_as_lines(load_all, root).values() for r in stances]
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        rows = regions_figure(recs, out / "cop_regions.png")
+        recs = [r for stances in subjects.values() for r in stances]
+        with output_folder(target, inputs) as out:
+            rows = regions_figure(recs, out / "cop_regions.png")
         print("| recording | stance (s) | heel | mid-foot | metatarsal | toe |\n|---|---|---|---|---|---|")
         for r in rows:
             print(f"| {r['recording']} | {r['stance_s']:.2f} | {r['heel']:.2f} | {r['mid-foot']:.2f} | "
                   f"{r['metatarsal']:.2f} | {r['toe']:.2f} |")
-        print(f"wrote {out / 'cop_regions.png'}")
+        print(f"wrote {target / 'cop_regions.png'} and {target / 'run.json'}")
         return 0
-    for path in _warnings_as_lines(export_all, args.out, root):
+    with output_folder(target, inputs) as out:
+        names = [rec.write(out / f"{rec.name}.csv").name for recs in subjects.values() for rec in recs]
+    for path in (target / name for name in names):
         rec = read_recording(path)
         print(f"{path}: {len(rec.time_s)} samples, {rec.duration_s:.3f} s, peak vertical force "
               f"{rec.grf_y_N.max() / (9.81 * rec.body_mass_kg):.2f} BW" + (f"; {'; '.join(rec.notes)}" if rec.notes else ""))
@@ -64,8 +67,7 @@ def _recordings(args) -> int:
 
 
 def _fit_foot(args) -> int:
-    from pathlib import Path
-
+    from ..core.outputs import check_target, output_folder
     from .eiv import EIV_MODELS
     from .recording import by_subject, read_recordings
 
@@ -75,26 +77,27 @@ def _fit_foot(args) -> int:
               f"{args.model}", file=sys.stderr)
         return 2
     groups = list(by_subject(recordings).values()) if args.joint else [[r] for r in recordings]
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    target = check_target(args.out)
     fit_one = _fit_estimated if args.kinematics == "estimated" else _fit_prescribed
     if not args.json:
         print("| stances | model | kinematics | normal RMSE (% BW) | friction RMSE (% BW) | COP RMSE (cm) | "
               "correction (mm RMS) | peak heel / meta compression (mm) | at bounds | fit (s) |\n"
               "|---|---|---|---|---|---|---|---|---|---|")
     reports = []
-    for group in groups:
-        report = fit_one(args, group, out)
-        reports.append(report)
-        if not args.json:
-            print(f"| {'+'.join(report['stances'])} | {report['model']} | {args.kinematics} | "
-                  f"{report['normal_rmse_pct_bw']:.2f} | {report['friction_rmse_pct_bw']:.2f} | {report['cop_rmse_cm']:.2f} | "
-                  f"{report.get('correction_rms_mm', float('nan')):.2f} | {report['peak_heel_compression_mm']:.1f} / "
-                  f"{report['peak_meta_compression_mm']:.1f} | {', '.join(report['params_at_bounds']) or 'none'} | "
-                  f"{report['fit_s']:.1f} |")
-            for note in report.get("notes", []):
-                print(f"note: {'+'.join(report['stances'])}: {note}")
-    write_report(out / "fit_foot.json", reports, args.json, f"wrote {out / 'fit_foot.json'} and the figures in {out}")
+    with output_folder(target, args.recordings) as out:
+        for group in groups:
+            report = fit_one(args, group, out)
+            reports.append(report)
+            if not args.json:
+                print(f"| {'+'.join(report['stances'])} | {report['model']} | {args.kinematics} | "
+                      f"{report['normal_rmse_pct_bw']:.2f} | {report['friction_rmse_pct_bw']:.2f} | "
+                      f"{report['cop_rmse_cm']:.2f} | {report.get('correction_rms_mm', float('nan')):.2f} | "
+                      f"{report['peak_heel_compression_mm']:.1f} / {report['peak_meta_compression_mm']:.1f} | "
+                      f"{', '.join(report['params_at_bounds']) or 'none'} | {report['fit_s']:.1f} |")
+                for note in report.get("notes", []):
+                    print(f"note: {'+'.join(report['stances'])}: {note}")
+        write_report(out / "fit_foot.json", reports, args.json,
+                     f"wrote {target / 'fit_foot.json'}, {target / 'run.json'} and the figures in {target}")
     return 0
 
 
@@ -230,31 +233,30 @@ def _validate_foot(args) -> int:
 
 
 def _heel_pad(args) -> int:
-    from pathlib import Path
-
+    from ..core.outputs import check_target, output_folder
     from . import heelpad
 
     root = _data_root()
     if root is None:
         return 2
+    target = check_target(args.out)
     cal, strikes = heelpad.load_heel_strikes(root / heelpad.DATASET)
     for h in strikes:
         for note in h.notes:
             print(f"warning: {h.label}: {note}", file=sys.stderr)
     result = heelpad.fit(strikes, cal.body_weight_n)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    heelpad.figure(result, strikes, out / "heel_pad_loops.png")
     summary = {"dataset": heelpad.DATASET, "gain_z_n_per_v": cal.gain_z_n_per_v, "body_weight_n": cal.body_weight_n,
                "params": result.params.__dict__, "grid_best": result.grid_best.__dict__,
                "grid_points": result.grid_points, "at_bounds": result.at_bounds(), "fit_s": result.fit_s,
                "rows": result.rows, "heldout": result.heldout}
-    (out / "heel_pad.json").write_text(json.dumps(summary, indent=2, default=float))
+    with output_folder(target, [root / heelpad.DATASET]) as out:
+        heelpad.figure(result, strikes, out / "heel_pad_loops.png")
+        (out / "heel_pad.json").write_text(json.dumps(plain(summary), indent=2, default=float))
     if args.json:
-        print(json.dumps(summary, indent=2, default=float))
+        print(json.dumps(plain(summary), indent=2, default=float))
     else:
         print(heelpad.report(result))
-        print(f"wrote {out / 'heel_pad.json'} and {out / 'heel_pad_loops.png'}")
+        print(f"wrote {target / 'heel_pad.json'}, {target / 'heel_pad_loops.png'} and {target / 'run.json'}")
     return 0
 
 

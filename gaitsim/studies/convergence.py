@@ -84,18 +84,21 @@ def figure(result: dict, path: Path) -> None:
 
 
 def main_convergence(args) -> int:
+    from ..core.outputs import check_target, output_folder
+    from ..core.reports import plain
+
+    target = check_target(args.out)
     result = run_convergence(contacts=args.contact, backends=args.backends, duration=args.duration,
                              progress=not args.json)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    figure(result, out / "drop_signals.png")
     public = {k: v for k, v in result.items() if k not in ("t", "references")}
     public["references"] = {c: {k: v for k, v in r.items() if k != "signals"} for c, r in result["references"].items()}
     public["seed_table_1"] = {k: {f"{t:g}": v for t, v in d.items()} for k, d in SEED_TABLE_1.items()}
-    (out / "convergence.json").write_text(json.dumps(public, indent=2))
+    with output_folder(target, job="gaitsim convergence") as out:
+        figure(result, out / "drop_signals.png")
+        (out / "convergence.json").write_text(json.dumps(plain(public), indent=2))
     if args.json:
-        print(json.dumps(public, indent=2))
+        print(json.dumps(plain(public), indent=2))
     else:
         print(markdown(result))
-        print(f"\nwrote {out / 'convergence.json'} and {out / 'drop_signals.png'}")
+        print(f"\nwrote {target / 'convergence.json'}, {target / 'drop_signals.png'} and {target / 'run.json'}")
     return 0

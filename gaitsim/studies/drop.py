@@ -76,8 +76,10 @@ def run_job(out_dir: str | Path = "out/drop", normal: str = "volumetric", fricti
     """The `make run` job until walking exists: the drop test with contact, files and a figure."""
     from ..plots import draw_stick_figure, plot_angles, save, use_agg
 
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    from ..core.outputs import check_target, output_folder
+    from ..core.reports import plain
+
+    target = check_target(out_dir)
     system, y0 = drop_system(normal=normal, friction=friction)
     model, params = system.model, system.params
     t = output_times()
@@ -98,34 +100,35 @@ def run_job(out_dir: str | Path = "out/drop", normal: str = "volumetric", fricti
         "final_penetration_mm": {c: float(1000 * contacts["penetration"][-1, i]) for i, c in enumerate(model.contact_names)},
         "final_hip_height_m": float(r.y[-1, model.index("state", "hip_y")]),
     }
-    np.savez(out / "trajectory.npz", t=t, states=r.y, state_names=np.array(system.state_names),
-             contact_names=np.array(model.contact_names),
-             **{f"contact_{k}": v for k, v in contacts.items()})
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    with output_folder(target, job="gaitsim.studies.drop.run_job") as out:
+        np.savez(out / "trajectory.npz", t=t, states=r.y, state_names=np.array(system.state_names),
+                 contact_names=np.array(model.contact_names),
+                 **{f"contact_{k}": v for k, v in contacts.items()})
+        (out / "summary.json").write_text(json.dumps(plain(summary), indent=2) + "\n")
 
-    plt = use_agg()
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.6), gridspec_kw={"width_ratios": [1.0, 1.4, 1.4]})
-    ax = axes[0]
-    for k, tk in enumerate((0.0, 0.1, 0.3, 10.0)):
-        i = int(np.searchsorted(t, tk))
-        draw_stick_figure(ax, model, r.y[i, : model.nx], params, alpha=0.3 + 0.7 * k / 3)
-    ax.axhline(0, color="0.4", lw=1)
-    ax.set_aspect("equal")
-    ax.set(xlabel="x (m)", ylabel="y (m)", title="at 0, 0.1, 0.3 and 10 s")
-    ax = axes[1]
-    early = t <= 1.0
-    for i, c in enumerate(model.contact_names):
-        ax.plot(t[early], fy[early, i] / weight, label=c)
-    ax.plot(t[early], fy[early].sum(axis=1) / weight, "k", lw=1.5, label="total")
-    ax.set(xlabel="time (s)", ylabel="vertical ground force (body weights)", title="landing: ground reactions")
-    ax.legend(fontsize=8)
-    plot_angles(axes[2], model, t, r.y, ("hip_r", "knee_r", "ankle_r", "trunk_pitch"),
-                "joint angles settle (passive joints)")
-    save(fig, out / "drop.png")
+        plt = use_agg()
+        fig, axes = plt.subplots(1, 3, figsize=(15, 4.6), gridspec_kw={"width_ratios": [1.0, 1.4, 1.4]})
+        ax = axes[0]
+        for k, tk in enumerate((0.0, 0.1, 0.3, 10.0)):
+            i = int(np.searchsorted(t, tk))
+            draw_stick_figure(ax, model, r.y[i, : model.nx], params, alpha=0.3 + 0.7 * k / 3)
+        ax.axhline(0, color="0.4", lw=1)
+        ax.set_aspect("equal")
+        ax.set(xlabel="x (m)", ylabel="y (m)", title="at 0, 0.1, 0.3 and 10 s")
+        ax = axes[1]
+        early = t <= 1.0
+        for i, c in enumerate(model.contact_names):
+            ax.plot(t[early], fy[early, i] / weight, label=c)
+        ax.plot(t[early], fy[early].sum(axis=1) / weight, "k", lw=1.5, label="total")
+        ax.set(xlabel="time (s)", ylabel="vertical ground force (body weights)", title="landing: ground reactions")
+        ax.legend(fontsize=8)
+        plot_angles(axes[2], model, t, r.y, ("hip_r", "knee_r", "ankle_r", "trunk_pitch"),
+                    "joint angles settle (passive joints)")
+        save(fig, out / "drop.png")
     if not quiet:
         print(f"drop test ({normal} + {friction}): {DURATION_S:g} s simulated in {r.wall_s * 1e3:.1f} ms, "
               f"{r.stats['steps']} steps, {len(r.events)} contact events")
         print(f"  peak vertical ground force {summary['peak_total_vertical_force_bw']:.2f} BW, "
               f"at rest {summary['final_total_vertical_force_bw']:.3f} BW")
-        print(f"  wrote {out / 'trajectory.npz'}, {out / 'summary.json'}, {out / 'drop.png'}")
+        print(f"  wrote {target / 'trajectory.npz'}, {target / 'summary.json'}, {target / 'drop.png'}, {target / 'run.json'}")
     return summary

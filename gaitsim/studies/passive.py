@@ -54,8 +54,10 @@ def run(out_dir: str | Path = "out/passive", duration: float = 2.0, quiet: bool 
     """Simulate the default launch, write trajectory.npz, summary.json and passive_flight.png."""
     from ..plots import draw_stick_figure, plot_angles, save, use_agg
 
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    from ..core.outputs import check_target, output_folder
+    from ..core.reports import plain
+
+    target = check_target(out_dir)
     model = load_model("gait2d")
     params = model.default_parameters()
     x0 = model.state(**DEFAULT_LAUNCH)
@@ -84,34 +86,35 @@ def run(out_dir: str | Path = "out/passive", duration: float = 2.0, quiet: bool 
         "com_parabola_deviation_max_m": float(np.max(np.abs(com - parabola))),
         "com_apex_height_m": float(com[:, 1].max()),
     }
-    np.savez(out / "trajectory.npz", t=t, states=xs, state_names=np.array(model.state_names),
-             energy=energy, com=com)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    with output_folder(target, job="gaitsim.studies.passive.run") as out:
+        np.savez(out / "trajectory.npz", t=t, states=xs, state_names=np.array(model.state_names),
+                 energy=energy, com=com)
+        (out / "summary.json").write_text(json.dumps(plain(summary), indent=2) + "\n")
 
-    plt = use_agg()
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.6), gridspec_kw={"width_ratios": [1.6, 1, 1]})
-    ax = axes[0]
-    for k in np.linspace(0, len(t) - 1, 9).astype(int):
-        draw_stick_figure(ax, model, xs[k], params, alpha=0.25 + 0.75 * k / (len(t) - 1))
-    ax.plot(com[:, 0], com[:, 1], "k:", lw=1, label="whole-body COM")
-    ax.plot(parabola[:, 0], parabola[:, 1], "g--", lw=0.8, label="free-fall parabola")
-    ax.axhline(0, color="0.5", lw=0.8)
-    ax.set_aspect("equal")
-    ax.set(xlabel="x (m)", ylabel="y (m)", title=f"passive flight to first touch, {duration:.3f} s (right red, left blue)")
-    ax.legend(loc="lower right", fontsize=8)
-    plot_angles(axes[1], model, t, xs, ("hip_r", "knee_r", "ankle_r", "hip_l", "knee_l", "ankle_l", "trunk_pitch"),
-                "joint angles (unactuated)")
-    ax = axes[2]
-    ax.plot(t, energy[:, 0], label="kinetic")
-    ax.plot(t, energy[:, 1], label="potential")
-    ax.plot(t, total, "k", label=f"total (drift {summary['energy_relative_drift_max']:.1e})")
-    ax.set(xlabel="time (s)", ylabel="energy (J)", title="energy is conserved")
-    ax.legend(fontsize=8)
-    save(fig, out / "passive_flight.png")
+        plt = use_agg()
+        fig, axes = plt.subplots(1, 3, figsize=(15, 4.6), gridspec_kw={"width_ratios": [1.6, 1, 1]})
+        ax = axes[0]
+        for k in np.linspace(0, len(t) - 1, 9).astype(int):
+            draw_stick_figure(ax, model, xs[k], params, alpha=0.25 + 0.75 * k / (len(t) - 1))
+        ax.plot(com[:, 0], com[:, 1], "k:", lw=1, label="whole-body COM")
+        ax.plot(parabola[:, 0], parabola[:, 1], "g--", lw=0.8, label="free-fall parabola")
+        ax.axhline(0, color="0.5", lw=0.8)
+        ax.set_aspect("equal")
+        ax.set(xlabel="x (m)", ylabel="y (m)", title=f"passive flight to first touch, {duration:.3f} s (right red, left blue)")
+        ax.legend(loc="lower right", fontsize=8)
+        plot_angles(axes[1], model, t, xs, ("hip_r", "knee_r", "ankle_r", "hip_l", "knee_l", "ankle_l", "trunk_pitch"),
+                    "joint angles (unactuated)")
+        ax = axes[2]
+        ax.plot(t, energy[:, 0], label="kinetic")
+        ax.plot(t, energy[:, 1], label="potential")
+        ax.plot(t, total, "k", label=f"total (drift {summary['energy_relative_drift_max']:.1e})")
+        ax.set(xlabel="time (s)", ylabel="energy (J)", title="energy is conserved")
+        ax.legend(fontsize=8)
+        save(fig, out / "passive_flight.png")
     if not quiet:
         print(f"passive flight of {model.name} to first touch: {duration:.3f} s in {stats['wall_s'] * 1e3:.0f} ms "
               f"({stats['rhs_evaluations']} right-hand sides)")
         print(f"  energy drift (relative, max): {summary['energy_relative_drift_max']:.2e}")
         print(f"  COM deviation from the free-fall parabola: {summary['com_parabola_deviation_max_m']:.2e} m")
-        print(f"  wrote {out / 'trajectory.npz'}, {out / 'summary.json'}, {out / 'passive_flight.png'}")
+        print(f"  wrote {target / 'trajectory.npz'}, {target / 'summary.json'}, {target / 'passive_flight.png'}, {target / 'run.json'}")
     return summary

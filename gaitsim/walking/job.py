@@ -254,24 +254,30 @@ def _finite(v):
 
 def run_walk(out_dir: str | Path = "out/walk", settings_path=None, trajectories_path=None, steps: int = 10,
              animate: bool = True) -> dict:
-    from .trajectories import load_trajectories
-    from .walker import load_walk_settings
+    """Walk and write the run into `out_dir` whole (core/outputs.py: a reader sees this run or the
+    previous one, and no file of the previous one survives beside this one's)."""
+    from ..core.outputs import check_target, in_target, output_folder
+    from .trajectories import DEFAULT_FILE, load_trajectories
+    from .walker import DEFAULTS_FILE, load_walk_settings
 
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    target = check_target(out_dir)  # before the walk: a bad --out costs nothing
     walker = Walker(load_walk_settings(settings_path), load_trajectories(trajectories_path))
     result = walker.simulate(steps=steps)
     summary = summarize(walker, result)
-    files = list(write_timeseries(result, out))
     reference = winter_available()
     if not reference:
         print("note: winter-normative-gait not found (set GAITSIM_DATA): figures and summary without Winter's values")
     winter = winter_reference_values() if reference else {}
-    (out / "walk_summary.json").write_text(json.dumps(_finite({**summary, "winter": winter}), indent=2, allow_nan=False))
-    files.append(out / "walk_summary.json")
-    files += figures(walker, result, out, reference)
-    if animate and len(result.time_s) > 1:
-        files.append(animation(walker, result, out / "walk.gif"))
+    inputs = [DEFAULTS_FILE, *([settings_path] if settings_path else []), trajectories_path or DEFAULT_FILE]
+    with output_folder(target, inputs, job="gaitsim.walking.job.run_walk") as out:
+        files = list(write_timeseries(result, out))
+        (out / "walk_summary.json").write_text(json.dumps(_finite({**summary, "winter": winter}), indent=2,
+                                                          allow_nan=False))
+        files.append(out / "walk_summary.json")
+        files += figures(walker, result, out, reference)
+        if animate and len(result.time_s) > 1:
+            files.append(animation(walker, result, out / "walk.gif"))
+        files = [in_target(f, out, target) for f in files]
     print(format_summary(summary, winter))
-    print("wrote " + ", ".join(str(f) for f in files))
+    print("wrote " + ", ".join(str(f) for f in files) + f" and {target / 'run.json'}")
     return summary
