@@ -141,3 +141,17 @@ def test_non_numeric_cell_names_line_and_column(tmp_path):
     path.write_text("\n".join(lines) + "\n")
     with pytest.raises(RecordingError, match=r"line 11, column ch5_z1_V: not a number"):
         heelpad.read_plate(root, 7)
+
+
+def test_a_heel_strike_file_that_is_not_utf8_text_or_csv_is_named(tmp_path):
+    from gaitsim.foot.heelpad import _read_columns
+
+    path = tmp_path / "plate.csv"
+    path.write_bytes(b"time,z\n0,\xff\xfe\n")
+    with pytest.raises(RecordingError, match=r"plate.csv: not a text file in UTF-8"):
+        _read_columns(path, ("time", "z"))
+    path.write_bytes(b"time,z\n0,1\x00\n")
+    with pytest.raises(RecordingError, match=r"plate.csv: (not a readable CSV file|line 2, column z)"):
+        _read_columns(path, ("time", "z"))
+    path.write_text("\ufefftime,z\n0,1\n")  # a byte-order mark is fine
+    assert _read_columns(path, ("time", "z"))["z"].tolist() == [1.0]

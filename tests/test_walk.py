@@ -226,3 +226,23 @@ def test_walk_kernel_refuses_bad_arguments(walker):
         walker.simulate(steps=0)
     with pytest.raises(ValueError, match="dt_out must be positive"):
         walker.simulate(dt_out=0.0)
+
+
+@needs_data
+def test_a_cut_winter_kinetics_file_names_the_file_line_and_column(tmp_path):
+    from gaitsim.core.datafolder import RecordingError, data_dir
+    from gaitsim.walking.job import load_winter_kinetics
+
+    text = (data_dir() / "winter-normative-gait" / "Winter_normal.csv").read_text(encoding="utf-8-sig")
+    (tmp_path / "winter-normative-gait").mkdir()
+    cut = tmp_path / "winter-normative-gait" / "Winter_normal.csv"
+    lines = text.splitlines()
+    cut.write_text("\n".join(lines[:20]) + "\n" + lines[20][:12])  # cut in the middle of line 21
+    with pytest.raises(RecordingError, match=r"Winter_normal.csv: line 21, column .*: missing or not a number"):
+        load_winter_kinetics(tmp_path)
+    cut.write_text("\n".join(lines[:12]))
+    with pytest.raises(RecordingError, match="6 data rows; a gait cycle needs at least 20"):
+        load_winter_kinetics(tmp_path)
+    cut.write_bytes(b"\xff\xfe" + text.encode("utf-16-le"))
+    with pytest.raises(RecordingError, match="not a text file in UTF-8"):
+        load_winter_kinetics(tmp_path)

@@ -65,28 +65,37 @@ def _read_columns(path: Path, names: tuple[str, ...]) -> dict[str, np.ndarray]:
     """Named float columns of a CSV; empty cells read as NaN. Errors name the file and column."""
     if not path.is_file():
         raise RecordingError(f"{path}: file not found")
-    with open(path, newline="") as fh:
-        reader = csv.reader(fh)
-        try:
-            header = [h.strip() for h in next(reader)]
-        except StopIteration:
-            raise RecordingError(f"{path}: empty file") from None
-        missing = [n for n in names if n not in header]
-        if missing:
-            raise RecordingError(f"{path}: missing column(s) {', '.join(missing)}")
-        idx = [header.index(n) for n in names]
-        rows = []
-        for line_no, row in enumerate(reader, start=2):
-            try:
-                rows.append([float(row[i]) if row[i].strip() else math.nan for i in idx])
-            except (ValueError, IndexError):
-                bad = next((names[k] for k, i in enumerate(idx)
-                            if i >= len(row) or not _is_number(row[i])), names[0])
-                raise RecordingError(f"{path}: line {line_no}, column {bad}: not a number") from None
+    try:
+        with open(path, newline="", encoding="utf-8-sig") as fh:
+            rows = _rows(path, csv.reader(fh), names)
+    except UnicodeDecodeError as exc:
+        raise RecordingError(f"{path}: not a text file in UTF-8 (byte {exc.start}: {exc.reason})") from None
+    except csv.Error as exc:
+        raise RecordingError(f"{path}: not a readable CSV file: {exc}") from None
     if not rows:
         raise RecordingError(f"{path}: no data rows")
     data = np.array(rows, dtype=float)
     return {n: data[:, k] for k, n in enumerate(names)}
+
+
+def _rows(path: Path, reader, names: tuple[str, ...]) -> list[list[float]]:
+    try:
+        header = [h.strip() for h in next(reader)]
+    except StopIteration:
+        raise RecordingError(f"{path}: empty file") from None
+    missing = [n for n in names if n not in header]
+    if missing:
+        raise RecordingError(f"{path}: missing column(s) {', '.join(missing)}")
+    idx = [header.index(n) for n in names]
+    rows = []
+    for line_no, row in enumerate(reader, start=2):
+        try:
+            rows.append([float(row[i]) if row[i].strip() else math.nan for i in idx])
+        except (ValueError, IndexError):
+            bad = next((names[k] for k, i in enumerate(idx)
+                        if i >= len(row) or not _is_number(row[i])), names[0])
+            raise RecordingError(f"{path}: line {line_no}, column {bad}: not a number") from None
+    return rows
 
 
 def _is_number(text: str) -> bool:

@@ -23,12 +23,46 @@ def load_winter_kinetics(root: Path | None = None) -> dict:
     torque signs: hip flexion +, knee extension +, ankle dorsiflexion +) over one cycle."""
     from ..core.datafolder import data_dir
 
+    from ..core.datafolder import RecordingError
+
     path = (Path(root) if root is not None else data_dir()) / "winter-normative-gait" / "Winter_normal.csv"
-    rows = [r.split(",") for r in path.read_text(encoding="utf-8-sig").splitlines()[6:] if r.strip(", ")]
-    a = np.array([[float(r[k]) for k in (1, 7, 8, 9, 10, 11)] for r in rows])
+    try:
+        lines = path.read_text(encoding="utf-8-sig").splitlines()
+    except UnicodeDecodeError as exc:
+        raise RecordingError(f"{path}: not a text file in UTF-8 (byte {exc.start}: {exc.reason})") from None
+    values = []
+    for line_no, line in enumerate(lines[6:], start=7):
+        if not line.strip(", "):
+            continue
+        cells = line.split(",")
+        try:
+            row = [float(cells[k]) for k in WINTER_KINETICS_COLUMNS.values()]
+        except (ValueError, IndexError):
+            bad = next(name for name, k in WINTER_KINETICS_COLUMNS.items()
+                       if k >= len(cells) or not _is_number(cells[k]))
+            raise RecordingError(f"{path}: line {line_no}, column {bad}: missing or not a number") from None
+        if not all(map(math.isfinite, row)):
+            raise RecordingError(f"{path}: line {line_no}: a value is not finite")
+        values.append(row)
+    if len(values) < 20:  # one cycle at 2 % steps is 51 rows: a cut file, not a cycle
+        raise RecordingError(f"{path}: {len(values)} data rows; a gait cycle needs at least 20 (is the file cut short?)")
+    a = np.array(values)
     # Winter: hip and knee moments extensor-positive, ankle plantarflexor-positive.
     return {"phase": a[:, 0] / 100.0, "grf_x_n_kg": a[:, 1], "grf_y_n_kg": a[:, 2],
             "torque_n_kg": {"hip": -a[:, 3], "knee": a[:, 4], "ankle": -a[:, 5]}}
+
+
+# Columns of Winter_normal.csv that the kinetics read (0-based; the file's header names them).
+WINTER_KINETICS_COLUMNS = {"%gait cycle": 1, "horizontal GRF": 7, "vertical GRF": 8, "hip moment": 9,
+                           "knee moment": 10, "ankle moment": 11}
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+        return True
+    except ValueError:
+        return False
 
 
 def winter_reference_values() -> dict:
