@@ -24,16 +24,24 @@ def generate(out: Path, models=MODELS, verbose=True, spec_paths=None) -> None:
 
     from . import SYMPY_VERSION
     from .derive import derive
-    from .emit import emit
-    from .spec import SPECS_DIR, load_spec
+    from .emit import check_output, emit
+    from .spec import SPECS_DIR, SpecError, load_spec
 
     if sympy.__version__ != SYMPY_VERSION:
         sys.exit(f"modelgen: sympy {sympy.__version__} is installed but generated/ is pinned to "
                  f"sympy=={SYMPY_VERSION}; run `make setup` (pip install -e '.[generate]')")
-    for path in spec_paths or [SPECS_DIR / f"{name}.toml" for name in models]:
-        path = Path(path).resolve()
+    # Every spec and every output folder is checked first: a refusal comes before minutes of
+    # derivation, and before any model of the batch is written.
+    paths = [Path(p).resolve() for p in spec_paths or [SPECS_DIR / f"{name}.toml" for name in models]]
+    specs = [load_spec(path) for path in paths]
+    for i, spec in enumerate(specs):
+        same = next((p for p, other in zip(paths, specs[:i]) if other.name == spec.name), None)
+        if same is not None:
+            raise SpecError(f"{spec.source}: [model]: field 'name' = {spec.name!r} is also the name in {same}; "
+                            f"both would be written to {out / spec.name}")
+        check_output(out, spec.name)
+    for path, spec in zip(paths, specs):
         t0 = time.perf_counter()
-        spec = load_spec(path)
         name = spec.name
         d = derive(spec)
         t1 = time.perf_counter()
@@ -67,6 +75,7 @@ def main(argv=None) -> int:
     ap.add_argument("--spec", type=Path, action="append",
                     help="generate this spec file instead of the committed models (repeatable)")
     args = ap.parse_args(argv)
+    from .emit import OutputFolderError
     from .spec import SpecError
 
     try:
@@ -84,7 +93,7 @@ def main(argv=None) -> int:
             return 1
         print(f"check-generated: {args.against} matches modelgen output byte for byte ({', '.join(MODELS)})")
         return 0
-    except SpecError as exc:
+    except (SpecError, OutputFolderError, OSError) as exc:
         print(f"modelgen: {exc}", file=sys.stderr)
         return 2
 

@@ -6,8 +6,8 @@ absolute paths; CSE runs with canonical ordering and `python -m modelgen` fixes 
 from __future__ import annotations
 
 import hashlib
-import shutil
 import json
+import shutil
 from pathlib import Path
 
 import sympy as sm
@@ -17,6 +17,42 @@ from . import SYMPY_VERSION
 from .derive import Derivation
 
 GENERATOR_VERSION = 1
+# The fields by which a manifest.json is recognised as one this generator wrote.
+_MANIFEST_FIELDS = ("model", "spec", "spec_sha256", "sympy_version", "generator_version", "files")
+
+
+class OutputFolderError(ValueError):
+    """The model's output folder holds something modelgen did not write; nothing was changed."""
+
+
+def check_output(out_dir: Path, name: str) -> None:
+    """Refuse unless out_dir/<name> is absent, empty, or modelgen's own output, which emit replaces.
+
+    Its own output is a folder whose manifest.json names this model and lists every other file in it:
+    replacing it loses nothing, while a folder that merely has the model's name may be anyone's.
+    """
+    target = Path(out_dir) / name
+    advice = "move it away or choose another output folder (--out)"
+    if not target.exists() and not target.is_symlink():
+        return
+    if target.is_symlink() or not target.is_dir():
+        raise OutputFolderError(f"{target} is not a folder that modelgen wrote, and modelgen would replace it "
+                                f"with the model {name!r}: {advice}")
+    entries = sorted(p.name for p in target.iterdir())
+    if not entries:
+        return
+    try:
+        manifest = json.loads((target / "manifest.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        manifest = None
+    if not (isinstance(manifest, dict) and all(k in manifest for k in _MANIFEST_FIELDS)
+            and manifest["model"] == name and isinstance(manifest["files"], dict)):
+        raise OutputFolderError(f"{target} is not modelgen output (it has no modelgen manifest.json for "
+                                f"{name!r}), and modelgen would replace it: {advice}")
+    stray = [e for e in entries if e != "manifest.json" and e not in manifest["files"]]
+    if stray:
+        raise OutputFolderError(f"{target} holds {stray[0]!r}, which modelgen did not write, and modelgen "
+                                f"would replace the folder: {advice}")
 
 
 class _Printer(C99CodePrinter):
@@ -332,7 +368,7 @@ const gs_model {n}_model = {{
 """
 
     def module_c(self) -> str:
-        template = (Path(__file__).parent / "templates" / "module.c").read_text()
+        template = (Path(__file__).parent / "templates" / "module.c").read_text(encoding="utf-8")
         return template.replace("@NAME@", self.name)
 
 
@@ -353,9 +389,14 @@ def glossary(em: Emitter) -> str:
 
 
 def emit(d: Derivation, out_dir: Path, spec_rel: str, solve: str = "unrolled") -> dict[str, str]:
-    """Write the model's files into out_dir/<name>/ and return {relative path: sha256}."""
+    """Write the model's files into out_dir/<name>/ and return {relative path: sha256}.
+
+    An existing out_dir/<name>/ is replaced only if it is empty or modelgen's own output (see
+    check_output); otherwise OutputFolderError, and nothing is touched.
+    """
     em = Emitter(d, solve)
-    target = out_dir / em.name
+    target = Path(out_dir) / em.name
+    check_output(out_dir, em.name)
     if target.exists():  # a file the generator no longer writes must not linger
         shutil.rmtree(target)
     target.mkdir(parents=True)
@@ -367,7 +408,7 @@ def emit(d: Derivation, out_dir: Path, spec_rel: str, solve: str = "unrolled") -
     }
     hashes = {}
     for name, text in files.items():
-        (target / name).write_text(text)
+        (target / name).write_text(text, encoding="utf-8")
         hashes[name] = hashlib.sha256(text.encode()).hexdigest()
     manifest = {
         "model": em.name,
@@ -379,5 +420,5 @@ def emit(d: Derivation, out_dir: Path, spec_rel: str, solve: str = "unrolled") -
         "mass_matrix_solve": solve,
         "files": hashes,
     }
-    (target / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
+    (target / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n", encoding="utf-8")
     return hashes
