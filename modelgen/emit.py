@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import shutil
 from pathlib import Path
 
@@ -397,19 +398,13 @@ def emit(d: Derivation, out_dir: Path, spec_rel: str, solve: str = "unrolled") -
     em = Emitter(d, solve)
     target = Path(out_dir) / em.name
     check_output(out_dir, em.name)
-    if target.exists():  # a file the generator no longer writes must not linger
-        shutil.rmtree(target)
-    target.mkdir(parents=True)
     files = {
         f"{em.name}.h": em.header(),
         f"{em.name}.c": em.source(),
         f"_{em.name}_module.c": em.module_c(),
         "GLOSSARY.md": glossary(em),
     }
-    hashes = {}
-    for name, text in files.items():
-        (target / name).write_text(text, encoding="utf-8")
-        hashes[name] = hashlib.sha256(text.encode()).hexdigest()
+    hashes = {name: hashlib.sha256(text.encode()).hexdigest() for name, text in files.items()}
     manifest = {
         "model": em.name,
         "spec": spec_rel,
@@ -420,5 +415,21 @@ def emit(d: Derivation, out_dir: Path, spec_rel: str, solve: str = "unrolled") -
         "mass_matrix_solve": solve,
         "files": hashes,
     }
-    (target / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n", encoding="utf-8")
+    files["manifest.json"] = json.dumps(manifest, indent=2, sort_keys=True) + "\n"
+    # Written beside the target and renamed into place, the manifest last: a crash mid-write leaves the
+    # previous model whole (and a staging folder that the next run removes), never half a model.
+    staging = target.parent / f".{em.name}.partial-{os.getpid()}"
+    if staging.exists():
+        shutil.rmtree(staging)
+    staging.mkdir(parents=True)
+    try:
+        for name, text in files.items():
+            (staging / name).write_text(text, encoding="utf-8")
+        old = target.parent / f".{em.name}.old-{os.getpid()}"
+        if target.exists():  # a file the generator no longer writes must not linger
+            os.rename(target, old)
+        os.rename(staging, target)
+        shutil.rmtree(old, ignore_errors=True)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
     return hashes

@@ -72,7 +72,7 @@ def _snapshot(folder: Path) -> dict:
 
 
 def _modelgen(*args, cwd):
-    # From another folder, modelgen (not installed, only gaitsim is) is found through PYTHONPATH.
+    # modelgen is installed with gaitsim (editable); PYTHONPATH keeps this working in a bare checkout too.
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")]))}
     return subprocess.run([sys.executable, "-m", "modelgen", *args], capture_output=True, text=True, cwd=cwd, env=env)
 
@@ -134,6 +134,24 @@ def test_emit_refuses_its_own_output_with_a_file_added(tmp_path, sled_derivation
     with pytest.raises(OutputFolderError, match="holds 'harness.c', which modelgen did not write"):
         emit(sled_derivation, tmp_path, spec_rel="tests/specs/sled.toml")
     assert (tmp_path / "sled" / "harness.c").exists()
+
+
+def test_emit_failing_mid_write_leaves_the_previous_model_whole(tmp_path, sled_derivation, monkeypatch):
+    emit(sled_derivation, tmp_path, spec_rel="tests/specs/sled.toml")
+    before = _snapshot(tmp_path)
+    written = []
+
+    def full_disk(self, text, *args, **kwargs):
+        if written:
+            raise OSError(28, "No space left on device")
+        written.append(self)
+        return Path.write_bytes(self, text.encode())
+
+    monkeypatch.setattr(Path, "write_text", full_disk)
+    with pytest.raises(OSError, match="No space left"):
+        emit(sled_derivation, tmp_path, spec_rel="tests/specs/sled.toml")
+    monkeypatch.undo()
+    assert _snapshot(tmp_path) == before  # the old model, and no staging folder beside it
 
 
 def test_cli_refuses_a_foreign_folder_in_one_line_from_another_folder(tmp_path):
