@@ -53,6 +53,14 @@ def main(argv=None) -> int:
     record_invocation(argv, args)
     try:
         return args.func(args)
+    except KeyboardInterrupt:  # outputs are staged (core/outputs.py): an interrupted run leaves the last one
+        print(f"gaitsim {args.command}: interrupted; earlier outputs are as they were", file=sys.stderr)
+        return 130
+    except BrokenPipeError:  # `gaitsim mjcf | head`: the reader left, which is not an error of ours
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except ValueError as exc:  # every input and output error the package raises is a ValueError
         print(f"gaitsim: {exc}", file=sys.stderr)
         return 2

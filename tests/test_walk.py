@@ -243,6 +243,9 @@ def test_a_cut_winter_kinetics_file_names_the_file_line_and_column(tmp_path):
     cut.write_text("\n".join(lines[:12]))
     with pytest.raises(RecordingError, match="6 data rows; a gait cycle needs at least 20"):
         load_winter_kinetics(tmp_path)
+    cut.write_text("\n".join(lines[:40]) + "\n")  # cut at a line end, half a cycle
+    with pytest.raises(RecordingError, match="the gait cycle ends at 66 %"):
+        load_winter_kinetics(tmp_path)
     cut.write_bytes(b"\xff\xfe" + text.encode("utf-16-le"))
     with pytest.raises(RecordingError, match="not a text file in UTF-8"):
         load_winter_kinetics(tmp_path)

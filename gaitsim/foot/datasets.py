@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core.datafolder import data_dir
+from ..core.datafolder import consecutive_frames, data_dir, read_table, read_text
 from .recording import FootRecording, RecordingError
 
 
@@ -93,22 +93,30 @@ def functional_joint_centre(proximal: np.ndarray, distal: np.ndarray) -> tuple[n
     return track, residual
 
 
+WINTER_FRAMES = 106  # winter-appendix-a/PROVENANCE.md
+
+
 def load_winter_appendix_a(root: Path | None = None, margin_s: float = SWING_MARGIN_S) -> list[FootRecording]:
     """Winter (2009) Appendix A, right stance: heel contact (frame 28) to the last frame with load
     (frame 69), with margin_s of swing either side. Foot from the raw heel and 5th metatarsal markers (A1, cm -> m); the ankle is the
     point fixed in that foot at the ankle marker's mean position over the trial (A1); ground
     reaction and COP from A5. Body mass 56.7 kg (PROVENANCE.md)."""
     folder = (root or data_dir()) / "winter-appendix-a"
-    a1 = np.genfromtxt(folder / "A1_raw_marker_coordinates.csv", delimiter=",", names=True)
-    a2 = np.genfromtxt(folder / "A2_filtered_marker_kinematics.csv", delimiter=",", names=True, dtype=None,
-                       encoding="utf-8")
-    a5 = np.genfromtxt(folder / "A5_reaction_forces_moments.csv", delimiter=",", names=True, dtype=None,
-                       encoding="utf-8")
+    m = int(round(margin_s * 69.9))
+    tables = {}
+    for key, name, columns in (
+            ("a1", "A1_raw_marker_coordinates.csv", [f"{mk}_{c}_cm" for mk in ("heel", "meta5", "ankle") for c in "xy"]),
+            ("a2", "A2_filtered_marker_kinematics.csv", ["time_s"]),
+            ("a5", "A5_reaction_forces_moments.csv", ["foot_ground_Rx_N", "foot_ground_Ry_N", "ground_CoP_x_m"])):
+        table, lines = read_table(folder / name, ["frame"] + columns, "a table of Winter's Appendix A")
+        # all of the trial, not only the stance: the ankle marker's mean is taken over every frame
+        consecutive_frames(table["frame"], lines, folder / name, last=WINTER_FRAMES)
+        tables[key] = table
+    a1, a2, a5 = tables["a1"], tables["a2"], tables["a5"]
     xy = lambda m: np.stack([a1[f"{m}_x_cm"], a1[f"{m}_y_cm"]], axis=1) / 100  # noqa: E731
     heel, meta, marker = xy("heel"), xy("meta5"), xy("ankle")
     ankle = foot_fixed_point(heel, meta, foot_local(marker, heel, meta))
-    m = int(round(margin_s * 69.9))
-    frames = np.arange(max(1, 28 - m), min(int(a5["frame"].max()), 69 + m) + 1)
+    frames = np.arange(max(1, 28 - m), min(WINTER_FRAMES, 69 + m) + 1)
     pick = lambda table: np.searchsorted(table["frame"], frames)  # noqa: E731
     i1, i2, i5 = pick(a1), pick(a2), pick(a5)
     rec = FootRecording(
@@ -148,10 +156,9 @@ def load_csu_treadmill(root: Path | None = None, threshold_n: float = 50.0, max_
     Treadmill: the belt velocity is estimated from the data and written as ground_velocity_x_m_s."""
     folder = (root or data_dir()) / "csu-hmc-leg2d-treadmill-walk"
     path = folder / "rawdata.txt"
-    with path.open() as f:
-        names = f.readline().lstrip("%").split()
-    table = np.loadtxt(path, comments="%")
-    col = {n: table[:, i] for i, n in enumerate(names)}
+    lines = read_text(path, what="the CSU rawdata table").splitlines()
+    names = lines[0].lstrip("%").split() if lines else []
+    col = _named_columns(path, names, _loadtxt(path, lines, comments="%"))
     t, fy = col["TimeStamp"], col["FP2.ForY"]
     stances = _stances(fy, threshold_n)
     # The belt speed is not documented: the backward speed of the marker nearest the sole (RMT5) in
@@ -205,25 +212,63 @@ def load_csu_treadmill(root: Path | None = None, threshold_n: float = 50.0, max_
     return out
 
 
+class _Columns(dict):
+    """Columns by name; a missing one is a RecordingError naming the file, not a KeyError."""
+
+    def __init__(self, where, items):
+        super().__init__(items)
+        self.where = where
+
+    def __missing__(self, name):
+        raise RecordingError(f"{self.where}: missing column {name!r}")
+
+
+def _loadtxt(path: Path, lines: list[str], **kw) -> np.ndarray:
+    """np.loadtxt of a file's lines, its complaints (a row short of values, a word for a number)
+    raised as RecordingError naming the file."""
+    try:
+        return np.loadtxt(lines, ndmin=2, **kw)
+    except ValueError as exc:
+        raise RecordingError(f"{path}: {exc}") from None
+
+
+def _named_columns(path: Path, names: list[str], table: np.ndarray) -> _Columns:
+    if table.shape[0] == 0 or table.shape[1] != len(names):
+        raise RecordingError(f"{path}: {table.shape[0]} rows of {table.shape[1]} numbers; the header names "
+                             f"{len(names)} columns")
+    if len(set(names)) != len(names):
+        raise RecordingError(f"{path}: column(s) {sorted({n for n in names if names.count(n) > 1})} appear more than once")
+    return _Columns(path, {n: table[:, i] for i, n in enumerate(names)})
+
+
 def read_trc(path: Path) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """An OpenSim .trc marker file: (time, {marker: (n, 3) in metres}), from mm or m as its header says."""
-    lines = path.read_text().splitlines()
-    units = lines[2].split()[4]
+    lines = read_text(path, what="a marker file (.trc)").splitlines()
+    fields = lines[2].split() if len(lines) > 5 else []
+    if len(fields) < 5:
+        raise RecordingError(f"{path}, line 3: expected the .trc header (DataRate ... Units ...) and data from line 6")
+    units = fields[4]
     scale = {"mm": 1e-3, "m": 1.0, "cm": 1e-2}.get(units)
     if scale is None:
         raise RecordingError(f"{path}: unknown marker units {units!r}")
     names = [n.strip() for n in lines[3].split("\t")[2:] if n.strip()]
-    data = np.genfromtxt(path, skip_header=5, delimiter="\t")
-    return data[:, 1], {n: data[:, 2 + 3 * i: 5 + 3 * i] * scale for i, n in enumerate(names)}
+    try:
+        data = np.genfromtxt(lines[5:], delimiter="\t", ndmin=2)
+    except ValueError as exc:
+        raise RecordingError(f"{path}: {exc}") from None
+    if data.shape[0] == 0 or data.shape[1] < 2 + 3 * len(names):
+        raise RecordingError(f"{path}: {data.shape[1]} columns of numbers; {len(names)} markers need {2 + 3 * len(names)}")
+    return data[:, 1], _Columns(path, {n: data[:, 2 + 3 * i: 5 + 3 * i] * scale for i, n in enumerate(names)})
 
 
 def read_mot(path: Path) -> dict[str, np.ndarray]:
     """An OpenSim .mot/.sto table: {column: values}; the header ends at 'endheader'."""
-    lines = path.read_text().splitlines()
-    end = next(i for i, line in enumerate(lines) if line.strip() == "endheader")
+    lines = read_text(path, what="an OpenSim table (.mot)").splitlines()
+    end = next((i for i, line in enumerate(lines) if line.strip() == "endheader"), None)
+    if end is None or end + 1 >= len(lines):
+        raise RecordingError(f"{path}: no 'endheader' line followed by the column names")
     names = [n.strip() for n in lines[end + 1].split("\t")]
-    table = np.loadtxt(path, skiprows=end + 2)
-    return {n: table[:, i] for i, n in enumerate(names)}
+    return _named_columns(path, names, _loadtxt(path, lines[end + 2:]))
 
 
 def load_rajagopal_walk(root: Path | None = None, threshold_n: float = 20.0,

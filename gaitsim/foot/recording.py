@@ -8,7 +8,9 @@ The format (gaitsim foot recording v1) is a CSV per stance, comment lines first,
     # source: free text
     time_s,ankle_x_m,ankle_y_m,foot_angle_rad,grf_x_N,grf_y_N,cop_x_m
 
-SI units; x forward (walking direction), y up. `foot_angle_rad` is the angle of the line from the
+SI units; x forward (walking direction), y up. A column may instead declare another unit in its
+name's suffix (grf_y_kN, ankle_x_mm, ankle_x_cm, time_ms, foot_angle_deg): it is converted to the
+SI column on load, with a note. `foot_angle_rad` is the angle of the line from the
 heel to the metatarsal head above the horizontal, counter-clockwise positive (toe up is positive).
 `grf_*` is the ground's force on the foot. `cop_x_m` is optional; extra columns are kept and
 ignored. An optional header `# ground_velocity_x_m_s: v` gives a treadmill belt's velocity in the
@@ -20,13 +22,12 @@ from __future__ import annotations
 
 import csv
 import math
-import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from ..core.datafolder import RecordingError
+from ..core.datafolder import RecordingError, csv_rows, read_text
 
 FORMAT_LINE = "# gaitsim foot recording v1"
 REQUIRED = ("time_s", "ankle_x_m", "ankle_y_m", "foot_angle_rad", "grf_x_N", "grf_y_N")
@@ -38,6 +39,11 @@ MAX_POSITION_M = 20.0  # a lab; centimetres would read as hundreds
 # where a missing COP is a lost sample, not an undefined one.
 COP_UNDEFINED_BELOW_BW = 0.2
 KNOWN_HEADERS = ("body_mass_kg", "side", "source", "subject", "ground_velocity_x_m_s")
+# A stance carries the body: walking peaks at 1-1.3 body weights. A recording that never reaches
+# this share is no stance, or its forces are not newtons (kN reads as a thousandth of a body weight).
+MIN_STANCE_LOAD_BW = 0.2
+MAX_DURATION_S = 60.0  # a stance with its swing margins lasts about a second; milliseconds read as minutes
+UNIT_ALTERNATIVES = {"N": {"kN": 1e3}, "m": {"mm": 1e-3, "cm": 1e-2}, "s": {"ms": 1e-3}, "rad": {"deg": math.pi / 180}}
 
 
 @dataclass
@@ -135,11 +141,15 @@ def validate_columns(cols: dict[str, np.ndarray], body_mass_kg: float, where: st
         if bad.any():
             raise RecordingError(f"{_where_rows(where, np.flatnonzero(bad), row_lines)}: column '{name}' is blank, "
                                  "NaN or infinite")
-    steps = np.diff(cols["time_s"])
-    if np.any(steps <= 0):
-        i = int(np.argmax(steps <= 0)) + 1
+    t = cols["time_s"]
+    if np.any(t[1:] <= t[:-1]):  # not np.diff: huge times would overflow it
+        i = int(np.argmax(t[1:] <= t[:-1])) + 1
         raise RecordingError(f"{_where_rows(where, np.array([i]), row_lines)}: column 'time_s' must increase, "
-                             f"but goes from {cols['time_s'][i - 1]:.9g} to {cols['time_s'][i]:.9g}")
+                             f"but goes from {t[i - 1]:.9g} to {t[i]:.9g}")
+    if float(t[-1]) - float(t[0]) > MAX_DURATION_S:  # Python floats: no overflow warning
+        raise RecordingError(f"{where}: column 'time_s' spans {t[0]:.6g} to {t[-1]:.6g}: a stance lasts about a "
+                             f"second (at most {MAX_DURATION_S:g} s here): time in ms? The format wants seconds; "
+                             "name the column 'time_ms' to have it converted")
     for name in ("grf_x_N", "grf_y_N"):
         peak = float(np.max(np.abs(cols[name])))
         if peak > MAX_FORCE_N_PER_KG * body_mass_kg:
@@ -150,27 +160,30 @@ def validate_columns(cols: dict[str, np.ndarray], body_mass_kg: float, where: st
             peak = float(np.nanmax(np.abs(cols[name]))) if np.isfinite(cols[name]).any() else 0.0
             if peak > MAX_POSITION_M:
                 raise RecordingError(f"{where}: column '{name}' reaches {peak:.4g} m: positions in cm or mm? "
-                                     "The format wants metres")
+                                     f"The format wants metres; name the column '{name[:-2]}_mm' (or _cm) to "
+                                     "have it converted")
     if float(np.max(np.abs(cols["foot_angle_rad"]))) > math.pi:
-        raise RecordingError(f"{where}: column 'foot_angle_rad' exceeds pi: degrees? The format wants radians")
-    if float(np.max(cols["grf_y_N"])) < 0.2 * weight:
-        warnings.warn(f"{where}: column 'grf_y_N' never reaches 0.2 body weights: is this a stance, and is +y up?",
-                      stacklevel=3)
+        raise RecordingError(f"{where}: column 'foot_angle_rad' exceeds pi: degrees? The format wants radians; "
+                             "name the column 'foot_angle_deg' to have it converted")
+    top = int(np.argmax(cols["grf_y_N"]))
+    peak, low = float(cols["grf_y_N"][top]), float(np.min(cols["grf_y_N"]))
+    if peak < MIN_STANCE_LOAD_BW * weight:
+        hint = ("is +y up? The format wants the ground's force on the foot, upward positive" if -low > peak else
+                "forces in kN? The format wants newtons; name the column 'grf_y_kN' to have it converted")
+        raise RecordingError(f"{_where_rows(where, np.array([top]), row_lines)}: column 'grf_y_N' peaks at "
+                             f"{peak:.4g} N (lowest {low:.4g} N), {peak / weight:.2g} body weights for "
+                             f"{body_mass_kg:g} kg; a stance loads the foot with about one body weight "
+                             f"({weight:.0f} N) and at least {MIN_STANCE_LOAD_BW:g}: {hint}")
 
 
 def read_recording(path: str | Path) -> FootRecording:
     """Read a gaitsim foot recording v1; every problem names the file, the line or header and the column."""
     path = Path(path)
-    try:
-        lines = path.read_text(encoding="utf-8-sig").splitlines()  # a BOM, as spreadsheets write, is fine
-    except UnicodeDecodeError as exc:
-        raise RecordingError(f"{path}: not UTF-8 text (byte {exc.start}): is this a recording in the "
-                             "gaitsim format?") from None
-    except OSError as exc:
-        raise RecordingError(f"{path}: cannot read recording: {exc.strerror}") from None
+    lines = read_text(path, RecordingError, "a recording in the gaitsim format").splitlines()
     if not lines or lines[0].strip() != FORMAT_LINE:
         raise RecordingError(f"{path}, line 1: the first line must be '{FORMAT_LINE}'")
     header: dict[str, str] = {}
+    header_line: dict[str, int] = {}
     notes = []
     i = 0
     while i < len(lines) and lines[i].startswith("#"):
@@ -179,8 +192,11 @@ def read_recording(path: str | Path) -> FootRecording:
             key, value = (s.strip() for s in text.split(":", 1))
             if key == "note":
                 notes.append(value)
+            elif key in header and header[key] != value:
+                raise RecordingError(f"{path}, line {i + 1}: header '{key}' given again ({value!r}; line "
+                                     f"{header_line[key]} says {header[key]!r})")
             else:
-                header[key] = value
+                header[key], header_line[key] = value, i + 1
         i += 1
     for key in ("body_mass_kg", "side"):
         if key not in header:
@@ -197,7 +213,7 @@ def read_recording(path: str | Path) -> FootRecording:
         raise RecordingError(f"{path}: header 'ground_velocity_x_m_s' must be a number") from None
     if not math.isfinite(ground_v):
         raise RecordingError(f"{path}: header 'ground_velocity_x_m_s' must be finite")
-    rows = list(csv.reader(lines[i:]))
+    rows = csv_rows(lines[i:], path, first_line=i + 1)
     if not rows:
         raise RecordingError(f"{path}: no header row after the comment lines")
     names = [n.strip() for n in rows[0]]
@@ -219,6 +235,16 @@ def read_recording(path: str | Path) -> FootRecording:
                 raise RecordingError(f"{path}, line {line}: column '{n}': {v!r} is not a number") from None
         row_lines.append(line)
     cols = {n: np.array(v) for n, v in data.items()}
+    for si in REQUIRED + OPTIONAL:
+        base, unit = si.rsplit("_", 1)
+        for other, factor in UNIT_ALTERNATIVES.get(unit, {}).items():
+            if f"{base}_{other}" not in cols:
+                continue
+            if si in cols:
+                raise RecordingError(f"{path}, line {i + 1}: both '{si}' and '{base}_{other}': one quantity, "
+                                     "two columns")
+            cols[si] = cols.pop(f"{base}_{other}") * factor
+            notes.append(f"column '{base}_{other}' converted to '{si}' on load")
     validate_columns({k: v for k, v in cols.items() if k in REQUIRED + OPTIONAL}, mass, str(path), np.array(row_lines))
     extra = {k: v for k, v in cols.items() if k not in REQUIRED + OPTIONAL}
     return FootRecording(path.stem, mass, header["side"], header.get("source", ""), *(cols[k] for k in REQUIRED),

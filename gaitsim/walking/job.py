@@ -47,6 +47,9 @@ def load_winter_kinetics(root: Path | None = None) -> dict:
     if len(values) < 20:  # one cycle at 2 % steps is 51 rows: a cut file, not a cycle
         raise RecordingError(f"{path}: {len(values)} data rows; a gait cycle needs at least 20 (is the file cut short?)")
     a = np.array(values)
+    if a[-1, 0] < 95.0:
+        raise RecordingError(f"{path}: the gait cycle ends at {a[-1, 0]:g} %; the table holds 0 to 100 %: "
+                             "is the file cut short?")
     # Winter: hip and knee moments extensor-positive, ankle plantarflexor-positive.
     return {"phase": a[:, 0] / 100.0, "grf_x_n_kg": a[:, 1], "grf_y_n_kg": a[:, 2],
             "torque_n_kg": {"hip": -a[:, 3], "knee": a[:, 4], "ankle": -a[:, 5]}}

@@ -22,13 +22,22 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core.datafolder import RecordingError, data_dir
-from ..core.tomlfiles import finite_number, read_toml
+from ..core.datafolder import RecordingError, consecutive_frames, csv_rows, data_dir, read_table, read_text
+from ..core.tomlfiles import finite_number, locate, read_toml
 
 JOINTS = ("hip", "knee", "ankle")
 HARMONICS = 5
 DEFAULT_FILE = Path(__file__).resolve().parent.parent / "data" / "trajectories.toml"
 SOURCES = ("winter-normative-gait", "winter-appendix-a")
+
+
+# Physical ranges a gait cycle's figures must lie in, wide enough for any human gait: a stride lasts
+# 1.0-1.2 s in normal walking (Winter's 1.14 s), about 2.5 s in the slowest walks and 0.6 s (0.45 s
+# sprinting) in running. Beyond them a period is a unit slip (ms) or a typo, and the walker would
+# run (1e-9 s: a walk over before its first step, reported as not fallen). Speeds: no human gait
+# exceeds 13 m/s.
+PERIOD_RANGE_S = (0.3, 3.0)
+SPEED_MAX_M_S = 13.0
 
 
 class TrajectoryFileError(ValueError):
@@ -50,33 +59,83 @@ def load_reference(source: str = "winter-normative-gait", root: Path | None = No
     root = Path(root) if root is not None else data_dir()
     if source == "winter-normative-gait":
         path = root / source / "Winter_normal.csv"
-        lines = path.read_text(encoding="utf-8-sig").splitlines()
-        period = float(lines[1].split(",")[2])
-        speed = float(lines[2].split(",")[2])
-        rows = [r.split(",") for r in lines[6:] if r.strip(", ")]
-        table = np.array([[float(r[1]), float(r[4]), float(r[5]), float(r[6])] for r in rows])
-        table = table[table[:, 0] < 100.0]  # 100 % repeats 0 %: one period, no duplicate
-        phase, hip, knee, ankle = table[:, 0] / 100.0, table[:, 1], table[:, 2], table[:, 3]
+        phase, hip, knee, ankle, period, speed = read_winter_normal(path)
         toe_off = 0.62  # Winter's normal cadence: toe-off at about 62 % of the cycle
     elif source == "winter-appendix-a":
         path = root / source / "A4_joint_angular_kinematics.csv"
-        a = np.genfromtxt(path, delimiter=",", names=True, dtype=None, encoding="utf-8")
+        a, lines = read_table(path, ("frame", "time_s") + tuple(f"{j}_theta_deg" for j in JOINTS),
+                              "a table of Winter's Appendix A")
+        consecutive_frames(a["frame"], lines, path, last=97)
         # One right stride, heel contact frame 28 to heel contact frame 97 (PROVENANCE.md).
         sel = (a["frame"] >= 28) & (a["frame"] < 97)
-        t = a["time_s"][sel].astype(float)
-        t_next = float(a["time_s"][a["frame"] == 97][0])
-        period = t_next - t[0]
+        t = a["time_s"][sel]
+        period = float(a["time_s"][96] - t[0])
+        if not PERIOD_RANGE_S[0] <= period <= PERIOD_RANGE_S[1]:
+            raise RecordingError(f"{path}: column 'time_s': frames 28 to 97 span {period:g} s, not a stride "
+                                 f"({PERIOD_RANGE_S[0]:g}-{PERIOD_RANGE_S[1]:g} s)")
         phase = (t - t[0]) / period
-        hip, knee, ankle = (a[f"{j}_theta_deg"][sel].astype(float) for j in JOINTS)
+        hip, knee, ankle = (a[f"{j}_theta_deg"][sel] for j in JOINTS)
         speed = 1.42  # DESIGN.md section 4: about 1.41 m per 0.99 s stride
-        toe_off = float((a["time_s"][a["frame"] == 70][0] - t[0]) / period)  # TOR frame 70
+        toe_off = float((a["time_s"][69] - t[0]) / period)  # TOR frame 70
     else:
         raise ValueError(f"source must be one of {SOURCES}, got {source!r}")
+    if np.any(np.diff(phase) <= 0):
+        raise RecordingError(f"{path}: the gait phase (time) must increase through the cycle")
     angles = {"hip": np.radians(hip), "knee": -np.radians(knee), "ankle": np.radians(ankle)}
-    for name, v in angles.items():
-        if not np.all(np.isfinite(v)):
-            raise RecordingError(f"{path}: {name} angle has missing values")
     return ReferenceGait(source, phase, angles, period, speed, toe_off)
+
+
+def read_winter_normal(path: Path):
+    """Winter's normal-cadence table (winter-normative-gait/Winter_normal.csv): the phase (cycles,
+    0 to 0.98), hip, knee and ankle angles (Winter's signs, deg), the cycle's period (s) and speed
+    (m/s). A copy cut short, a row short of fields or a value that is not a number is refused,
+    naming the line."""
+    text = read_text(path, RecordingError, "Winter's normal-cadence table")
+    lines = text.splitlines()
+    if text and not text.endswith(("\n", "\r")):
+        raise RecordingError(f"{path}, line {len(lines)}: the last line has no line end: is the file cut short?")
+    rows = csv_rows(lines, path)
+    if len(rows) < 7:
+        raise RecordingError(f"{path}: {len(rows)} lines; the table has 6 header lines, then the cycle")
+
+    def header_value(n, label, unit, low, high):
+        row = rows[n - 1]
+        if not row or not row[0].strip().startswith(label) or len(row) < 3:
+            raise RecordingError(f"{path}, line {n}: expected '{label} ..., value' in the third field")
+        try:
+            v = float(row[2])
+        except ValueError:
+            raise RecordingError(f"{path}, line {n}: {label}: {row[2]!r} is not a number") from None
+        if not low <= v <= high:
+            raise RecordingError(f"{path}, line {n}: {label} {v:g} {unit} lies outside {low:g}-{high:g} {unit}")
+        return v
+
+    period = header_value(2, "Gait cycle duration", "s", *PERIOD_RANGE_S)
+    speed = header_value(3, "Walking speed", "m/s", 1e-3, SPEED_MAX_M_S)
+    width = len(rows[4])
+    table = []
+    for n, row in enumerate(rows[6:], start=7):
+        if not "".join(row).strip(", "):
+            continue
+        if len(row) != width:
+            raise RecordingError(f"{path}, line {n}: {len(row)} fields, the header row has {width}: "
+                                 "is the file cut short?")
+        values = []
+        for i, name in ((1, "%gait cycle"), (4, "hip angle"), (5, "knee angle"), (6, "ankle angle")):
+            try:
+                values.append(float(row[i]))
+            except ValueError:
+                raise RecordingError(f"{path}, line {n}: column '{name}': {row[i]!r} is not a number") from None
+            if not np.isfinite(values[-1]):
+                raise RecordingError(f"{path}, line {n}: column '{name}': {row[i]!r} is not a finite number")
+        table.append(values)
+    table = np.array(table).reshape(-1, 4)
+    # The table ends at 100 %, a repeat of 0 %: without it the cycle is cut short.
+    if len(table) < 3 or table[0, 0] != 0.0 or table[-1, 0] != 100.0:
+        span = f"{table[0, 0]:g} to {table[-1, 0]:g} %" if len(table) else "no rows"
+        raise RecordingError(f"{path}: the gait cycle runs {span}; the table holds 0 to 100 %: is the file cut short?")
+    table = table[:-1]
+    return table[:, 0] / 100.0, table[:, 1], table[:, 2], table[:, 3], period, speed
 
 
 def design_matrix(phase: np.ndarray, harmonics: int = HARMONICS) -> np.ndarray:
@@ -161,35 +220,68 @@ class Trajectories:
 
 
 def load_trajectories(path: str | Path | None = None) -> Trajectories:
-    """Read a trajectory file (default: the committed fit); every problem names the file and field."""
+    """Read a trajectory file (default: the committed fit); every problem names the file, the line
+    and the field."""
     path = Path(path) if path is not None else DEFAULT_FILE
     data = read_toml(path, TrajectoryFileError, "trajectories")
 
-    def number(table, key, where, positive=False):
+    def number(table, key, where, positive=False, nonneg=False):
         if key not in table:
             raise TrajectoryFileError(f"{path}: missing field '{where}{key}'")
-        return finite_number(table[key], str(path), f"{where}{key}", TrajectoryFileError, positive)
+        return finite_number(table[key], str(path), f"{where}{key}", TrajectoryFileError, positive, nonneg)
 
     series = {}
     for j in JOINTS:
         t = data.get(j)
-        if not isinstance(t, dict):
+        if t is None:
             raise TrajectoryFileError(f"{path}: missing table [{j}]")
+        if not isinstance(t, dict):
+            raise TrajectoryFileError(f"{locate(path, j)}: [{j}] must be a table, got {t!r}")
+        extra = sorted(set(t) - {"C0", "A", "B"})
+        if extra:
+            raise TrajectoryFileError(f"{locate(path, f'{j}.{extra[0]}')}: [{j}]: unknown field(s) {extra}; "
+                                      "expected C0, A, B")
         c0 = number(t, "C0", f"{j}.")
         ab = []
         for key in ("A", "B"):
             v = t.get(key)
             if not isinstance(v, list) or len(v) != HARMONICS:
-                raise TrajectoryFileError(f"{path}: field '{j}.{key}' must be a list of {HARMONICS} numbers, got {v!r}")
+                raise TrajectoryFileError(f"{locate(path, f'{j}.{key}')}: field '{j}.{key}' must be a list of "
+                                          f"{HARMONICS} numbers, got {v!r}")
             for i, x in enumerate(v):
                 finite_number(x, str(path), f"{j}.{key}[{i}]", TrajectoryFileError)
             ab.append(np.array(v, dtype=float))
         series[j] = FourierSeries(c0, *ab)
+        # Relative joint angles beyond half a turn are no gait: coefficients in degrees, or a typo.
+        s = np.linspace(0.0, 1.0, 200, endpoint=False)
+        theta = series[j](s)
+        worst = int(np.argmax(np.abs(theta)))
+        if abs(theta[worst]) > np.pi:
+            raise TrajectoryFileError(f"{locate(path, j)}: [{j}]: the series reaches {theta[worst]:.4g} rad "
+                                      f"({np.degrees(theta[worst]):.4g} deg) at phase {s[worst]:.3f}; a joint angle "
+                                      "stays within +-pi rad: coefficients in degrees? The file wants radians")
+    known = set(JOINTS) | {"source", "period_s", "speed_m_s", "toe_off_phase", "swing_ankle_bump_deg"}
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise TrajectoryFileError(f"{locate(path, unknown[0])}: unknown field(s) {unknown}; expected {sorted(known)}")
     toe_off = number(data, "toe_off_phase", "")
     if not 0.3 < toe_off < 0.9:
-        raise TrajectoryFileError(f"{path}: field 'toe_off_phase' must lie in (0.3, 0.9), got {toe_off}")
-    return Trajectories(series, number(data, "period_s", "", True), number(data, "speed_m_s", "", True),
-                        toe_off, str(data.get("source", "")), number(data, "swing_ankle_bump_deg", ""))
+        raise TrajectoryFileError(f"{locate(path, 'toe_off_phase')}: field 'toe_off_phase' must lie in (0.3, 0.9), "
+                                  f"got {toe_off}")
+    period = number(data, "period_s", "", positive=True)
+    low, high = PERIOD_RANGE_S
+    if not low <= period <= high:
+        raise TrajectoryFileError(f"{locate(path, 'period_s')}: field 'period_s' = {period:g} s is not a gait cycle: "
+                                  f"a stride lasts {low:g} to {high:g} s (normal walking: about 1.1 s)")
+    speed = number(data, "speed_m_s", "", positive=True)
+    if speed > SPEED_MAX_M_S:
+        raise TrajectoryFileError(f"{locate(path, 'speed_m_s')}: field 'speed_m_s' = {speed:g} m/s exceeds any "
+                                  f"human gait ({SPEED_MAX_M_S:g} m/s)")
+    source = data.get("source", "")
+    if not isinstance(source, str):
+        raise TrajectoryFileError(f"{locate(path, 'source')}: field 'source' must be a string, got {source!r}")
+    bump = number(data, "swing_ankle_bump_deg", "", nonneg=True)  # a dorsiflexion by the rule's definition
+    return Trajectories(series, period, speed, toe_off, source, bump)
 
 
 def swing_bump(phase: np.ndarray, toe_off: float) -> np.ndarray:
