@@ -6,6 +6,7 @@ gives them names. Layouts never change with flags: one model, one state layout.
 from __future__ import annotations
 
 import importlib
+from pathlib import Path
 from functools import cached_property
 
 import numpy as np
@@ -98,14 +99,36 @@ class Model:
         return self.rhs(0.0, x, inputs, params)[self.nq:]
 
 
+class ModelNotFound(ValueError):
+    """No compiled model of that name: the message lists the models there are."""
+
+
+def compiled_models() -> list[str]:
+    """The models compiled into this installation (gaitsim/_<name>.so beside this package)."""
+    import importlib.machinery
+
+    root = Path(__file__).resolve().parent.parent
+    suffixes = sorted(importlib.machinery.EXTENSION_SUFFIXES, key=len, reverse=True)
+    names = set()
+    for p in root.glob("_*"):
+        suffix = next((x for x in suffixes if p.name.endswith(x)), None)
+        if suffix:
+            names.add(p.name[1:-len(suffix)])
+    return sorted(names - {"kernels", "sim"})
+
+
 def load_model(name: str = "gait2d") -> Model:
     """The compiled model `name` (committed in generated/, built by `pip install`)."""
+    if not isinstance(name, str) or not name.isidentifier():
+        raise ModelNotFound(f"model name must be a Python identifier such as 'gait2d', got {name!r}")
     try:
         module = importlib.import_module(f"gaitsim._{name}")
     except ModuleNotFoundError as exc:
         if exc.name != f"gaitsim._{name}":
             raise
-        raise ModuleNotFoundError(
-            f"gaitsim: compiled model {name!r} not found (gaitsim._{name}). Build it with "
-            "`make setup` (or `pip install -e .`); known models are the folders of generated/.") from None
+        raise ModelNotFound(
+            f"compiled model {name!r} not found (gaitsim._{name}); this installation has "
+            f"{', '.join(compiled_models()) or 'none'}. Build new ones with `make setup` (or `pip install -e .`).") from None
+    if not hasattr(module, "model") or name in ("kernels", "sim"):
+        raise ModelNotFound(f"gaitsim._{name} is not a compiled model; this installation has {', '.join(compiled_models())}")
     return Model(Kernel(module.model))

@@ -24,7 +24,9 @@ def _diagnose(args) -> int:
         print(list_catalog())
         return 0
     if not args.recordings:
-        print("gaitsim: diagnose needs recording files or folders (or --list-catalog)", file=sys.stderr)
+        hint = (f" (--catalog took every word after it: {' '.join(args.catalog)}; put the recordings first)"
+                if args.catalog else "")
+        print(f"gaitsim: diagnose needs recording files or folders (or --list-catalog){hint}", file=sys.stderr)
         return 2
     target = check_target(args.out)
     recordings = read_recordings(args.recordings)
