@@ -58,13 +58,7 @@ def check_target(target: str | Path) -> Path:
     if target.is_dir() and any(target.iterdir()) and not (target / MANIFEST).is_file():
         raise OutputError(f"{target}: holds files that no gaitsim run wrote (no {MANIFEST}); a run replaces its "
                           "output folder whole, so choose a new or empty folder")
-    for parent in target.parents:
-        if parent.exists():
-            if not parent.is_dir():
-                raise OutputError(f"{target}: {parent} is a file, not a folder")
-            if not os.access(parent, os.W_OK | os.X_OK):
-                raise OutputError(f"{target}: cannot write into {parent} (permission denied)")
-            break
+    _check_parent(target)
     return target
 
 
@@ -129,14 +123,19 @@ def check_file_target(path: str | Path) -> Path:
     path = Path(path)
     if path.is_dir():
         raise OutputError(f"{path}: is a folder; give a file name")
+    _check_parent(path)
+    return path
+
+
+def _check_parent(path: Path) -> None:
+    """The nearest existing folder above `path` must be a folder we may write into."""
     for parent in path.parents:
         if parent.exists():
             if not parent.is_dir():
                 raise OutputError(f"{path}: {parent} is a file, not a folder")
             if not os.access(parent, os.W_OK | os.X_OK):
                 raise OutputError(f"{path}: cannot write into {parent} (permission denied)")
-            break
-    return path
+            return
 
 
 def _is_write_failure(exc: OSError, staging: Path) -> bool:
