@@ -68,9 +68,11 @@ cdef class Kernel:
     cdef object _vector(self, int which, value):
         """value as a C-contiguous float64 vector (no copy if it is one), or a ValueError naming
         the layout. The kernels only read it (const), so no copy is needed."""
+        if np.iscomplexobj(value):  # a cast would drop the imaginary part with only a warning
+            raise ValueError(f"{self.name}: {_WHAT[which]} is complex: it must hold real numbers")
         try:
             arr = np.ascontiguousarray(value, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError, OverflowError) as exc:
             raise ValueError(f"{self.name}: {_WHAT[which]} must be numeric ({exc})") from None
         names = self._layouts[which]
         if arr.ndim != 1 or arr.shape[0] != len(names):

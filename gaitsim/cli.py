@@ -48,11 +48,11 @@ def main(argv=None) -> int:
         parser.print_help(sys.stderr)
         return 2
     args = parser.parse_args(argv)
-    from .core.outputs import record_invocation
+    from .core.outputs import invocation
 
-    record_invocation(argv, args)
     try:
-        return args.func(args)
+        with invocation(argv, args):
+            return args.func(args)
     except KeyboardInterrupt:  # outputs are staged (core/outputs.py): an interrupted run leaves the last one
         print(f"gaitsim {args.command}: interrupted; earlier outputs are as they were", file=sys.stderr)
         return 130

@@ -100,8 +100,8 @@ def test_bad_parameters_fail_with_a_message(model, params):
     assert not r.ok and "right-hand side failed" in r.message and "not positive definite" in r.message
     nan = np.asarray(params).copy()
     nan[model.param_names.index("m_hat")] = np.nan
-    r = simulate(ContactSystem(model, nan), system.initial_state(model.state(hip_y=1.0)), [0.0, 1.0], "gaitsim")
-    assert not r.ok and r.message
+    with pytest.raises(ValueError, match=r"params\[1\] \(m_hat\) is nan: parameters must be finite"):
+        ContactSystem(model, nan)
 
 
 def test_bad_requests_are_value_errors(drop):

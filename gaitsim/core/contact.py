@@ -16,7 +16,7 @@ import numpy as np
 
 from .. import _sim
 from .model import Model
-from .tomlfiles import overlay, read_toml
+from .tomlfiles import locate, overlay, read_toml
 
 DEFAULTS_FILE = Path(__file__).resolve().parent.parent / "data" / "contact.toml"
 NORMAL_LAWS = ("impact", "volumetric")
@@ -52,13 +52,14 @@ def validate_settings(settings: dict, where: str = "contact settings") -> None:
         for key in keys:
             value = settings.get(table, {}).get(key)
             if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
-                raise ContactSettingsError(f"{where}: [{table}]: field '{key}' must be a finite number, got {value!r}")
-            if key in _MAY_BE_NEGATIVE:
-                if not value > _MAY_BE_NEGATIVE[key]:
-                    raise ContactSettingsError(f"{where}: [{table}]: field '{key}' must exceed {_MAY_BE_NEGATIVE[key]}, "
-                                               f"got {value!r}")
-            elif value < 0 or (value == 0 and key not in _MAY_BE_ZERO):
-                raise ContactSettingsError(f"{where}: [{table}]: field '{key}' must be positive, got {value!r}")
+                problem = "must be a finite number"
+            elif key in _MAY_BE_NEGATIVE:
+                problem = None if value > _MAY_BE_NEGATIVE[key] else f"must exceed {_MAY_BE_NEGATIVE[key]}"
+            else:
+                problem = "must be positive" if value < 0 or (value == 0 and key not in _MAY_BE_ZERO) else None
+            if problem:
+                raise ContactSettingsError(f"{locate(where, f'{table}.{key}', value)}: [{table}]: field '{key}' "
+                                           f"{problem}, got {value!r}")
     for table in ("coulomb", "bristle"):
         t = settings[table]
         if t["mu_s"] < t["mu_d"]:
@@ -70,7 +71,11 @@ def validate_settings(settings: dict, where: str = "contact settings") -> None:
 
 
 class ContactSystem:
-    """The model with contact laws on every sphere and passive joints; y = [x, z]."""
+    """The model with contact laws on every sphere and passive joints; y = [x, z].
+
+    Parameters, inputs and rest angles must be real and finite (a ValueError names the entry).
+    Nothing here changes after construction, and the C system it holds is never written either,
+    so one ContactSystem may be shared between threads."""
 
     def __init__(self, model: Model, params, normal: str = "impact", friction: str = "coulomb",
                  settings: dict | None = None, inputs=None, passive_joints: bool = True, joint_rest=None,
@@ -84,7 +89,7 @@ class ContactSystem:
         self.model, self.normal, self.friction = model, normal, friction
         self.settings = copy.deepcopy(settings if settings is not None else load_settings())
         validate_settings(self.settings)
-        self.params = np.array(params, dtype=float)
+        self.params = _sim.state_vector("params", params, model.param_names, "parameters").copy()
         p = dict(zip(model.param_names, self.params))
         contacts = []
         for c in model.contact_names:
@@ -109,8 +114,10 @@ class ContactSystem:
         joint_input = [model.input_names.index(f"tau_{q}") if f"tau_{q}" in model.input_names else -1
                        for q in model.coordinate_names]
         pj = self.settings["passive_joints"] if passive_joints else {"stiffness": 0.0, "damping": 0.0}
-        self.inputs = model.inputs() if inputs is None else np.array(inputs, dtype=float)
-        rest = np.zeros(model.nq) if joint_rest is None else np.asarray(joint_rest, dtype=float)
+        self.inputs = (model.inputs() if inputs is None
+                       else _sim.state_vector("inputs", inputs, model.input_names, "inputs").copy())
+        rest = (np.zeros(model.nq) if joint_rest is None
+                else _sim.state_vector("joint_rest", joint_rest, model.coordinate_names, "rest angles"))
         self.kernel = _sim.System(model.kernel.capsule, self.params, self.inputs, contacts, joint_input,
                                   pj["stiffness"], pj["damping"], rest)
         self.bristle_names = tuple(f"z_{c}" for c in model.contact_names) if friction == "bristle" else ()

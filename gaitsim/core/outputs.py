@@ -41,11 +41,16 @@ class OutputError(ValueError):
     """An output cannot be written (or must not be replaced); the previous one is intact."""
 
 
-def record_invocation(argv, args) -> None:
-    """The command line and parsed arguments that run.json records (set once by the CLI)."""
-    _invocation.clear()
+@contextmanager
+def invocation(argv, args):
+    """While a command runs, the command line and parsed arguments that run.json records (the CLI
+    wraps each command in it; outside it, run.json names the API job instead)."""
     _invocation.update(command="gaitsim " + " ".join(argv),
                        arguments={k: v for k, v in sorted(vars(args).items()) if k != "func"})
+    try:
+        yield
+    finally:
+        _invocation.clear()
 
 
 def check_target(target: str | Path) -> Path:

@@ -3,7 +3,9 @@
 `gaitsim` is ours (C, Rosenbrock-W ROS34PW2, events restart the step); `gaitsim-rodas3` is the
 same engine with the RODAS3 tableau. The reference backends call the same C system through its
 Python face: `cvode` (SUNDIALS CVODE, BDF, via scikit-sundae) and scipy's `solve_ivp` with BDF,
-LSODA or Radau. Failures come back in the result (status, message), never as a crash or a hang.
+LSODA or Radau. Failures come back in the result (status, message), never as a crash or a hang;
+a request that cannot be run (see simulate) is a ValueError naming the argument. `ok` is True only
+when every output row is finite.
 """
 from __future__ import annotations
 
@@ -12,9 +14,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .. import _sim
 from .contact import ContactSystem
 
 BACKENDS = ("gaitsim", "gaitsim-rodas3", "cvode", "scipy-bdf", "scipy-lsoda", "scipy-radau")
+DEFAULT_MAX_WALL_S = 600.0  # s, what max_wall_s = 0 stands for
 
 
 @dataclass
@@ -33,20 +37,28 @@ class SimulationResult:
 
 def simulate(system: ContactSystem, y0, t_out, backend: str = "gaitsim", rtol: float = 1e-6,
              atol: float | None = None, max_wall_s: float = 600.0, max_steps: int = 0) -> SimulationResult:
-    """Integrate the system from y0 at t_out[0] and return it at every time of t_out."""
+    """Integrate the system from y0 at t_out[0] and return it at every time of t_out.
+
+    Refused with a ValueError naming the argument: y0 not real, of the wrong size or not finite;
+    t_out not at least two finite, strictly increasing times (at most _sim.MAX_OUTPUT_ROWS);
+    rtol, atol not positive and finite; max_wall_s, max_steps negative. The caps always apply:
+    max_wall_s 0 is 600 s, max_steps 0 is _sim.DEFAULT_MAX_STEPS (the C backends; scipy's solvers
+    have only the wall-time cap, CVODE both)."""
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
-    t_out = np.asarray(t_out, dtype=float)
-    if t_out.ndim != 1 or len(t_out) < 2 or np.any(np.diff(t_out) <= 0):
-        raise ValueError("t_out must be at least two strictly increasing output times")
-    y0 = np.asarray(y0, dtype=float)
-    if y0.shape != (system.ny,):
-        raise ValueError(f"y0 must have {system.ny} entries ({', '.join(system.state_names)}); got {y0.shape}")
-    atol = rtol if atol is None else atol
-    if not (rtol > 0 and atol > 0):
-        raise ValueError(f"rtol and atol must be positive, got {rtol}, {atol}")
+    t_out = _sim.output_times("t_out", t_out, minimum=2)
+    y0 = _sim.state_vector("y0", y0, system.state_names)
+    rtol, atol = _sim.tolerances(rtol, rtol if atol is None else atol)
+    max_steps, max_wall_s = _sim.caps(max_steps, max_wall_s)
+    max_wall_s = max_wall_s or DEFAULT_MAX_WALL_S
+    max_steps = max_steps or _sim.DEFAULT_MAX_STEPS
     run = {"gaitsim": _native, "gaitsim-rodas3": _native, "cvode": _cvode}.get(backend, _scipy)
-    return run(system, y0, t_out, backend, rtol, atol, max_wall_s, max_steps)
+    result = run(system, y0, t_out, backend, rtol, atol, max_wall_s, max_steps)
+    if result.ok and not _sim.all_finite(result.y):  # no backend may call NaN a success
+        row = int(np.argmax(~np.isfinite(result.y).all(axis=1)))
+        result.ok = False
+        result.message = f"{result.message}; but the state at t = {t_out[row]:g} s is not finite"
+    return result
 
 
 def _native(system, y0, t_out, backend, rtol, atol, max_wall_s, max_steps):
@@ -112,7 +124,7 @@ def _cvode(system, y0, t_out, backend, rtol, atol, max_wall_s, max_steps):
             return
         yp[:] = system.rhs(t, y)
 
-    solver = CVODE(rhs, method="BDF", rtol=rtol, atol=atol, max_num_steps=max_steps or 10**9)
+    solver = CVODE(rhs, method="BDF", rtol=rtol, atol=atol, max_num_steps=max_steps)
     start = time.perf_counter()
     sol = solver.solve(t_out, y0)
     wall = time.perf_counter() - start

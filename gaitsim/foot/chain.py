@@ -26,6 +26,7 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 from scipy.signal import butter, filtfilt
 
+from .. import _sim
 from .recording import FootRecording, RecordingError
 
 
@@ -52,6 +53,10 @@ class MeasurementChain:
     force_order: int = 2
 
     def __post_init__(self):
+        for name in ("marker_rate_hz", "plate_rate_hz", "marker_cutoff_hz", "force_cutoff_hz"):
+            setattr(self, name, _sim.real_number(f"measurement chain: {name}", getattr(self, name)))
+        for name in ("marker_order", "force_order"):  # butter() of order 0 fails deep in scipy; high orders ring
+            setattr(self, name, _sim.count(f"measurement chain: {name}", getattr(self, name), minimum=1, maximum=8))
         for name in ("marker_rate_hz", "plate_rate_hz"):
             if not (np.isfinite(getattr(self, name)) and getattr(self, name) > 0):
                 raise ValueError(f"measurement chain: {name} must be a positive number, got {getattr(self, name)}")

@@ -59,11 +59,23 @@ typedef struct gs_bristle {
 } gs_bristle;
 double gs_bristle_zdot(const gs_bristle *b, double z, double v);
 double gs_bristle_mu(const gs_bristle *b, double z, double v, double zdot);
+/* 0, or 1 if a parameter is not finite or out of its range (mu_d, v_stribeck, sigma0, tau_release
+ * > 0; mu_s, sigma1, sigma2 >= 0; 0 < beta < 1). */
+int gs_bristle_check(const gs_bristle *b);
 /* The deflection along a prescribed slip history: backward Euler on a grid of at most h_max,
  * slip and normal force linear between the n samples at times t; z[0] = z0. Unloaded (fn <= 0),
- * z relaxes with tau_release. For driven feet, whose motion is recorded, not simulated. */
-void gs_bristle_along(const gs_bristle *b, int n, const double *t, const double *slip, const double *fn,
-                      double z0, double h_max, double *z);
+ * z relaxes with tau_release. For driven feet, whose motion is recorded, not simulated.
+ * Returns 0, or one of the codes below with z all NaN (nothing computed). */
+#define GS_BRISTLE_MAX_SUBSTEPS 1e7  /* about a second of work; a stance at 1 ms needs under 1e3 */
+enum gs_bristle_status {
+    GS_BRISTLE_BAD_SIZE = 1,            /* n < 1, or h_max not finite and positive */
+    GS_BRISTLE_BAD_PARAMETERS = 2,      /* gs_bristle_check failed */
+    GS_BRISTLE_BAD_TIMES = 3,           /* t not finite or not strictly increasing */
+    GS_BRISTLE_NONFINITE = 4,           /* slip, fn or z0 not finite */
+    GS_BRISTLE_TOO_MANY_SUBSTEPS = 5,   /* the span over h_max exceeds GS_BRISTLE_MAX_SUBSTEPS */
+};
+int gs_bristle_along(const gs_bristle *b, int n, const double *t, const double *slip, const double *fn,
+                     double z0, double h_max, double *z);
 
 typedef struct gs_contact {
     int normal;            /* enum gs_normal_law */

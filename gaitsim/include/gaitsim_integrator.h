@@ -27,14 +27,19 @@ enum gs_status {
     GS_STOPPED = 8,          /* a terminal event was reached (t_reached is its time) */
 };
 
+/* The caps that apply when a run asks for none (0): a run always ends. 1e7 steps of the 18-state gait
+ * model take minutes; every study here needs under 1e5. */
+#define GS_DEFAULT_MAX_STEPS 10000000L
+#define GS_DEFAULT_MAX_WALL_S 600.0
+
 typedef struct gs_options {
     int method;             /* enum gs_method */
-    double rtol, atol;      /* both > 0 */
+    double rtol, atol;      /* both finite and > 0 */
     double h_init;          /* first step, s (0: estimated) */
-    double h_max;           /* largest step, s (0: unlimited) */
+    double h_max;           /* largest step, s (0: unlimited); refused if the span needs more than max_steps */
     double h_event;         /* first step after an event restart, s (0: 1e-5) */
-    long max_steps;         /* 0: unlimited */
-    double max_wall_s;      /* 0: unlimited */
+    long max_steps;         /* accepted + rejected steps; 0: GS_DEFAULT_MAX_STEPS, never unlimited */
+    double max_wall_s;      /* 0: GS_DEFAULT_MAX_WALL_S, never unlimited */
     int jacobian_max_age;   /* W-method: accepted steps a Jacobian is reused (1: every step) */
     int restart_on_events;  /* locate each event and restart the step there (1) or only record (0) */
     const int *terminal;    /* per event: stop where it falls through zero (nonzero); NULL: none stops */
@@ -50,10 +55,14 @@ typedef struct gs_stats {
 } gs_stats;
 
 /* Integrate y' = f(y) (autonomous: t is passed to f, but no df/dt term is formed, so a system that
- * depends on t explicitly loses order) from t0 over the increasing output times t_out (nout), writing
+ * depends on t explicitly loses order) from t0 over the strictly increasing output times t_out (nout), writing
  * y at each into y_out (nout x n, row-major). Events: where a component of g changes sign, its time
  * is located on the dense output and logged (at most max_events: time, index, direction +1 rising,
- * -1 falling) and, with restart_on_events, the integration restarts there. Returns stats->status. */
+ * -1 falling) and, with restart_on_events, the integration restarts there. Returns stats->status.
+ * GS_BAD_INPUT (nothing integrated, the message names the argument) for: non-finite t0, y0 or
+ * t_out, output times not strictly increasing or before t0, non-finite or non-positive
+ * tolerances, negative or non-finite h_init, h_max, h_event, max_steps, max_wall_s. A success
+ * has finite output rows only: a step to a non-finite state is rejected like a failed one. */
 int gs_integrate(int n, gs_rhs_fn f, void *ctx, gs_event_fn events, int nevents, double t0, const double *y0,
                  int nout, const double *t_out, double *y_out, const gs_options *opt, gs_stats *stats,
                  int max_events, double *event_t, int *event_index, int *event_dir);

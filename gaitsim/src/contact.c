@@ -88,11 +88,42 @@ double gs_bristle_mu(const gs_bristle *b, double z, double v, double zdot)
     return -(b->sigma0 * z + b->sigma1 * exp(-r * r) * zdot) - b->sigma2 * v;
 }
 
-void gs_bristle_along(const gs_bristle *b, int n, const double *t, const double *slip, const double *fn,
-                      double z0, double h_max, double *z)
+int gs_bristle_check(const gs_bristle *b)
+{
+    const double v[] = {b->mu_s, b->mu_d, b->v_stribeck, b->sigma0, b->sigma1, b->sigma2, b->beta, b->tau_release};
+    for (size_t i = 0; i < sizeof v / sizeof v[0]; ++i)
+        if (!isfinite(v[i]))
+            return 1;
+    if (!(b->mu_d > 0.0 && b->mu_s >= 0.0 && b->v_stribeck > 0.0 && b->sigma0 > 0.0 && b->sigma1 >= 0.0 &&
+          b->sigma2 >= 0.0 && b->beta > 0.0 && b->beta < 1.0 && b->tau_release > 0.0))
+        return 1;
+    return 0;
+}
+
+int gs_bristle_along(const gs_bristle *b, int n, const double *t, const double *slip, const double *fn,
+                     double z0, double h_max, double *z)
 {
     if (n <= 0)
-        return;
+        return GS_BRISTLE_BAD_SIZE;
+    for (int i = 0; i < n; ++i)
+        z[i] = NAN;
+    if (!(isfinite(h_max) && h_max > 0.0))
+        return GS_BRISTLE_BAD_SIZE;
+    if (gs_bristle_check(b))
+        return GS_BRISTLE_BAD_PARAMETERS;
+    if (!isfinite(z0))
+        return GS_BRISTLE_NONFINITE;
+    double substeps = 0.0;  /* counted first: a tiny h_max once overflowed the int count and returned zeros */
+    for (int i = 0; i < n; ++i) {
+        if (!isfinite(t[i]) || (i > 0 && !(t[i] > t[i - 1])))
+            return GS_BRISTLE_BAD_TIMES;
+        if (!isfinite(slip[i]) || !isfinite(fn[i]))
+            return GS_BRISTLE_NONFINITE;
+        if (i > 0)
+            substeps += fmax(1.0, ceil((t[i] - t[i - 1]) / h_max));
+    }
+    if (substeps > GS_BRISTLE_MAX_SUBSTEPS)
+        return GS_BRISTLE_TOO_MANY_SUBSTEPS;
     z[0] = z0;
     for (int i = 1; i < n; ++i) {
         double span = t[i] - t[i - 1];
@@ -119,6 +150,7 @@ void gs_bristle_along(const gs_bristle *b, int n, const double *t, const double 
         }
         z[i] = zc;
     }
+    return 0;
 }
 
 /* Forces of one contact. kin: x, y, vx, vy, segment angle, angular rate (model order). */

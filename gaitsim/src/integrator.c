@@ -9,6 +9,7 @@
  * through states, such as a phase variable).
  */
 #include <math.h>
+#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -214,24 +215,67 @@ static int finish(gs_stats *st, int status, double t, const char *fmt, double va
     return status;
 }
 
+/* Refuse a request before anything is integrated; the message names the argument. */
+static int refuse(gs_stats *st, double t0, const char *fmt, ...)
+{
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(st->message, sizeof st->message, fmt, ap);
+    va_end(ap);
+    st->status = GS_BAD_INPUT;
+    st->t_reached = t0;
+    return GS_BAD_INPUT;
+}
+
+static int finite_non_negative(double v)
+{
+    return isfinite(v) && v >= 0.0;
+}
+
 int gs_integrate(int n, gs_rhs_fn f, void *ctx, gs_event_fn events, int nevents, double t0, const double *y0,
                  int nout, const double *t_out, double *y_out, const gs_options *opt, gs_stats *st,
                  int max_events, double *event_t, int *event_index, int *event_dir)
 {
     memset(st, 0, sizeof(*st));
     st->stop_event = -1;
-    if (n <= 0 || nout <= 0 || !f || !y0 || !t_out || !y_out || !(opt->rtol > 0.0) || !(opt->atol > 0.0) ||
+    if (n <= 0 || nout <= 0 || !f || !y0 || !t_out || !y_out || !opt ||
         opt->method < 0 || opt->method >= (int)(sizeof TABLEAUS / sizeof TABLEAUS[0]) ||
-        (nevents > 0 && !events) || nevents < 0 || (max_events > 0 && !(event_t && event_index && event_dir)))
-        return finish(st, GS_BAD_INPUT, t0, "bad arguments: sizes, pointers, tolerances (rtol, atol > 0) or "
-                      "method (%g); t0 = %g s", opt->method);
+        (nevents > 0 && !events) || nevents < 0 || max_events < 0 ||
+        (max_events > 0 && !(event_t && event_index && event_dir)))
+        return refuse(st, t0, "bad arguments: sizes (n = %d, nout = %d, nevents = %d, max_events = %d), "
+                      "pointers or method", n, nout, nevents, max_events);
     for (size_t i = 0; i < (size_t)nout * (size_t)n; ++i)
         y_out[i] = NAN;
-    for (int i = 1; i < nout; ++i)
-        if (!(t_out[i] >= t_out[i - 1]))
-            return finish(st, GS_BAD_INPUT, t0, "output times must increase (at index %g); t0 = %g s", i);
+    /* Checked here as well as in the Python face, so that a C caller cannot start a run that
+       returns NaN as a success (a non-finite start or end) or never ends (no cap). */
+    if (!isfinite(t0))
+        return refuse(st, t0, "t0 is %g: the start time must be finite", t0);
+    for (int i = 0; i < n; ++i)
+        if (!isfinite(y0[i]))
+            return refuse(st, t0, "y0[%d] is %g: the state must be finite", i, y0[i]);
+    for (int i = 0; i < nout; ++i) {
+        if (!isfinite(t_out[i]))
+            return refuse(st, t0, "t_out[%d] is %g: output times must be finite", i, t_out[i]);
+        if (i > 0 && !(t_out[i] > t_out[i - 1]))
+            return refuse(st, t0, "t_out[%d] = %.17g s does not follow t_out[%d] = %.17g s: output times must "
+                          "be strictly increasing", i, t_out[i], i - 1, t_out[i - 1]);
+    }
     if (!(t_out[0] >= t0))
-        return finish(st, GS_BAD_INPUT, t0, "output times start before t0 (%g < %g s)", t_out[0]);
+        return refuse(st, t0, "t_out[0] = %.17g s is before t0 = %.17g s", t_out[0], t0);
+    if (!(isfinite(opt->rtol) && opt->rtol > 0.0) || !(isfinite(opt->atol) && opt->atol > 0.0))
+        return refuse(st, t0, "rtol = %g, atol = %g: tolerances must be positive and finite", opt->rtol, opt->atol);
+    if (!finite_non_negative(opt->h_init) || !finite_non_negative(opt->h_max) || !finite_non_negative(opt->h_event))
+        return refuse(st, t0, "h_init = %g, h_max = %g, h_event = %g s: step sizes must be finite and not negative "
+                      "(0: the default)", opt->h_init, opt->h_max, opt->h_event);
+    if (opt->max_steps < 0 || !finite_non_negative(opt->max_wall_s) || opt->jacobian_max_age < 0)
+        return refuse(st, t0, "max_steps = %ld, max_wall_s = %g s, jacobian_max_age = %d: caps must be finite and "
+                      "not negative (0: the default)", opt->max_steps, opt->max_wall_s, opt->jacobian_max_age);
+    const long max_steps = opt->max_steps > 0 ? opt->max_steps : GS_DEFAULT_MAX_STEPS;
+    const double max_wall_s = opt->max_wall_s > 0.0 ? opt->max_wall_s : GS_DEFAULT_MAX_WALL_S;
+    if (opt->h_max > 0.0 && (t_out[nout - 1] - t0) / opt->h_max > (double)max_steps)
+        return refuse(st, t0, "h_max = %g s needs at least %.3g steps from t0 = %g s to t_out[-1] = %g s, more than "
+                      "max_steps = %ld: raise h_max or max_steps", opt->h_max, (t_out[nout - 1] - t0) / opt->h_max,
+                      t0, t_out[nout - 1], max_steps);
 
     transformed tr;
     transform(&TABLEAUS[opt->method], &tr);
@@ -271,6 +315,7 @@ int gs_integrate(int n, gs_rhs_fn f, void *ctx, gs_event_fn events, int nevents,
     const double start_wall = wall_seconds();
     double t = t0, h, h_factored = 0.0;
     int status = GS_SUCCESS, out_i = 0, need_jac = 1, jac_age = 0, failures = 0, last_rejected = 0;
+    unsigned long iterations = 0;  /* every pass of the loop, also those that count no step */
 
     memcpy(y, y0, sizeof(double) * n);
     st->rhs_evals++;
@@ -317,13 +362,12 @@ int gs_integrate(int n, gs_rhs_fn f, void *ctx, gs_event_fn events, int nevents,
     }
 
     while (t < t_end && status == GS_SUCCESS) {
-        if (opt->max_steps > 0 && st->steps + st->rejected >= opt->max_steps) {
-            status = finish(st, GS_MAX_STEPS, t, "step limit (%g) reached at t = %g s", (double)opt->max_steps);
+        if (st->steps + st->rejected >= max_steps) {
+            status = finish(st, GS_MAX_STEPS, t, "step limit (%g) reached at t = %g s", (double)max_steps);
             break;
         }
-        if (opt->max_wall_s > 0.0 && ((st->steps + st->rejected) & 63) == 0 &&
-            wall_seconds() - start_wall > opt->max_wall_s) {
-            status = finish(st, GS_WALL_TIME, t, "wall-time limit (%g s) reached at t = %g s", opt->max_wall_s);
+        if ((iterations++ & 63) == 0 && wall_seconds() - start_wall > max_wall_s) {
+            status = finish(st, GS_WALL_TIME, t, "wall-time limit (%g s) reached at t = %g s", max_wall_s);
             break;
         }
         double h_min = 16.0 * 2.220446049250313e-16 * fmax(fabs(t), 1.0);
@@ -437,6 +481,8 @@ int gs_integrate(int n, gs_rhs_fn f, void *ctx, gs_event_fn events, int nevents,
                 acc += r * r;
             }
             err = sqrt(acc / n);
+            if (err <= 1.0 && !all_finite(n, w.ynew))
+                err = INFINITY;  /* an infinite component can pass the scaled error test (inf / inf) */
             if (err <= 1.0) {
                 st->rhs_evals++;
                 if (f(ctx, t + h, w.ynew, w.fnew) != 0 || !all_finite(n, w.fnew))

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from .. import _sim
 from ..core.model import Model, load_model
 
 # A mid-stride pose (right leg forward, left knee bent), thrown forward and up. Ours, documented.
@@ -24,24 +25,48 @@ DEFAULT_LAUNCH = dict(hip_x=0.0, hip_y=1.05, trunk_pitch=-0.05, hip_r=0.35, knee
 
 
 def simulate_unconstrained(model: Model, x0, duration: float, params, inputs=None, rtol=1e-10,
-                           atol=1e-12, n_out=201, stop_at_touchdown=False):
+                           atol=1e-12, n_out=201, stop_at_touchdown=False, max_wall_s=600.0):
     """Integrate with constant inputs (no contact laws) and return (t, states (n, nx), stats).
 
     With stop_at_touchdown, the flight ends when a contact sphere first reaches the floor.
+    Refused with a ValueError naming the argument: x0, params, inputs not real, of their layout's
+    size and finite; duration, rtol, atol not positive and finite; n_out not a whole number in
+    [2, gaitsim._sim.MAX_OUTPUT_ROWS]; max_wall_s negative (0: 600 s). A run past max_wall_s
+    raises RuntimeError, like any failed run.
     """
-    inputs = model.inputs() if inputs is None else np.asarray(inputs, dtype=float)
-    p = np.asarray(params, dtype=float)
+    x0 = _sim.state_vector("x0", x0, model.state_names)
+    p = _sim.state_vector("params", params, model.param_names, "parameters")
+    inputs = model.inputs() if inputs is None else _sim.state_vector("inputs", inputs, model.input_names, "inputs")
+    duration = _sim.positive("duration", duration)
+    rtol, atol = _sim.tolerances(rtol, atol)
+    n_out = _sim.count("n_out", n_out, minimum=2, maximum=_sim.MAX_OUTPUT_ROWS)
+    max_wall_s = _sim.non_negative("max_wall_s", max_wall_s, "600 s") or 600.0
     t_eval = np.linspace(0.0, duration, n_out)
     start = time.perf_counter()
+    deadline = start + max_wall_s
+    calls = [0]
+
+    def rhs(t, x):
+        calls[0] += 1
+        if calls[0] % 1000 == 0 and time.perf_counter() > deadline:
+            raise TimeoutError
+        return model.rhs(t, x, inputs, p)
+
     events = None
     if stop_at_touchdown:
         def touchdown(t, x):
-            return float(model.sphere_clearances(x, params).min())
+            return float(model.sphere_clearances(x, p).min())
         touchdown.terminal, touchdown.direction = True, -1
         events = [touchdown]
-    sol = solve_ivp(lambda t, x: model.rhs(t, x, inputs, p), (0.0, duration), np.asarray(x0, float),
-                    method="DOP853", rtol=rtol, atol=atol, t_eval=t_eval, events=events)
+    try:
+        sol = solve_ivp(rhs, (0.0, duration), x0, method="DOP853", rtol=rtol, atol=atol, t_eval=t_eval, events=events)
+    except TimeoutError:
+        raise RuntimeError(f"passive simulation: wall-time limit ({max_wall_s:g} s) reached after {calls[0]} "
+                           "right-hand sides") from None
     wall = time.perf_counter() - start
+    if sol.status >= 0 and not np.isfinite(sol.y).all():
+        raise RuntimeError("passive simulation: the state became non-finite (overflow from the initial state or "
+                           "the parameters)")
     if sol.status == 1:  # touchdown: keep the exact event state as the last sample
         return (np.append(sol.t, sol.t_events[0]), np.vstack([sol.y.T, sol.y_events[0]]),
                 {"rhs_evaluations": int(sol.nfev), "wall_s": wall, "touchdown_s": float(sol.t_events[0][0])})

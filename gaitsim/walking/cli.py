@@ -16,7 +16,9 @@ def _walk(args) -> int:
     print(f"gaitsim walk: {args.steps} steps of the default gait (trajectories fitted to Winter, "
           "controllers in C) ...", file=sys.stderr, flush=True)
     summary = run_walk(args.out, args.settings, args.trajectories, steps=args.steps, animate=not args.no_animation)
-    return 1 if summary["fell"] else 0
+    if not summary["fell"] and summary["steps"] < args.steps:
+        print(f"gaitsim walk: {summary['fall_reason']}", file=sys.stderr)
+    return 1 if summary["fell"] or summary["steps"] < args.steps else 0
 
 
 def _tune_walk(args) -> int:

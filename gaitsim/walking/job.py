@@ -301,6 +301,10 @@ def run_walk(out_dir: str | Path = "out/walk", settings_path=None, trajectories_
     walker = Walker(load_walk_settings(settings_path), load_trajectories(trajectories_path))
     result = walker.simulate(steps=steps)
     summary = summarize(walker, result)
+    summary["steps_requested"] = steps
+    if not summary["fell"] and summary["steps"] < steps:  # no fall, but not the walk asked for either
+        summary["fall_reason"] = (f"walked {summary['steps']} of {steps} steps in the {summary['duration_s']:.2f} s "
+                                  "allowed (two cycles a step) without a fall being detected")
     reference = winter_available()
     if not reference:
         print("note: winter-normative-gait not found (set GAITSIM_DATA): figures and summary without Winter's values")

@@ -28,14 +28,22 @@ class WalkSettingsError(ValueError):
     """A walk settings file or value is malformed; the message names the file and the field."""
 
 
+def _non_negative_number(x) -> bool:
+    if isinstance(x, bool) or not isinstance(x, (int, float)):
+        return False
+    try:
+        return math.isfinite(float(x)) and x >= 0
+    except OverflowError:  # an int beyond any float
+        return False
+
+
 def _check(settings: dict, where: str) -> None:
     def num(table, key, positive=False, nonneg=False):
         finite_number(settings[table][key], where, f"{table}.{key}", WalkSettingsError, positive, nonneg)
 
     for key in ("kp", "kd", "tau_max"):
         v = settings["joints"][key]
-        if not (isinstance(v, list) and len(v) == 3 and all(isinstance(x, (int, float)) and not isinstance(x, bool)
-                                                            and math.isfinite(x) and x >= 0 for x in v)):
+        if not (isinstance(v, list) and len(v) == 3 and all(_non_negative_number(x) for x in v)):
             raise WalkSettingsError(f"{where}: field 'joints.{key}' must be 3 non-negative numbers "
                                     f"(hip, knee, ankle), got {v!r}")
     for key in ("gain", "rate_gain"):
@@ -116,7 +124,11 @@ class WalkResult:
 
 
 class Walker:
-    """The walking system: the gait model, contact laws, the trajectories and the C controller."""
+    """The walking system: the gait model, contact laws, the trajectories and the C controller.
+
+    Thread safety: one Walker may be shared between threads, and their walks run in parallel (the
+    C releases the GIL). Nothing a walk changes is held here: simulate() keeps its state in locals,
+    and each C run has its own copy of the controller (see gaitsim._sim.Walk)."""
 
     def __init__(self, settings: dict | None = None, trajectories: Trajectories | None = None, params=None,
                  contact_settings: dict | None = None):
@@ -198,17 +210,25 @@ class Walker:
         A walk of so many steps stops at the phase where its last heel strike is due (steps / 2
         cycles after the starting phase, plus a tenth); if that strike has not come yet, it goes on
         half a cycle at a time, for at most 2 `steps` periods in all, so no time is spent past the
-        last step."""
+        last step.
+
+        Refused with a ValueError naming the argument: steps not a whole number >= 1; dt_out or
+        duration_s not positive and finite (duration_s must exceed dt_out); y0 not a finite state
+        of the walk (state_names); more than gaitsim._sim.MAX_OUTPUT_ROWS output rows (a dt_out
+        too fine for the walk: refused, not truncated). The settings' integration.max_wall_s caps
+        the whole walk, continuations included (0: gaitsim._sim.DEFAULT_MAX_WALL_S)."""
         import time
 
-        if not (isinstance(steps, int) and steps >= 1):
+        if isinstance(steps, (bool, np.bool_)) or not isinstance(steps, (int, np.integer)) or steps < 1:
             raise ValueError(f"steps must be a positive whole number, got {steps!r}")
-        if not dt_out > 0:
-            raise ValueError(f"dt_out must be positive, got {dt_out!r}")
-        if duration_s is not None and not duration_s > dt_out:
-            raise ValueError(f"duration_s must exceed dt_out ({dt_out} s), got {duration_s!r}")
+        steps = int(steps)
+        dt_out = _sim.positive("dt_out", dt_out)
+        if duration_s is not None:
+            duration_s = _sim.positive("duration_s", duration_s)
+            if not duration_s > dt_out:
+                raise ValueError(f"duration_s must exceed dt_out ({dt_out} s), got {duration_s!r}")
         m = self.model
-        y = self.initial_state() if y0 is None else np.asarray(y0, dtype=float)
+        y = self.initial_state() if y0 is None else _sim.state_vector("y0", y0, self.state_names)
         y_start = y.copy()
         nc = len(m.contact_names)
         names = self.event_names()
@@ -217,16 +237,26 @@ class Walker:
         terminal[:nc] = 0
         ig = self.settings["integration"]
         t_max = duration_s if duration_s is not None else steps * self.traj.period_s * 2.0
+        n_rows = math.ceil((t_max + 1e-12) / dt_out)  # what np.arange below makes, at most
+        if n_rows > _sim.MAX_OUTPUT_ROWS:
+            raise ValueError(f"dt_out = {dt_out:g} s over the walk's {t_max:g} s would be {n_rows} output rows, more "
+                             f"than the {_sim.MAX_OUTPUT_ROWS} allowed: use a coarser dt_out")
         phase_stop = 1e300 if duration_s is not None else float(y[-2]) + steps / 2 + 0.1
+        wall_budget = ig["max_wall_s"] or _sim.DEFAULT_MAX_WALL_S
         t0_wall = time.perf_counter()
         t_start, times, rows, events = 0.0, [], [], [[], [], []]
         totals = dict.fromkeys(("steps", "rejected", "rhs_evals", "jacobians", "factorizations"), 0)
         while True:
             t_out = t_start + np.arange(0.0, t_max - t_start + 1e-12, dt_out)
+            # One budget for the whole walk: each continuation gets what the earlier runs left.
+            wall_left = wall_budget - (time.perf_counter() - t0_wall)
             Y, stats, (ev_t, ev_i, ev_d) = self.kernel.integrate(
-                t_start, y, t_out, rtol=ig["rtol"], atol=ig["atol"], h_max=ig["h_max"], max_wall_s=ig["max_wall_s"],
-                terminal=terminal, jacobian_max_age=ig["jacobian_max_age"], h_event=ig["h_event"],
-                phase_stop=phase_stop)
+                t_start, y, t_out, rtol=ig["rtol"], atol=ig["atol"], h_max=ig["h_max"],
+                max_wall_s=max(wall_left, 1e-9), terminal=terminal, jacobian_max_age=ig["jacobian_max_age"],
+                h_event=ig["h_event"], phase_stop=phase_stop)
+            if stats["status"] == 5:  # the C knows only what was left of the budget: name the budget
+                stats["message"] = (f"wall-time limit ({wall_budget:g} s for the walk) reached at "
+                                    f"t = {stats['t_reached']:.3f} s")
             for k in totals:
                 totals[k] += stats[k]
             n = stats["nout_filled"]
@@ -238,6 +268,11 @@ class Walker:
             stopped_by_phase = stats["status"] == 8 and stats["stop_event"] == phase_event
             strikes, _ = _steps(m.contact_names, *events, y_start, self.system)
             if not stopped_by_phase or len(strikes) >= steps or n == 0 or t_out[n - 1] >= t_max - 1e-9:
+                break
+            if time.perf_counter() - t0_wall >= wall_budget:
+                stats.update(status=5, status_name="wall-time limit",
+                             message=f"wall-time limit ({wall_budget:g} s for the walk) reached at "
+                                     f"t = {t_out[n - 1]:.3f} s")
                 break
             # The last strike is late: go on from the last output row (just before the stop), half a
             # cycle further. Events after that row are found again, so drop them here.
