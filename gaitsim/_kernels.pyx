@@ -36,6 +36,11 @@ cdef enum:
 _WHAT = ("state x", "inputs", "params")
 
 
+class NonFiniteInput(ArithmeticError, ValueError):
+    """A kernel met a non-finite state, input or parameter: an ArithmeticError to the solvers that
+    stop on one, a ValueError naming the entry to everyone else."""
+
+
 cdef class Kernel:
     """A compiled model's kernels, from the capsule in gaitsim._<model>.model."""
     cdef const gs_model *m
@@ -91,7 +96,12 @@ cdef class Kernel:
         cdef int status
         with nogil:
             status = self.m.rhs(t, &xv_[0], &iv_[0], &pv_[0], &ov_[0])
-        if status:
+        if status:  # only here, off the hot path: say which input is to blame
+            for which, arr in ((X, xa), (INPUTS, ia), (PARAMS, pa)):
+                bad = np.flatnonzero(~np.isfinite(arr))
+                if len(bad):
+                    raise NonFiniteInput(f"{self.name}: {_WHAT[which]}[{bad[0]}] ({self._layouts[which][bad[0]]}) is "
+                                     f"{arr[bad[0]]}: it must be finite")
             raise ArithmeticError(f"{self.name}: mass matrix not positive definite at pivot {status} "
                                   f"({self.state_names[status - 1]}): check masses and inertias in params")
         return out

@@ -453,6 +453,10 @@ def bristle_along(dict p, t, slip, fn, z0=0.0, h_max=1e-3):
         status = gs_bristle_along(&b, n, &tv[0], &sv[0], &fv[0], z_start, h, &ov[0])
     if status:  # the checks above should have caught it; the C refuses the same (gaitsim_contact.h)
         raise ValueError(f"bristle_along: refused by the C (gs_bristle_status {status})")
+    if not all_finite(out):  # slips or forces of 1e300 overflow the deflection: say so, never return NaN
+        k = int(np.argmax(~np.isfinite(out)))
+        raise ValueError(f"bristle_along: the deflection overflows at t[{k}] = {ta[k]:g} s (slip {sa[k]:g} m/s, "
+                         f"fn {fa[k]:g} N): slips and normal forces must be of a physical size")
     return out
 
 

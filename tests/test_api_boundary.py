@@ -82,9 +82,10 @@ def test_ok_is_true_only_with_finite_states(foot):
     system, y0 = foot
     y = y0.copy()
     y[5] = 1e200  # the foot's spin: its centripetal terms (omega^2) overflow
-    r = simulate(system, y, [0.0, 0.1], max_wall_s=5.0)
-    assert not r.ok and "not finite" in r.message, r.message
-    assert np.isnan(r.y[1:]).all()
+    with pytest.raises(ValueError, match=r"y0\[5\] \(foot_angle_rate\) = 1e\+200: beyond 1e\+06"):
+        simulate(system, y, [0.0, 0.1], max_wall_s=5.0)  # no body on the ground spins so
+    out, stats, _ = system.kernel.integrate(0.0, y, [0.0, 0.1], max_wall_s=5.0)  # the C entry, unguarded by that
+    assert stats["status"] != 0 and np.isnan(out[1:]).all(), stats["message"]
 
 
 def test_a_complex_state_is_refused_not_cast(foot):
@@ -283,7 +284,7 @@ def test_parameters_inputs_and_states_are_checked_where_the_system_is_built(foot
         ContactSystem(model, p + 0j, "volumetric", "coulomb")
     with pytest.raises(ValueError, match=r"inputs\[1\] \(heel_fy\) is nan"):
         ContactSystem(model, p, "volumetric", "coulomb", inputs=[0, np.nan, 0, 0, 0, 0])
-    with pytest.raises(ValueError, match="contact 0: k_v is inf"):
+    with pytest.raises(ValueError, match=r"per_contact\['heel'\]: \[volumetric\]: field 'k_v' must be a finite number"):
         ContactSystem(model, p, "volumetric", "coulomb", per_contact={"heel": {"k_v": np.inf}})
     Y = np.tile(y0, (3, 1))
     Y[2, 4] = np.nan

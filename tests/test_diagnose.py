@@ -120,7 +120,9 @@ def test_synth_writes_recordings_and_keys_apart(tmp_path, capsys):
     out = tmp_path / "cases"
     assert main(["synth", "--effect", "plate_lag", "--seed", "3", "--out", str(out), "--no-refit-check"]) == 0
     (csv,) = out.glob("*.csv")
-    (key,) = (tmp_path / "cases_keys").glob("*.json")
+    (key,) = [p for p in (tmp_path / "cases_keys").glob("*.json") if p.name != "run.json"]
+    runs = [json.loads((folder / "run.json").read_text()) for folder in (out, tmp_path / "cases_keys")]
+    assert runs[0]["run_id"] == runs[1]["run_id"] and runs[0]["complete"]  # one run wrote both folders
     truth = json.loads(key.read_text())
     assert csv.stem == key.stem and truth["effect"] == "plate_lag" and "left_after_refit" not in truth
     assert "plate_lag" not in csv.read_text()

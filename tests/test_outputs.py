@@ -167,6 +167,10 @@ def test_single_files_are_replaced_atomically(tmp_path):
     (["tune-walk", "--samples", "-5"], "--samples"),
     (["parameters", "--mass", "1e400"], "--mass"),
     (["synth", "--effect", "none", "--count", "0"], "--count"),
+    (["fit-trajectories", "--out", ""], "--out"),  # '' meant "the default": the committed trajectories file
+    (["mjcf", "--out", ""], "--out"),
+    (["walk", "--steps", "1_0"], "--steps"),  # Python reads 1_0 as 10
+    (["passive", "--duration", "1_0"], "--duration"),
 ])
 def test_cli_numbers_are_range_checked_before_any_work(argv, argument, capsys):
     with pytest.raises(SystemExit) as exc:
@@ -198,3 +202,34 @@ def test_walk_without_animation_leaves_no_gif_of_the_previous_run(tmp_path, caps
     assert not (out / "walk.gif").exists()
     manifest = _consistent(out)
     assert manifest["command"].startswith("gaitsim walk --steps 1 --no-animation") and manifest["arguments"]["steps"] == 1
+
+
+def test_a_fifo_or_device_is_never_replaced_by_a_file(tmp_path):
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    with pytest.raises(OutputError, match="pipe: is not a regular file"):
+        write_file_atomically(fifo, "x")
+    assert main(["mjcf", "--out", str(fifo)]) == 2
+    assert not fifo.is_file()
+
+
+def test_an_output_folder_holding_an_input_is_refused(tmp_path):
+    target = _run(tmp_path / "rec", {"stance.csv": "1"})
+    with pytest.raises(OutputError, match="holds the input"):
+        with output_folder(target, inputs=[target / "stance.csv"]):
+            pass
+    assert (target / "stance.csv").read_text() == "1"
+
+
+def test_an_output_inside_another_runs_folder_is_refused(tmp_path):
+    outer = _run(tmp_path / "rec", {"stance.csv": "1"})
+    with pytest.raises(OutputError, match="is inside .*rec, the output of another run"):
+        _run(outer / "fit", {"a.json": "{}"})
+    _consistent(outer)
+
+
+def test_synth_refuses_keys_inside_the_recordings(tmp_path, capsys):
+    out = tmp_path / "cases"
+    assert main(["synth", "--effect", "none", "--out", str(out), "--keys", str(out / "keys")]) == 2
+    assert "neither folder inside the other" in capsys.readouterr().err
+    assert not out.exists()

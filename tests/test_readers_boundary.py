@@ -480,3 +480,42 @@ def test_fuzz_toml_readers_load_or_name_the_problem(metadata, tmp_path_factory, 
         load(path)
     except error as exc:
         assert str(path) in str(exc), str(exc)
+
+
+# --- found by a hostile probe after the first round ----------------------------------------------
+
+def test_digit_separators_are_not_numbers_in_a_recording(tmp_path):
+    text = _recording_text(tmp_path)
+    bad = tmp_path / "sep.csv"
+    bad.write_text(_edit_rows(text, lambda i, line: line.replace(line.split(",")[2], "1_0", 1) if i == 3 else line))
+    with pytest.raises(RecordingError, match=r"sep.csv, line \d+: column 'ankle_y_m': '1_0' is not a number"):
+        read_recording(bad)
+    bad.write_text(text.replace("# body_mass_kg: 70", "# body_mass_kg: 7_0"))
+    with pytest.raises(RecordingError, match="header 'body_mass_kg' must be a number"):
+        read_recording(bad)
+
+
+@pytest.mark.parametrize("header, says", [
+    ("# ground_velocity_x_m_s: 1e5", "a treadmill belt runs at most 15 m/s"),
+    ("# marker_noise_m: nan", "header 'marker_noise_m' must be finite"),
+    ("# marker_noise_m: 3", "a marker's noise lies in"),
+    ("# plate_origin_x_m: inf", "header 'plate_origin_x_m' must be finite"),
+])
+def test_lab_headers_are_finite_and_plausible(tmp_path, header, says):
+    from gaitsim.foot.eiv import StanceData
+
+    path = tmp_path / "lab.csv"
+    path.write_text(_recording_text(tmp_path).replace("# side: right", f"# side: right\n{header}"))
+    with pytest.raises(RecordingError, match=says):
+        StanceData.from_recording(read_recording(path))
+
+
+@pytest.mark.parametrize("n, scale, says", [
+    (5, 1.0, "has 5 rows; a stance needs at least 10"),  # the fit's splines failed in scipy's words
+    (30, 1e-6, "sampled every 2.07e-08 s"),  # scipy: "the problem is ill-posed"
+])
+def test_a_stance_too_short_or_sampled_too_fast_is_refused(tmp_path, n, scale, says):
+    rec = _stance(n)
+    rec.time_s = rec.time_s * scale
+    with pytest.raises(RecordingError, match=says):
+        read_recording(rec.write(tmp_path / "short.csv"))

@@ -247,5 +247,5 @@ def test_a_cut_winter_kinetics_file_names_the_file_line_and_column(tmp_path):
     with pytest.raises(RecordingError, match="the gait cycle ends at 66 %"):
         load_winter_kinetics(tmp_path)
     cut.write_bytes(b"\xff\xfe" + text.encode("utf-16-le"))
-    with pytest.raises(RecordingError, match="not a text file in UTF-8"):
+    with pytest.raises(RecordingError, match="not UTF-8 text"):
         load_winter_kinetics(tmp_path)

@@ -9,11 +9,25 @@ import argparse
 import math
 
 
+def path_arg(text: str) -> str:
+    """A file or folder name: not empty (an empty --out would mean "the default" and overwrite it)."""
+    if not text.strip() or "\0" in text:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a path")
+    return text
+
+
+def _digits(text: str) -> str:
+    """Python reads 1_0 as 10: on a command line that is a typo, not a number."""
+    if "_" in text:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number")
+    return text
+
+
 def integer(lo: int, hi: int):
     """An int in [lo, hi]."""
     def parse(text: str) -> int:
         try:
-            value = int(text)
+            value = int(_digits(text))
         except ValueError:
             raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
         if not lo <= value <= hi:
@@ -27,7 +41,7 @@ def number(lo: float, hi: float, open_low: bool = False):
     """A finite float in [lo, hi] (or (lo, hi] with open_low)."""
     def parse(text: str) -> float:
         try:
-            value = float(text)
+            value = float(_digits(text))
         except ValueError:
             raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
         if not math.isfinite(value):

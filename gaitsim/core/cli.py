@@ -1,7 +1,7 @@
 """Engine commands: the model as MuJoCo MJCF, and its parameter vector with units."""
 from __future__ import annotations
 
-from .argtypes import number
+from .argtypes import number, path_arg
 
 TITLE = "engine (gaitsim/core): the model itself"
 
@@ -38,13 +38,13 @@ def _parameters(args) -> int:
 def add_commands(sub) -> None:
     p = sub.add_parser("mjcf", help="write the model as MuJoCo MJCF (same parameters)")
     p.add_argument("--model", default="gait2d")
-    p.add_argument("--params", help="parameter file (TOML)")
-    p.add_argument("--out", help="output file (default: stdout)")
+    p.add_argument("--params", type=path_arg, help="parameter file (TOML)")
+    p.add_argument("--out", type=path_arg, help="output file (default: stdout)")
     p.set_defaults(func=_mjcf)
 
     p = sub.add_parser("parameters", help="print a model's parameters with units")
     p.add_argument("--model", default="gait2d")
-    p.add_argument("--params", help="parameter file (TOML)")
+    p.add_argument("--params", type=path_arg, help="parameter file (TOML)")
     p.add_argument("--mass", type=number(10.0, 500.0), help="body mass, kg (10..500; default 75)")
     p.add_argument("--height", type=number(0.5, 3.0), help="height, m (0.5..3; default 1.8)")
     p.set_defaults(func=_parameters)

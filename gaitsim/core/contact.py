@@ -48,6 +48,9 @@ def load_settings(path: str | Path | None = None) -> dict:
 
 
 def validate_settings(settings: dict, where: str = "contact settings") -> None:
+    if not isinstance(settings, dict) or not all(isinstance(settings.get(t, {}), dict) for t in _REQUIRED):
+        raise ContactSettingsError(f"{where}: settings must be {{table: {{field: value}}}} with the tables "
+                                   f"{sorted(_REQUIRED)}, got {settings!r:.80}")
     for table, keys in _REQUIRED.items():
         for key in keys:
             value = settings.get(table, {}).get(key)
@@ -92,6 +95,14 @@ class ContactSystem:
         self.params = _sim.state_vector("params", params, model.param_names, "parameters").copy()
         p = dict(zip(model.param_names, self.params))
         contacts = []
+        if per_contact is not None and not (isinstance(per_contact, dict)
+                                            and all(isinstance(v, dict) for v in per_contact.values())):
+            raise ValueError(f"per_contact must be {{contact name: {{law field: value}}}}, got {per_contact!r:.80}")
+        for c, fields in (per_contact or {}).items():  # one sphere's values meet the same rules as everyone's
+            own = copy.deepcopy(self.settings)
+            for table in (normal, friction):
+                own.get(table, {}).update({k: v for k, v in fields.items() if k in own.get(table, {})})
+            validate_settings(own, f"per_contact[{c!r}]")
         for c in model.contact_names:
             entry = {"normal": normal, "friction": friction, "radius": p[f"{c}_radius"],
                      "input_fx": model.input_names.index(f"{c}_fx")}

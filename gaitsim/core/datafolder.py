@@ -10,6 +10,7 @@ from __future__ import annotations
 import csv
 import math
 import os
+import stat
 from pathlib import Path
 
 import numpy as np
@@ -28,13 +29,29 @@ def data_dir() -> Path:
     return Path(__file__).resolve().parents[3] / "shared" / "data"
 
 
+# A recording of an hour at 1 kHz is about 30 MB; anything beyond this is not an input of ours.
+MAX_TEXT_BYTES = 256 * 2**20
+
+
+def parse_float(text: str) -> float:
+    """float(text), but refusing what Python alone accepts and no lab writes: '1_0' (read as 10)."""
+    if "_" in text:
+        raise ValueError(f"could not convert string to float: {text!r}")
+    return float(text)
+
+
 def read_text(path: str | Path, error: type[Exception] = RecordingError, what: str = "recording") -> str:
     """The file's text, UTF-8 with or without a BOM (spreadsheets write one); an unreadable file or
     one that is not UTF-8 raises `error` naming the file, the byte and its line."""
     try:
-        data = Path(path).read_bytes()
+        with open(path, "rb") as f:
+            if not stat.S_ISREG(os.fstat(f.fileno()).st_mode):  # /dev/zero, a pipe: never ends
+                raise error(f"{path}: not a regular file: cannot read {what}")
+            data = f.read(MAX_TEXT_BYTES + 1)
     except OSError as exc:
         raise error(f"{path}: cannot read {what}: {exc.strerror}") from None
+    if len(data) > MAX_TEXT_BYTES:
+        raise error(f"{path}: larger than {MAX_TEXT_BYTES // 2**20} MiB: not a {what} this package reads")
     try:
         return data.decode("utf-8-sig")
     except UnicodeDecodeError as exc:

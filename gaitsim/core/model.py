@@ -55,12 +55,21 @@ class Model:
             return self._index[kind][name]
         except KeyError:
             known = ", ".join(self._index.get(kind, {}))
-            raise KeyError(f"{self.name}: unknown {kind} {name!r}; known: {known}") from None
+            raise UnknownName(f"{self.name}: unknown {kind} {name!r}; known: {known}") from None
 
     def _vector(self, kind: str, names, values: dict) -> np.ndarray:
         out = np.zeros(len(names))
         for name, value in values.items():
-            out[self.index(kind, name)] = value
+            k = self.index(kind, name)
+            if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+                raise ValueError(f"{self.name}: {kind} {name} must be a real number, got {value!r}")
+            try:
+                finite = np.isfinite(float(value))
+            except OverflowError:  # an int beyond any float
+                finite = False
+            if not finite:
+                raise ValueError(f"{self.name}: {kind} {name} = {value!r:.40}: it must be a finite float")
+            out[k] = value
         return out
 
     def state(self, **values: float) -> np.ndarray:
@@ -97,6 +106,14 @@ class Model:
     def accelerations(self, x, inputs, params) -> np.ndarray:
         """Generalized accelerations u' (the second half of rhs)."""
         return self.rhs(0.0, x, inputs, params)[self.nq:]
+
+
+class UnknownName(KeyError, ValueError):
+    """A state, input, parameter or point name the model does not have (a KeyError for lookups, a
+    ValueError for the command line's one-line errors)."""
+
+    def __str__(self):  # KeyError would print the message in quotes
+        return str(self.args[0])
 
 
 class ModelNotFound(ValueError):

@@ -26,6 +26,7 @@ import json
 import os
 import shutil
 import sys
+import tempfile
 import time
 from contextlib import contextmanager
 from pathlib import Path
@@ -57,12 +58,18 @@ def check_target(target: str | Path) -> Path:
     """The output folder `target`, refused (OutputError) when a run may not replace it: a file, or a
     folder holding files that no gaitsim run wrote. Cheap: call it before long work, so that a
     search of an hour does not end on a bad --out."""
+    if str(target) == "":
+        raise OutputError("the output folder is an empty path; give --out a folder")
     target = Path(target)
     if target.exists() and not target.is_dir():
         raise OutputError(f"{target}: is a file, not a folder; give --out a folder")
     if target.is_dir() and any(target.iterdir()) and not (target / MANIFEST).is_file():
         raise OutputError(f"{target}: holds files that no gaitsim run wrote (no {MANIFEST}); a run replaces its "
                           "output folder whole, so choose a new or empty folder")
+    for parent in target.resolve().parents:
+        if (parent / MANIFEST).is_file():  # the next run into that folder would delete this one
+            raise OutputError(f"{target}: is inside {parent}, the output of another run ({parent / MANIFEST}); "
+                              "that run's next rerun would delete it, so write beside it instead")
     _check_parent(target)
     return target
 
@@ -74,6 +81,10 @@ def output_folder(target: str | Path, inputs=(), job: str = "", extra: dict | No
     `inputs`: the files (or folders of files) the run read, hashed into the manifest. `job` names
     the run when it was not started from the command line (the API); `extra` is added to run.json."""
     target = check_target(target)
+    for f in map(Path, inputs):
+        if f.resolve() == target.resolve() or target.resolve() in f.resolve().parents:
+            raise OutputError(f"{target}: holds the input {f}; the run replaces its output folder whole, so write "
+                              "the output elsewhere")
     started = time.time()
     _remove_abandoned_staging(target)
     staging = target.parent / f".{target.name}.partial-{os.getpid()}"
@@ -106,9 +117,7 @@ def in_target(path: str | Path, staging: Path, target: str | Path) -> Path:
 
 def write_file_atomically(path: str | Path, text: str) -> Path:
     """`text` into `path` through a temporary file beside it: the old file or the new, never half."""
-    path = Path(path)
-    if path.is_dir():
-        raise OutputError(f"{path}: is a folder; give a file name")
+    path = check_file_target(path)
     tmp = path.parent / f".{path.name}.partial-{os.getpid()}"
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -125,9 +134,13 @@ def write_file_atomically(path: str | Path, text: str) -> Path:
 
 def check_file_target(path: str | Path) -> Path:
     """A single-file output refused before the work when it cannot be written there."""
+    if str(path) == "":
+        raise OutputError("the output file is an empty path; give --out a file name")
     path = Path(path)
     if path.is_dir():
         raise OutputError(f"{path}: is a folder; give a file name")
+    if path.exists() and not path.is_file():  # a FIFO or a device: a rename would replace it with a file
+        raise OutputError(f"{path}: is not a regular file (a device or a pipe); give a file name")
     _check_parent(path)
     return path
 
@@ -138,8 +151,10 @@ def _check_parent(path: Path) -> None:
         if parent.exists():
             if not parent.is_dir():
                 raise OutputError(f"{path}: {parent} is a file, not a folder")
-            if not os.access(parent, os.W_OK | os.X_OK):
-                raise OutputError(f"{path}: cannot write into {parent} (permission denied)")
+            try:  # a real write, not os.access: root passes every access check, /proc and /sys refuse files
+                os.rmdir(tempfile.mkdtemp(prefix=".gaitsim-probe-", dir=parent))
+            except OSError as exc:
+                raise OutputError(f"{path}: cannot write into {parent} ({exc.strerror})") from None
             return
 
 

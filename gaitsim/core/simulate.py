@@ -17,6 +17,10 @@ import numpy as np
 from .. import _sim
 from .contact import ContactSystem
 
+RTOL_RANGE = (1e-14, 0.1)
+MAX_SPAN_S = 1e6  # 11 days of simulated time
+MIN_OUTPUT_STEP_S = 1e-9
+MAX_STATE = 1e6
 BACKENDS = ("gaitsim", "gaitsim-rodas3", "cvode", "scipy-bdf", "scipy-lsoda", "scipy-radau")
 DEFAULT_MAX_WALL_S = 600.0  # s, what max_wall_s = 0 stands for
 
@@ -41,7 +45,8 @@ def simulate(system: ContactSystem, y0, t_out, backend: str = "gaitsim", rtol: f
 
     Refused with a ValueError naming the argument: y0 not real, of the wrong size or not finite;
     t_out not at least two finite, strictly increasing times (at most _sim.MAX_OUTPUT_ROWS);
-    rtol, atol not positive and finite; max_wall_s, max_steps negative. The caps always apply:
+    rtol outside 1e-14..0.1, atol not positive or above 0.1; a span of more than 1e6 s or output
+    times closer than 1e-9 s; a state entry beyond 1e6; max_wall_s, max_steps negative. The caps always apply:
     max_wall_s 0 is 600 s, max_steps 0 is _sim.DEFAULT_MAX_STEPS (the C backends; scipy's solvers
     have only the wall-time cap, CVODE both)."""
     if backend not in BACKENDS:
@@ -49,6 +54,22 @@ def simulate(system: ContactSystem, y0, t_out, backend: str = "gaitsim", rtol: f
     t_out = _sim.output_times("t_out", t_out, minimum=2)
     y0 = _sim.state_vector("y0", y0, system.state_names)
     rtol, atol = _sim.tolerances(rtol, rtol if atol is None else atol)
+    # Beyond these no backend means what it is asked: below 1e-14 double precision cannot follow
+    # (scipy would quietly raise rtol), above 0.1 there is no error control left.
+    if not (RTOL_RANGE[0] <= rtol <= RTOL_RANGE[1] and atol <= RTOL_RANGE[1]):
+        raise ValueError(f"rtol = {rtol:g}, atol = {atol:g}: rtol must lie in {RTOL_RANGE[0]:g}..{RTOL_RANGE[1]:g} "
+                         f"and atol be at most {RTOL_RANGE[1]:g}")
+    if t_out[-1] - t_out[0] > MAX_SPAN_S:
+        raise ValueError(f"t_out spans {t_out[-1] - t_out[0]:g} s, more than {MAX_SPAN_S:g} s: no gait simulation "
+                         "is that long (are the times in ms?)")
+    if np.min(np.diff(t_out)) < MIN_OUTPUT_STEP_S:
+        k = int(np.argmin(np.diff(t_out)))
+        raise ValueError(f"t_out[{k + 1}] - t_out[{k}] = {t_out[k + 1] - t_out[k]:g} s: output times closer than "
+                         f"{MIN_OUTPUT_STEP_S:g} s are below what the solvers resolve")
+    if np.max(np.abs(y0)) > MAX_STATE:
+        k = int(np.argmax(np.abs(y0)))
+        raise ValueError(f"y0[{k}] ({system.state_names[k]}) = {y0[k]:g}: beyond {MAX_STATE:g} (m, rad, m/s or "
+                         "rad/s): not a state of a body on the ground")
     max_steps, max_wall_s = _sim.caps(max_steps, max_wall_s)
     max_wall_s = max_wall_s or DEFAULT_MAX_WALL_S
     max_steps = max_steps or _sim.DEFAULT_MAX_STEPS
@@ -116,13 +137,19 @@ def _cvode(system, y0, t_out, backend, rtol, atol, max_wall_s, max_steps):
     calls = [0]
     timed_out = [False]
 
+    failure = []
+
     def rhs(t, y, yp):
         calls[0] += 1
         if calls[0] % 1000 == 0 and time.perf_counter() > deadline:
             timed_out[0] = True
             yp[:] = np.nan  # makes CVODE stop with a failure we report as the time limit
             return
-        yp[:] = system.rhs(t, y)
+        try:
+            yp[:] = system.rhs(t, y)
+        except ArithmeticError as exc:  # must not escape through CVODE's callback: stop with a failure
+            failure.append(str(exc))
+            yp[:] = np.nan
 
     solver = CVODE(rhs, method="BDF", rtol=rtol, atol=atol, max_num_steps=max_steps)
     start = time.perf_counter()
@@ -132,7 +159,9 @@ def _cvode(system, y0, t_out, backend, rtol, atol, max_wall_s, max_steps):
     n = min(len(sol.t), len(t_out))
     y[:n] = np.asarray(sol.y)[:n]
     ok = bool(sol.success) and n == len(t_out)
-    message = f"wall-time limit ({max_wall_s:g} s) reached" if timed_out[0] else str(sol.message)
+    message = (f"wall-time limit ({max_wall_s:g} s) reached" if timed_out[0]
+               else f"right-hand side failed: {failure[0]}" if failure else str(sol.message))
+    ok = ok and not failure
     stats = {"rhs_evals": calls[0]}
     for key in ("nfev", "njev", "nsteps"):
         if hasattr(sol, key):

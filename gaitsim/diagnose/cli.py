@@ -6,7 +6,7 @@ import os
 import sys
 import time
 
-from ..core.argtypes import integer
+from ..core.argtypes import integer, path_arg
 from ..core.reports import plain, write_report
 
 TITLE = "diagnose (gaitsim/diagnose): where a foot model misses, which physics it left out"
@@ -63,8 +63,10 @@ def _synth(args) -> int:
 
     target = check_target(args.out)
     keys_target = check_target(Path(args.keys) if args.keys else target.parent / f"{target.name}_keys")
-    if keys_target.resolve() == target.resolve():
-        raise ValueError(f"--keys {keys_target}: the truth files must not sit beside the recordings they describe")
+    k, r = keys_target.resolve(), target.resolve()
+    if k == r or r in k.parents or k in r.parents:  # one folder's swap would delete the other
+        raise ValueError(f"--keys {keys_target}: the truth files must sit apart from the recordings they describe "
+                         f"({target}), neither folder inside the other")
     paths = list(dict.fromkeys(args.path))
     written = 0
     # Two folders, each replaced whole, but not both in one rename: their run.json files carry the
@@ -113,7 +115,7 @@ def _synth_cases(args, paths, out, keys, target, keys_target, effect_case, subje
 
 def add_commands(sub) -> None:
     p = sub.add_parser("diagnose", help="where a foot model misses a recording, which physics it left out, added and validated")
-    p.add_argument("recordings", nargs="*", metavar="RECORDING",
+    p.add_argument("recordings", type=path_arg, nargs="*", metavar="RECORDING",
                    help="recording files or folders in the gaitsim foot format; stances of one '# subject:' are "
                         "diagnosed together")
     p.add_argument("--base", default="foot_rigid2", choices=["foot_rigid2"],
@@ -122,7 +124,7 @@ def add_commands(sub) -> None:
                    help="only these catalog entries (default: all; see --list-catalog)")
     p.add_argument("--list-catalog", action="store_true", help="print each catalog entry and its explanation")
     p.add_argument("--json", action="store_true", help="print the JSON report (stdout stays JSON only)")
-    p.add_argument("--out", default="out/diagnose", help="folder for the JSON report and the figures")
+    p.add_argument("--out", type=path_arg, default="out/diagnose", help="folder for the JSON report and the figures")
     p.set_defaults(func=_diagnose)
 
     p = sub.add_parser("synth", help="SYNTHETIC stances with a concealed effect of the diagnosis catalog (or none)")
@@ -132,8 +134,8 @@ def add_commands(sub) -> None:
     p.add_argument("--path", nargs="+", default=["csu1"], choices=["csu1", "csu2", "winter"],
                    help="the real ankle path of ../shared/data that drives the truth; several: one subject with a "
                         "stance on each (diagnosed with each stance left out in turn)")
-    p.add_argument("--out", default="out/synth", help="folder for the recordings (they never say their effect)")
-    p.add_argument("--keys", default=None, help="folder for the truth files (default: OUT_keys beside OUT)")
+    p.add_argument("--out", type=path_arg, default="out/synth", help="folder for the recordings (they never say their effect)")
+    p.add_argument("--keys", type=path_arg, default=None, help="folder for the truth files (default: OUT_keys beside OUT)")
     p.add_argument("--no-refit-check", action="store_true",
                    help="skip the base refit that shows each effect is left above the detectability threshold "
                         "after it (fast; sizes then meet only the threshold on the truth's own path)")

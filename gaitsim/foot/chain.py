@@ -27,6 +27,7 @@ from scipy.interpolate import CubicSpline
 from scipy.signal import butter, filtfilt
 
 from .. import _sim
+from ..core.datafolder import parse_float
 from .recording import FootRecording, RecordingError
 
 
@@ -87,7 +88,8 @@ class MeasurementChain:
         values = {}
         for key, text in given.items():
             try:
-                values[HEADER_KEYS[key]] = int(text) if key.endswith("order") else float(text)
+                number = parse_float(text)  # refuses 1_0 before int() would read it as 10
+                values[HEADER_KEYS[key]] = int(text) if key.endswith("order") else number
             except ValueError:
                 raise RecordingError(f"{rec.name}: header '{key}' must be a number, got {text!r}") from None
         try:

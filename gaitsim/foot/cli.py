@@ -6,6 +6,8 @@ import sys
 
 from ..core.reports import plain, write_report
 
+from ..core.argtypes import path_arg
+
 TITLE = "foot (gaitsim/foot): recordings, driven-foot fits, the heel pad"
 
 
@@ -264,11 +266,11 @@ def add_commands(sub) -> None:
     p = sub.add_parser("recordings", help="foot recordings from ../shared/data in the gaitsim format")
     p.add_argument("action", choices=["export", "regions"],
                    help="export: write the CSVs; regions: COP share per foot region (figure and table)")
-    p.add_argument("--out", default="out/recordings", help="output folder (default: out/recordings)")
+    p.add_argument("--out", type=path_arg, default="out/recordings", help="output folder (default: out/recordings)")
     p.set_defaults(func=_recordings)
 
     p = sub.add_parser("fit-foot", help="fit a driven-foot model to recorded stances (gaitsim recordings format)")
-    p.add_argument("recordings", nargs="+", metavar="RECORDING",
+    p.add_argument("recordings", type=path_arg, nargs="+", metavar="RECORDING",
                    help="recording files or folders of them (see `gaitsim recordings export`)")
     p.add_argument("--kinematics", default="estimated", choices=["estimated", "prescribed"],
                    help="estimated (default): smooth corrections to the recorded path fitted with the physics "
@@ -282,11 +284,11 @@ def add_commands(sub) -> None:
     p.add_argument("--friction", default="coulomb", choices=["coulomb", "bristle"])
     p.add_argument("--joint", action="store_true",
                    help="one fit per subject (the '# subject:' header; default: each stance alone)")
-    p.add_argument("--out", default="out/fit-foot")
+    p.add_argument("--out", type=path_arg, default="out/fit-foot")
     p.set_defaults(func=_fit_foot)
 
     p = sub.add_parser("validate-foot", help="leave-one-stance-out validation of every foot model on every subject")
-    p.add_argument("recordings", nargs="*", metavar="RECORDING",
+    p.add_argument("recordings", type=path_arg, nargs="*", metavar="RECORDING",
                    help="recording files or folders, grouped into subjects by their '# subject:' header "
                         "(default: the recordings of ../shared/data, one subject per data folder)")
     p.add_argument("--kinematics", default="estimated", choices=["estimated", "prescribed"],
@@ -302,6 +304,6 @@ def add_commands(sub) -> None:
     p.set_defaults(func=_validate_foot)
 
     p = sub.add_parser("heel-pad", help="heel pad load-compression from in-vivo heel strikes, and a sphere fitted to it")
-    p.add_argument("--out", default="out/heel-pad", help="output folder (default: out/heel-pad)")
+    p.add_argument("--out", type=path_arg, default="out/heel-pad", help="output folder (default: out/heel-pad)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_heel_pad)

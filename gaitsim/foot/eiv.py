@@ -42,6 +42,7 @@ residual block beside the forces. Its fit starts from the rigid foot's (toe_stag
 """
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field, replace
 
@@ -49,6 +50,7 @@ import numpy as np
 from scipy.interpolate import BSpline, CubicSpline
 from scipy.optimize import least_squares
 
+from ..core.datafolder import parse_float
 from .chain import MeasurementChain
 from .fit import STATIC_EXCESS, TOE_JOINT, G, DrivenFoot, FootParameters
 from .recording import FootRecording, RecordingError
@@ -395,9 +397,15 @@ class StanceData:
             if key not in rec.meta:
                 return default
             try:
-                return float(rec.meta[key])
+                value = parse_float(rec.meta[key])
             except ValueError:
                 raise RecordingError(f"{rec.name}: header '{key}' must be a number, got {rec.meta[key]!r}") from None
+            if not math.isfinite(value):
+                raise RecordingError(f"{rec.name}: header '{key}' must be finite, got {rec.meta[key]!r}")
+            if key == "marker_noise_m" and not 0.0 < value <= 0.05:
+                raise RecordingError(f"{rec.name}: header 'marker_noise_m' = {value:g} m: a marker's noise lies in "
+                                     "(0, 0.05] m")
+            return value
 
         return cls(rec.name, t, rec.ankle_x_m - drift, rec.ankle_y_m, rec.foot_angle_rad, rec.grf_x_N, rec.grf_y_N,
                    cop, rec.body_mass_kg * G, MeasurementChain.from_recording(rec),

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core.datafolder import RecordingError, csv_rows, read_text
+from ..core.datafolder import RecordingError, csv_rows, parse_float, read_text
 
 FORMAT_LINE = "# gaitsim foot recording v1"
 REQUIRED = ("time_s", "ankle_x_m", "ankle_y_m", "foot_angle_rad", "grf_x_N", "grf_y_N")
@@ -38,10 +38,13 @@ MAX_POSITION_M = 20.0  # a lab; centimetres would read as hundreds
 # divided by that force). Blanks are accepted below this share of body weight and refused above,
 # where a missing COP is a lost sample, not an undefined one.
 COP_UNDEFINED_BELOW_BW = 0.2
+MAX_BELT_SPEED_M_S = 15.0  # a sprint
 KNOWN_HEADERS = ("body_mass_kg", "side", "source", "subject", "ground_velocity_x_m_s")
 # A stance carries the body: walking peaks at 1-1.3 body weights. A recording that never reaches
 # this share is no stance, or its forces are not newtons (kN reads as a thousandth of a body weight).
 MIN_STANCE_LOAD_BW = 0.2
+MIN_SAMPLES = 10
+SAMPLE_INTERVAL_S = (1e-4, 0.1)
 MAX_DURATION_S = 60.0  # a stance with its swing margins lasts about a second; milliseconds read as minutes
 UNIT_ALTERNATIVES = {"N": {"kN": 1e3}, "m": {"mm": 1e-3, "cm": 1e-2}, "s": {"ms": 1e-3}, "rad": {"deg": math.pi / 180}}
 
@@ -122,8 +125,8 @@ def validate_columns(cols: dict[str, np.ndarray], body_mass_kg: float, where: st
         if name not in cols:
             raise RecordingError(f"{where}: missing column '{name}' (required: {', '.join(REQUIRED)})")
     n = len(cols["time_s"])
-    if n < 3:
-        raise RecordingError(f"{where}: column 'time_s' has {n} rows; a stance needs at least 3")
+    if n < MIN_SAMPLES:  # the fits' splines and filters need a handful of samples per stance
+        raise RecordingError(f"{where}: column 'time_s' has {n} rows; a stance needs at least {MIN_SAMPLES}")
     if not (math.isfinite(body_mass_kg) and 20.0 <= body_mass_kg <= 300.0):
         raise RecordingError(f"{where}: header 'body_mass_kg' = {body_mass_kg} is not a plausible body mass (20-300 kg)")
     weight = 9.81 * body_mass_kg
@@ -150,6 +153,11 @@ def validate_columns(cols: dict[str, np.ndarray], body_mass_kg: float, where: st
         raise RecordingError(f"{where}: column 'time_s' spans {t[0]:.6g} to {t[-1]:.6g}: a stance lasts about a "
                              f"second (at most {MAX_DURATION_S:g} s here): time in ms? The format wants seconds; "
                              "name the column 'time_ms' to have it converted")
+    dt = float(np.median(np.diff(t)))
+    if not SAMPLE_INTERVAL_S[0] <= dt <= SAMPLE_INTERVAL_S[1]:
+        raise RecordingError(f"{where}: column 'time_s' is sampled every {dt:.3g} s; a lab samples a stance every "
+                             f"{SAMPLE_INTERVAL_S[0]:g} to {SAMPLE_INTERVAL_S[1]:g} s (10 kHz to 10 Hz): time in other "
+                             "units? The format wants seconds")
     for name in ("grf_x_N", "grf_y_N"):
         peak = float(np.max(np.abs(cols[name])))
         if peak > MAX_FORCE_N_PER_KG * body_mass_kg:
@@ -202,17 +210,18 @@ def read_recording(path: str | Path) -> FootRecording:
         if key not in header:
             raise RecordingError(f"{path}: missing header line '# {key}: ...'")
     try:
-        mass = float(header["body_mass_kg"])
+        mass = parse_float(header["body_mass_kg"])
     except ValueError:
         raise RecordingError(f"{path}: header 'body_mass_kg' must be a number, got {header['body_mass_kg']!r}") from None
     if header["side"] not in ("left", "right"):
         raise RecordingError(f"{path}: header 'side' must be 'left' or 'right', got {header['side']!r}")
     try:
-        ground_v = float(header.get("ground_velocity_x_m_s", 0.0))
+        ground_v = parse_float(header.get("ground_velocity_x_m_s", "0"))
     except ValueError:
         raise RecordingError(f"{path}: header 'ground_velocity_x_m_s' must be a number") from None
-    if not math.isfinite(ground_v):
-        raise RecordingError(f"{path}: header 'ground_velocity_x_m_s' must be finite")
+    if not abs(ground_v) <= MAX_BELT_SPEED_M_S:
+        raise RecordingError(f"{path}: header 'ground_velocity_x_m_s' = {ground_v:g} m/s: a treadmill belt runs at "
+                             f"most {MAX_BELT_SPEED_M_S:g} m/s (finite)")
     rows = csv_rows(lines[i:], path, first_line=i + 1)
     if not rows:
         raise RecordingError(f"{path}: no header row after the comment lines")
@@ -230,7 +239,7 @@ def read_recording(path: str | Path) -> FootRecording:
             raise RecordingError(f"{path}, line {line}: {len(row)} fields, the header row has {len(names)}")
         for n, v in zip(names, row):
             try:
-                data[n].append(float(v) if v.strip() else math.nan)
+                data[n].append(parse_float(v) if v.strip() else math.nan)
             except ValueError:
                 raise RecordingError(f"{path}, line {line}: column '{n}': {v!r} is not a number") from None
         row_lines.append(line)

@@ -4,7 +4,7 @@ from __future__ import annotations
 import json
 import sys
 
-from ..core.argtypes import integer, number
+from ..core.argtypes import integer, number, path_arg
 from ..core.reports import plain
 
 TITLE = "studies (gaitsim/studies): drop test, passive flight, Table 1, benchmarks"
@@ -92,14 +92,14 @@ def _bench(args) -> int:
 
 def add_commands(sub) -> None:
     p = sub.add_parser("drop", help="the drop test with contact")
-    p.add_argument("--out", default="out/drop", help="output folder (default: out/drop)")
+    p.add_argument("--out", type=path_arg, default="out/drop", help="output folder (default: out/drop)")
     p.add_argument("--contact", default="volumetric", choices=["impact", "volumetric"])
     p.add_argument("--friction", default="bristle", choices=["none", "coulomb", "bristle"])
     p.add_argument("--rtol", type=number(1e-12, 0.1), default=1e-6, help="relative and absolute tolerance (1e-12..0.1)")
     p.set_defaults(func=_drop)
 
     p = sub.add_parser("passive", help="passive flight of the gait model without contact")
-    p.add_argument("--out", default="out/passive", help="output folder (default: out/passive)")
+    p.add_argument("--out", type=path_arg, default="out/passive", help="output folder (default: out/passive)")
     p.add_argument("--duration", type=number(0.0, 60.0, open_low=True), default=2.0,
                    help="longest flight, s (0..60; ends at first touch)")
     p.set_defaults(func=_passive)
@@ -117,7 +117,7 @@ def add_commands(sub) -> None:
     p.add_argument("--walks", type=integer(1, 1_000_000), default=1000, help="walk: how many ten-step walks to run on all cores")
     p.add_argument("--repeats", type=integer(1, 1000), default=5, help="drop: runs per point, the median is reported")
     p.add_argument("--no-pydy", action="store_true", help="drop: skip the PyDy + LSODA peer")
-    p.add_argument("--out", default="out/bench", help="drop: folder for the JSON and the work-precision figure")
+    p.add_argument("--out", type=path_arg, default="out/bench", help="drop: folder for the JSON and the work-precision figure")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     p.add_argument("--no-generation", action="store_true", help="kernel timings only (no sympy or PyDy needed)")
     p.add_argument("--symbolic-solve", type=number(0.0, 86400.0), default=0.0, metavar="SECONDS",
@@ -130,6 +130,6 @@ def add_commands(sub) -> None:
                    choices=["gaitsim", "gaitsim-rodas3", "cvode", "scipy-bdf", "scipy-lsoda", "scipy-radau"])
     p.add_argument("--duration", type=number(0.0, 100.0, open_low=True), default=10.0,
                    help="simulated seconds (0..100; default 10, as the seed)")
-    p.add_argument("--out", default="out/convergence", help="output folder for the JSON and the figure")
+    p.add_argument("--out", type=path_arg, default="out/convergence", help="output folder for the JSON and the figure")
     p.add_argument("--json", action="store_true", help="print JSON instead of Markdown")
     p.set_defaults(func=_convergence)

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import sys
 
-from ..core.argtypes import integer, number
+from ..core.argtypes import integer, number, path_arg
 
 TITLE = "walking (gaitsim/walking): the 9-dof model walks on its own contact forces"
 
@@ -53,10 +53,10 @@ def _fit_trajectories(args) -> int:
 
 def add_commands(sub) -> None:
     p = sub.add_parser("walk", help="the main job: walk ten steps with the default gait (make run)")
-    p.add_argument("--out", default="out/walk", help="output folder (default: out/walk)")
+    p.add_argument("--out", type=path_arg, default="out/walk", help="output folder (default: out/walk)")
     p.add_argument("--steps", type=integer(1, 500), default=10, help="heel strikes to walk (1..500; default 10)")
-    p.add_argument("--settings", help="walk settings file (TOML) overriding gaitsim/data/walk.toml")
-    p.add_argument("--trajectories", help="trajectory file (default: gaitsim/data/trajectories.toml)")
+    p.add_argument("--settings", type=path_arg, help="walk settings file (TOML) overriding gaitsim/data/walk.toml")
+    p.add_argument("--trajectories", type=path_arg, help="trajectory file (default: gaitsim/data/trajectories.toml)")
     p.add_argument("--no-animation", action="store_true", help="skip the stick-figure GIF")
     p.set_defaults(func=_walk)
 
@@ -64,11 +64,11 @@ def add_commands(sub) -> None:
     p.add_argument("--seed", type=integer(0, 2**32 - 1), default=2)
     p.add_argument("--samples", type=integer(1, 100_000), default=600, help="random walks first (default 600)")
     p.add_argument("--iterations", type=integer(0, 1000), default=10, help="pattern-search sweeps then (default 10)")
-    p.add_argument("--out", default="out/walk_tuned.toml", help="settings file to write")
+    p.add_argument("--out", type=path_arg, default="out/walk_tuned.toml", help="settings file to write")
     p.set_defaults(func=_tune_walk)
 
     p = sub.add_parser("fit-trajectories", help="fit the Fourier joint trajectories to Winter's angles")
     p.add_argument("--source", default="winter-normative-gait", choices=["winter-normative-gait", "winter-appendix-a"])
     p.add_argument("--clearance-mm", type=number(0.0, 200.0), default=15.0, help="swing-foot clearance the ankle rule must reach")
-    p.add_argument("--out", help="file to write (default: the committed gaitsim/data/trajectories.toml)")
+    p.add_argument("--out", type=path_arg, help="file to write (default: the committed gaitsim/data/trajectories.toml)")
     p.set_defaults(func=_fit_trajectories)

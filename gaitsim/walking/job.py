@@ -23,13 +23,10 @@ def load_winter_kinetics(root: Path | None = None) -> dict:
     torque signs: hip flexion +, knee extension +, ankle dorsiflexion +) over one cycle."""
     from ..core.datafolder import data_dir
 
-    from ..core.datafolder import RecordingError
+    from ..core.datafolder import RecordingError, read_text
 
     path = (Path(root) if root is not None else data_dir()) / "winter-normative-gait" / "Winter_normal.csv"
-    try:
-        lines = path.read_text(encoding="utf-8-sig").splitlines()
-    except UnicodeDecodeError as exc:
-        raise RecordingError(f"{path}: not a text file in UTF-8 (byte {exc.start}: {exc.reason})") from None
+    lines = read_text(path, RecordingError, "Winter's normal-cadence table").splitlines()
     values = []
     for line_no, line in enumerate(lines[6:], start=7):
         if not line.strip(", "):
@@ -257,13 +254,18 @@ def _ref(winter: dict, key: str, fmt: str) -> str:
     return fmt.format(winter[key]) if key in winter else "(no ../shared/data)"
 
 
+def _defined(value: float, fmt: str) -> str:
+    return fmt.format(value) if math.isfinite(value) else "n/a (fewer than three heel strikes)"
+
+
 def format_summary(summary: dict, winter: dict) -> str:
     rows = [("fell", "no" if not summary["fell"] else f"YES: {summary['fall_reason']}", ""),
             ("steps", f"{summary['steps']}", ""),
             ("distance", f"{summary['distance_m']:.2f} m", ""),
             ("speed", f"{summary['speed_m_s']:.3f} m/s", _ref(winter, "speed_m_s", "{:.3f} m/s")),
-            ("cadence", f"{summary['cadence_steps_min']:.1f} steps/min", _ref(winter, "cadence_steps_min", "{:.1f} steps/min")),
-            ("stride length", f"{summary['stride_length_m']:.3f} m", _ref(winter, "stride_length_m", "{:.3f} m")),
+            ("cadence", _defined(summary["cadence_steps_min"], "{:.1f} steps/min"),
+             _ref(winter, "cadence_steps_min", "{:.1f} steps/min")),
+            ("stride length", _defined(summary["stride_length_m"], "{:.3f} m"), _ref(winter, "stride_length_m", "{:.3f} m")),
             ("cost of transport", f"{summary['cost_of_transport_J_kg_m']:.2f} J/(kg m) "
                                   f"({summary['cost_of_transport']:.3f})", ""),
             ("peak vertical GRF", f"{summary['peak_grf_y_bw']:.2f} BW", _ref(winter, "peak_grf_y_bw", "{:.2f} BW")),

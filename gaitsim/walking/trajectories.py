@@ -215,8 +215,9 @@ class Trajectories:
             lines += [f"[{j}]", f"C0 = {s.c0:.9g}",
                       "A = [" + ", ".join(f"{v:.9g}" for v in s.a) + "]",
                       "B = [" + ", ".join(f"{v:.9g}" for v in s.b) + "]", ""]
-        path.write_text("\n".join(lines))
-        return path
+        from ..core.outputs import write_file_atomically
+
+        return write_file_atomically(path, "\n".join(lines))
 
 
 def load_trajectories(path: str | Path | None = None) -> Trajectories:
@@ -254,11 +255,14 @@ def load_trajectories(path: str | Path | None = None) -> Trajectories:
         series[j] = FourierSeries(c0, *ab)
         # Relative joint angles beyond half a turn are no gait: coefficients in degrees, or a typo.
         s = np.linspace(0.0, 1.0, 200, endpoint=False)
-        theta = series[j](s)
-        worst = int(np.argmax(np.abs(theta)))
-        if abs(theta[worst]) > np.pi:
+        with np.errstate(over="ignore", invalid="ignore"):  # a coefficient of 1e308 overflows: said below
+            theta = series[j](s)
+        worst = int(np.argmax(np.nan_to_num(np.abs(theta), nan=np.inf)))
+        if not abs(theta[worst]) <= np.pi:
+            with np.errstate(over="ignore"):
+                deg = np.degrees(theta[worst])
             raise TrajectoryFileError(f"{locate(path, j)}: [{j}]: the series reaches {theta[worst]:.4g} rad "
-                                      f"({np.degrees(theta[worst]):.4g} deg) at phase {s[worst]:.3f}; a joint angle "
+                                      f"({deg:.4g} deg) at phase {s[worst]:.3f}; a joint angle "
                                       "stays within +-pi rad: coefficients in degrees? The file wants radians")
     known = set(JOINTS) | {"source", "period_s", "speed_m_s", "toe_off_phase", "swing_ankle_bump_deg"}
     unknown = sorted(set(data) - known)

@@ -24,6 +24,9 @@ DEFAULTS_FILE = Path(__file__).resolve().parent.parent / "data" / "walk.toml"
 SIDES = ("r", "l")
 
 
+MAX_DT_OUT_S = 0.05
+
+
 class WalkSettingsError(ValueError):
     """A walk settings file or value is malformed; the message names the file and the field."""
 
@@ -213,7 +216,7 @@ class Walker:
         last step.
 
         Refused with a ValueError naming the argument: steps not a whole number >= 1; dt_out or
-        duration_s not positive and finite (duration_s must exceed dt_out); y0 not a finite state
+        duration_s not positive and finite (duration_s must exceed dt_out; dt_out at most 0.05 s); y0 not a finite state
         of the walk (state_names); more than gaitsim._sim.MAX_OUTPUT_ROWS output rows (a dt_out
         too fine for the walk: refused, not truncated). The settings' integration.max_wall_s caps
         the whole walk, continuations included (0: gaitsim._sim.DEFAULT_MAX_WALL_S)."""
@@ -223,6 +226,9 @@ class Walker:
             raise ValueError(f"steps must be a positive whole number, got {steps!r}")
         steps = int(steps)
         dt_out = _sim.positive("dt_out", dt_out)
+        if dt_out > MAX_DT_OUT_S:  # the steps are found between output rows: coarser rows hide them
+            raise ValueError(f"dt_out = {dt_out:g} s: at most {MAX_DT_OUT_S:g} s (a stance lasts about 0.6 s, and "
+                             "heel strikes are found between output rows)")
         if duration_s is not None:
             duration_s = _sim.positive("duration_s", duration_s)
             if not duration_s > dt_out:
