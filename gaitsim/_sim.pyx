@@ -95,14 +95,16 @@ cdef extern from "gaitsim_walk.h" nogil:
         double tau_max[3]
         int pitch_q, speed_u
         double balance_gain, balance_rate_gain, rate_min, rate_max
-        double pitch_set0, pitch_set_min, pitch_set_max, speed_target, speed_gain, speed_tau
-        double trunk_kp, trunk_kd, swing_world
+        double pitch_set0, pitch_set_min, pitch_set_max, speed_target, speed_gain, speed_igain, speed_tau
+        double trunk_kp, trunk_kd, swing_world, placement_gain, strike_window, strike_rate
         int contact_side[16]
         int hip_y_q
         double hip_min, pitch_limit
         int nwatch
         int watch_point[8]
         double phase_stop
+        int push_input
+        double push_t0, push_duration, push_fx, push_fy
     void gs_walk_control_at(const gs_walk *w, const double *y, double *tau, double *phase_rate, double *pitch_set)
     int gs_walk_rhs(const gs_walk *w, double t, const double *y, double *ydot)
     int gs_walk_nevents(const gs_walk *w)
@@ -787,13 +789,15 @@ cdef void _walk_events(void *ctx, double t, const double *y, double *g) noexcept
 
 
 WALK_FIELDS = ("period", "kp", "kd", "tau_max", "balance_gain", "balance_rate_gain", "rate_min", "rate_max",
-               "pitch_set0", "pitch_set_min", "pitch_set_max", "speed_target", "speed_gain", "speed_tau",
-               "hip_min", "pitch_limit", "trunk_kp", "trunk_kd", "swing_world")
+               "pitch_set0", "pitch_set_min", "pitch_set_max", "speed_target", "speed_gain", "speed_igain", "speed_tau",
+               "hip_min", "pitch_limit", "trunk_kp", "trunk_kd", "swing_world", "placement_gain",
+               "strike_window", "strike_rate")
 
 
 cdef class Walk:
     """A System with the walking controller in its right-hand side (gaitsim_walk.h);
-    state y = [model state x, bristle deflections z, phase s (cycles), speed estimate (m/s)].
+    state y = [model state x, bristle deflections z, phase s (cycles), speed estimate (m/s), integral
+    of the speed error (m)].
 
     Never written after construction: each integrate() runs on its own copy of the controller (the
     phase stop is per run), so one Walk may be shared between threads. It once set the phase stop
@@ -805,7 +809,7 @@ cdef class Walk:
     cdef readonly tuple state_names
 
     def __cinit__(self, System system not None, fourier, joint_q, joint_input, int pitch_q, int speed_u,
-                  int hip_y_q, watch_points, contact_side, dict c not None):
+                  int hip_y_q, watch_points, contact_side, dict c not None, int push_input=-1):
         memset(&self.w, 0, sizeof(gs_walk))
         self._system = system  # owns the parameter and input arrays the C points at
         self.w.system = system.s
@@ -861,18 +865,25 @@ cdef class Walk:
         self.w.balance_gain, self.w.balance_rate_gain = c["balance_gain"], c["balance_rate_gain"]
         self.w.rate_min, self.w.rate_max = c["rate_min"], c["rate_max"]
         self.w.pitch_set0, self.w.pitch_set_min, self.w.pitch_set_max = c["pitch_set0"], c["pitch_set_min"], c["pitch_set_max"]
-        self.w.speed_target, self.w.speed_gain = c["speed_target"], c["speed_gain"]
+        self.w.speed_target, self.w.speed_gain, self.w.speed_igain = c["speed_target"], c["speed_gain"], c["speed_igain"]
         self.w.hip_min, self.w.pitch_limit = c["hip_min"], c["pitch_limit"]
         self.w.trunk_kp, self.w.trunk_kd, self.w.swing_world = c["trunk_kp"], c["trunk_kd"], c["swing_world"]
+        self.w.placement_gain = c["placement_gain"]
+        if not 0.0 <= c["strike_window"] < 1.0 or c["strike_rate"] < 0.0:
+            raise ValueError("strike_window must be in [0, 1) and strike_rate >= 0")
+        self.w.strike_window, self.w.strike_rate = c["strike_window"], c["strike_rate"]
         cs = np.asarray(contact_side, dtype=int)
         if cs.shape != (m.ncontact,) or np.any((cs != 0) & (cs != 1)):
             raise ValueError(f"contact_side must give 0 (right) or 1 (left) for each of the {m.ncontact} contacts")
         for k in range(m.ncontact):
             self.w.contact_side[k] = cs[k]
         self.w.phase_stop = 1e300
+        if not (push_input == -1 or 0 <= push_input < m.ninput - 1):
+            raise ValueError(f"push_input {push_input}: -1 (none) or the index of an external force's x input")
+        self.w.push_input = push_input
         self.nx = m.nx
-        self.ny = m.nx + system.s.nz + 2
-        self.state_names = system.state_names + ("phase", "speed_estimate")
+        self.ny = m.nx + system.s.nz + 3
+        self.state_names = system.state_names + ("phase", "speed_estimate", "speed_error_integral")
         self.nevents = gs_walk_nevents(&self.w)
 
     cdef object _y(self, y, str name="y"):
@@ -918,10 +929,12 @@ cdef class Walk:
         return tau, rate, pset
 
     def integrate(self, t0, y0, t_out, rtol=1e-5, atol=1e-6, h_max=0.0, max_steps=0, max_wall_s=0.0,
-                  terminal=None, max_events=4096, jacobian_max_age=20, h_event=0.0, phase_stop=1e300):
+                  terminal=None, max_events=4096, jacobian_max_age=20, h_event=0.0, phase_stop=1e300,
+                  push=None):
         """Integrate in C until t_out[-1] or a terminal event (status 8; the last event is the phase
         reaching phase_stop); returns (y_out, stats, events (times, index, direction)). Rows past
-        the stop are NaN. max_steps / max_wall_s 0: DEFAULT_MAX_STEPS / DEFAULT_MAX_WALL_S."""
+        the stop are NaN. max_steps / max_wall_s 0: DEFAULT_MAX_STEPS / DEFAULT_MAX_WALL_S.
+        push: None or (t0 s, duration s, peak fx N, peak fy N), a half-sine pulse on the push input."""
         cdef double t_start = real_number("t0", t0)
         if not math.isfinite(t_start):
             raise ValueError(f"t0 is {t_start!r}: the start time must be finite")
@@ -953,6 +966,13 @@ cdef class Walk:
         # This run's own controller: the phase stop is per run, and self.w is shared (see the class).
         cdef gs_walk run = self.w
         run.phase_stop = stop
+        if push is not None:
+            if self.w.push_input < 0:
+                raise ValueError("push: this walk was built without a push input (push_input = -1)")
+            pv_ = real_array("push", push)
+            if pv_.shape != (4,) or not np.all(np.isfinite(pv_)) or pv_[1] <= 0:
+                raise ValueError("push must be (t0, duration > 0, peak fx, peak fy), finite numbers")
+            run.push_t0, run.push_duration, run.push_fx, run.push_fy = pv_[0], pv_[1], pv_[2], pv_[3]
         cdef int nout = ta.shape[0]
         cdef int ny = self.ny
         cdef int nev = self.nevents

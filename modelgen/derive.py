@@ -136,6 +136,11 @@ def derive(spec: ModelSpec) -> Derivation:
         com.v2pt_theory(origin, N, frame)
         bodies.append(me.RigidBody(s, com, frame, m, (me.inertia(frame, 0, 0, inertia), com)))
         loads.append((com, -m * g * N.y))
+        if s in spec.external_forces:  # a push or a pull on the segment (push-recovery studies)
+            ex, ey = _sym(f"ext_{s}_fx"), _sym(f"ext_{s}_fy")
+            inputs += [Quantity(ex.name, "N", f"external force on {s}, x, applied at its centre of mass"),
+                       Quantity(ey.name, "N", f"external force on {s}, y, applied at its centre of mass")]
+            loads.append((com, ex * N.x + ey * N.y))
         potential += m * g * com.pos_from(ground).dot(N.y)
         mass_total += m
         com_sum += m * com.pos_from(ground)

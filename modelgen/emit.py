@@ -289,7 +289,8 @@ static int {self.name}_solve_spd(double *M, double *f)
             "/* State x: coordinates, then their rates (units in the manifest). */",
         ]
         lines += [f"#define {P}_X_{n.upper()} {i}" for i, n in enumerate(self.state_names)]
-        lines += ["", "/* Inputs: joint torques, then per contact fx, fy (at the sphere centre) and mz. */"]
+        lines += ["", "/* Inputs, segment by segment: external forces (fx, fy at the COM), joint torques, then per contact "
+                  "fx, fy (at the sphere centre) and mz. */"]
         lines += [f"#define {P}_IN_{n.upper()} {i}" for i, n in enumerate(self.input_names)]
         lines += ["", "/* Parameters p. */"]
         lines += [f"#define {P}_P_{n.upper()} {i}" for i, n in enumerate(self.param_names)]

@@ -60,7 +60,7 @@ _FIELDS = {
     "segment": {"name", "parent", "attach", "joint_position", "coordinates", "mass_fraction",
                 "length_fraction", "com", "gyration_fraction", "contact"},
     "contact": {"name", "position", "radius"},
-    "actuation": {"joint_torques"},
+    "actuation": {"joint_torques", "external_forces"},
 }
 
 _shown = reprlib.Repr()  # values in messages: a 10 MB string in a spec must not become a 10 MB message
@@ -106,6 +106,7 @@ class ModelSpec:
     gravity_m_s2: float
     segments: tuple[Segment, ...]
     joint_torques: tuple[str, ...]
+    external_forces: tuple[str, ...] = ()  # segments with a force input (ext_<segment>_fx, _fy) at their COM
     source: str = "<memory>"
     sha256: str = ""
     raw: dict = field(default_factory=dict, repr=False, compare=False)
@@ -324,7 +325,18 @@ def parse_spec(raw: dict, source: str = "<memory>") -> ModelSpec:
                             f"which is not a joint coordinate (joints: {joints})")
     if len(set(torques)) != len(torques):
         raise SpecError(f"{where}: field 'joint_torques' lists a joint twice: {list(torques)}")
-    _no_clashes(source, segments, torques)
+    pushed = actuation.get("external_forces", [])
+    names = [seg.name for seg in segments]
+    if not isinstance(pushed, list):
+        raise SpecError(f"{where}: field 'external_forces' must be a list of segment names, got {_shown.repr(pushed)}")
+    pushed = tuple(pushed)
+    for seg in pushed:
+        if not isinstance(seg, str) or seg not in names:
+            raise SpecError(f"{where}: field 'external_forces' names {_shown.repr(seg)}, which is not a segment "
+                            f"(segments: {names})")
+    if len(set(pushed)) != len(pushed):
+        raise SpecError(f"{where}: field 'external_forces' lists a segment twice: {list(pushed)}")
+    _no_clashes(source, segments, torques, pushed)
 
     where = f"{source}: [model]"
     return ModelSpec(
@@ -336,12 +348,13 @@ def parse_spec(raw: dict, source: str = "<memory>") -> ModelSpec:
         gravity_m_s2=_positive(where, model, "gravity_m_s2"),
         segments=tuple(segments),
         joint_torques=torques,
+        external_forces=pushed,
         source=source,
         raw=raw,
     )
 
 
-def c_symbols(segments, torques) -> list[tuple[str, str, str]]:
+def c_symbols(segments, torques, pushed=()) -> list[tuple[str, str, str]]:
     """(name, the field it comes from, what it is) of every symbol derive.py puts into the C."""
     out = [("g", "[model]: field 'gravity_m_s2'", "the gravitational acceleration")]
     for s in segments:
@@ -357,6 +370,9 @@ def c_symbols(segments, torques) -> list[tuple[str, str, str]]:
             where = f"segment '{s.name}': contact '{con.name}': field 'name'"
             out += [(f"{con.name}_{q}", where, f"a parameter or input of contact '{con.name}'")
                     for q in ("x", "y", "radius", "fx", "fy", "mz")]
+        if s.name in pushed:
+            out += [(f"ext_{s.name}_{q}", "[actuation]: field 'external_forces'",
+                     f"the external force on segment '{s.name}'") for q in ("fx", "fy")]
     return out
 
 
@@ -371,9 +387,9 @@ def point_names(segments) -> list[tuple[str, str, str]]:
     return out
 
 
-def _no_clashes(source: str, segments, torques) -> None:
+def _no_clashes(source: str, segments, torques, pushed=()) -> None:
     # A clash would silently merge two quantities into one sympy symbol, or redeclare a C local.
-    for names, kind in ((c_symbols(segments, torques), "symbol"), (point_names(segments), "point")):
+    for names, kind in ((c_symbols(segments, torques, pushed), "symbol"), (point_names(segments), "point")):
         first: dict[str, str] = {}
         for name, where, what in names:
             key = name.upper()  # the header's index macros are upper case: I_x and i_x would clash there

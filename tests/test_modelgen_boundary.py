@@ -187,6 +187,9 @@ _BAD_SPECS = [  # (replace this, with this, the field the message must name)
     ("\n[[segment]]", "\n[actuation]\njoint_torques = 5\n\n[[segment]]", "joint_torques"),
     ("\n[[segment]]", "\n[actuation]\njoint_torques = [5]\n\n[[segment]]", "joint_torques"),
     ("\n[[segment]]", "\n[actuation]\njoint_torques = [\"sled_x\"]\n\n[[segment]]", "joint_torques"),
+    ("\n[[segment]]", "\n[actuation]\nexternal_forces = [\"wing\"]\n\n[[segment]]", "external_forces"),
+    ("\n[[segment]]", "\n[actuation]\nexternal_forces = [\"sled\", \"sled\"]\n\n[[segment]]", "external_forces"),
+    ("\n[[segment]]", "\n[actuation]\nexternal_forces = \"sled\"\n\n[[segment]]", "external_forces"),
     ('name = "sled"', f'name = "{"s" * 300}"', "name"),
     ('name = "front"', f'name = "{"f" * (MAX_NAME + 1)}"', "name"),
     ('name = "sled"', 'name = "gs"', "name"),  # gaitsim_model.h's type is gs_model
@@ -281,8 +284,29 @@ def test_derived_names_are_the_ones_the_spec_checks(tmp_path):
     spec = load_spec(_write(tmp_path, LINKED))
     d = derive(spec)
     derived = [q.name for q in d.states + d.parameters + d.inputs]
-    assert sorted(derived) == sorted(n for n, _, _ in c_symbols(spec.segments, spec.joint_torques))
+    assert sorted(derived) == sorted(n for n, _, _ in c_symbols(spec.segments, spec.joint_torques,
+                                                                spec.external_forces))
     assert sorted(d.point_names) == sorted(n for n, _, _ in point_names(spec.segments))
+
+
+def test_an_external_force_is_an_input_at_the_segment_com(tmp_path):
+    """external_forces = ["arm"]: inputs ext_arm_fx, ext_arm_fy that enter the forcing, named as the
+    clash check expects (their generalized forces are checked against MuJoCo's for gait2d in test_mujoco)."""
+    import sympy as sm
+
+    from modelgen.derive import derive
+    from modelgen.spec import c_symbols
+
+    spec = load_spec(_write(tmp_path, LINKED.replace('joint_torques = ["elbow", "knuckle"]',
+                                                     'joint_torques = ["elbow", "knuckle"]\nexternal_forces = ["arm"]')))
+    d = derive(spec)
+    names = [q.name for q in d.inputs]
+    assert {"ext_arm_fx", "ext_arm_fy"} <= set(names)
+    fx = sm.Symbol("ext_arm_fx", real=True)
+    dq = d.forcing.diff(fx)  # the generalized force per newton of fx
+    assert any(e != 0 for e in dq)
+    assert sorted(n for n, _, _ in c_symbols(spec.segments, spec.joint_torques, spec.external_forces)) == sorted(
+        q.name for q in d.states + d.parameters + d.inputs)
 
 
 def test_reserved_names_cover_every_argument_and_local_beside_the_symbols(tmp_path, sled_derivation):

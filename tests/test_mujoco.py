@@ -30,6 +30,11 @@ def _load(model, engine, x, inputs):
     for i, name in enumerate(model.input_names):
         if name.startswith("tau_"):
             data.qfrc_applied[model.index("state", name[len("tau_"):])] += inputs[i]
+    for seg in {n[len("ext_"):-len("_fx")] for n in model.input_names if n.startswith("ext_") and n.endswith("_fx")}:
+        body = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_BODY, seg)
+        force = np.array([inputs[model.input_names.index(f"ext_{seg}_fx")], 0.0,
+                          inputs[model.input_names.index(f"ext_{seg}_fy")]])
+        mujoco.mj_applyFT(mj_model, data, force, np.zeros(3), data.xipos[body].copy(), body, data.qfrc_applied)
     for c in model.contact_names:
         sid = _site(mj_model, c)
         force = np.array([inputs[model.input_names.index(f"{c}_fx")], 0.0, inputs[model.input_names.index(f"{c}_fy")]])

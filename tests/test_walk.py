@@ -68,7 +68,7 @@ def _airborne(walker, pitch_forward=0.0, speed=1.3, phase=0.2):
             y[m.coordinate_names.index(f"{j}_{name}")] = float(ang[j])
     y[m.coordinate_names.index("hip_y")] = 3.0
     y[m.coordinate_names.index("trunk_pitch")] = -pitch_forward
-    y[-2], y[-1] = phase, speed
+    y[walker.state_names.index("phase")], y[walker.state_names.index("speed_estimate")] = phase, speed
     return y
 
 
@@ -96,7 +96,8 @@ def test_too_slow_leans_forward_and_too_fast_leans_back(walker):
 
 def test_pd_torque_against_hand_computation(walker):
     """In the air (no load: no trunk term), on the trajectory at rest except the right knee 0.05 rad
-    more flexed: tau_knee_r = K_p 0.05 + K_d (dref/ds s' - 0)."""
+    more flexed: tau_knee_r = K_p 0.05 + K_d (dref/ds s' - 0); the unloaded hip's target moves by the
+    foot-placement term c_v (v_est - v_target)."""
     y = _airborne(walker)
     m = walker.model
     y[m.coordinate_names.index("knee_r")] -= 0.05
@@ -105,7 +106,11 @@ def test_pd_torque_against_hand_computation(walker):
     dref = walker.traj.series["knee"](0.2, 1) * rate[0]
     assert tau[0, 1] == pytest.approx(j["kp"][1] * 0.05 + j["kd"][1] * dref, rel=1e-9)
     dref_hip = walker.traj.series["hip"](0.2, 1) * rate[0]
-    assert tau[0, 0] == pytest.approx(j["kd"][0] * dref_hip, rel=1e-9)  # on its trajectory: damping only
+    placement = walker.settings["placement"]["gain"] * (1.3 - walker.settings["velocity"]["speed_target"])
+    assert tau[0, 0] == pytest.approx(j["kp"][0] * placement + j["kd"][0] * dref_hip, rel=1e-9)
+    y[walker.state_names.index("speed_estimate")] = walker.settings["velocity"]["speed_target"]
+    tau, rate, _ = walker.kernel.control(y)
+    assert tau[0, 0] == pytest.approx(j["kd"][0] * walker.traj.series["hip"](0.2, 1) * rate[0], rel=1e-9)
 
 
 # --- events, walking, falls -----------------------------------------------------------------------
@@ -249,3 +254,26 @@ def test_a_cut_winter_kinetics_file_names_the_file_line_and_column(tmp_path):
     cut.write_bytes(b"\xff\xfe" + text.encode("utf-16-le"))
     with pytest.raises(RecordingError, match="not UTF-8 text"):
         load_winter_kinetics(tmp_path)
+
+
+def test_a_foot_loaded_in_late_swing_advances_the_phase(walker):
+    """Phase resetting: with the right foot on the floor at right-leg phase 0.9 (its heel strike due
+    at 1.0), the phase runs faster by rate x share x sin(pi (0.9 - window) / (1 - window))."""
+    m = walker.model
+    y = _airborne(walker, phase=0.9)
+    y[m.coordinate_names.index("knee_l")] = -1.5  # the left foot tucked up, off the floor
+    clear = m.sphere_clearances(y[:m.nx], walker.params)
+    right = [m.contact_names.index(c) for c in ("heel_r", "metatarsal_r")]
+    y[m.coordinate_names.index("hip_y")] -= clear[right].min() + 0.003  # the right foot 3 mm into the floor
+    assert m.sphere_clearances(y[:m.nx], walker.params)[[m.contact_names.index(c) for c in ("heel_l", "metatarsal_l")]].min() > 0
+    _, rate, _ = walker.kernel.control(y)
+    off = Walker(load_walk_settings(overrides={"phase_reset": {"rate": 0.0}}))
+    _, rate_off, _ = off.kernel.control(y)
+    pr = walker.settings["phase_reset"]
+    assert rate[0] - rate_off[0] == pytest.approx(pr["rate"] * np.sin(np.pi * (0.9 - pr["window"]) / (1 - pr["window"])),
+                                                  rel=1e-9)
+    y_early = y.copy()
+    y_early[walker.state_names.index("phase")] = 0.5  # loaded before the window opens: no advance
+    _, a, _ = walker.kernel.control(y_early)
+    _, b, _ = off.kernel.control(y_early)
+    assert a[0] == pytest.approx(b[0], rel=1e-12)

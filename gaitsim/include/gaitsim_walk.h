@@ -9,7 +9,9 @@
  *   p = forward pitch of the HAT = -trunk_pitch (rad; leaning forward is positive), so a forward
  *   pitch beyond the set angle speeds the phase (the legs walk ahead of the trunk), backward slows it.
  *   Velocity: v_est' = (v_hip - v_est) / tau_v, and the set angle leans further forward when slow:
- *     p_set = clamp(p_set0 + k_v (v_target - v_est), p_set_min, p_set_max).
+ *     p_set = clamp(p_set0 + k_v (v_target - v_est) + k_vi E, p_set_min, p_set_max),
+ *   E' = v_target - v_est (ours, beyond the seed: the integral removes the lasting speed error; E is
+ *   held while p_set is at the limit the error pushes it past).
  *   Joint torques (right leg at s, left at s + 1/2):
  *     tau = clamp(K_p (theta_ref(s) - theta) + K_d (dtheta_ref/ds s' - theta'), -tau_max, tau_max).
  *
@@ -17,9 +19,13 @@
  * form), both off at zero gain. With w_side = the side's share of the vertical ground force:
  *   - the stance hips hold the HAT: tau_hip -= w_side (K_t (p - p_set) + D_t p');
  *   - an unloaded leg's hip tracks its thigh's angle in the world, not relative to the HAT:
- *     theta_ref_hip += c_w (1 - w_side) p (and its rate): Winter's hip angle from an upright HAT.
+ *     theta_ref_hip += c_w (1 - w_side) p (and its rate): Winter's hip angle from an upright HAT;
+ *   - foot placement (SIMBICON's velocity feedback): an unloaded leg's hip flexes further the faster
+ *     the hip moves beyond the target speed, theta_ref_hip += (1 - w_side) c_v (v_hip - v_target),
+ *     so the swing foot lands ahead and brakes; slower than the target, it lands closer and the body
+ *     vaults over it sooner. Acting every step, it is also what recovers from a push.
  *
- * The state is y = [x (model), z (bristle deflections), s, v_est].
+ * The state is y = [x (model), z (bristle deflections), s, v_est, E].
  */
 #ifndef GAITSIM_WALK_H
 #define GAITSIM_WALK_H
@@ -45,9 +51,12 @@ typedef struct gs_walk {
     double pitch_set0, pitch_set_min, pitch_set_max;  /* rad (forward lean positive) */
     double speed_target;                /* m/s */
     double speed_gain;                  /* k_v, rad per m/s */
+    double speed_igain;                 /* k_vi, rad per m (of integrated speed error) */
     double speed_tau;                   /* s */
     double trunk_kp, trunk_kd;          /* K_t N m/rad, D_t N m s/rad */
     double swing_world;                 /* c_w, 0..1 */
+    double placement_gain;              /* c_v, rad of swing-hip flexion per m/s above the target speed */
+    double strike_window, strike_rate;  /* phase resetting: from this leg phase, cycles/s per load share */
     int contact_side[GS_MAX_CONTACTS];  /* 0: right foot, 1: left foot */
     /* Falls (event functions; the walk stops where one turns negative): */
     int hip_y_q;                        /* the hip height coordinate */
@@ -56,6 +65,12 @@ typedef struct gs_walk {
     int nwatch;                         /* model points that must stay above the floor (knees, ...) */
     int watch_point[GS_WALK_MAX_WATCH];
     double phase_stop;                  /* cycles: the last event, phase_stop - s, ends a walk of so many steps */
+    /* A push (per run, like phase_stop): a half-sine force pulse on the model's external-force input
+     * (the HAT's centre of mass), F(t) = F_peak sin(pi (t - t0) / d) for t0 < t < t0 + d; its impulse
+     * is 2 F_peak d / pi. Off when push_duration is 0 or push_input is -1. */
+    int push_input;                     /* input index of the force's x component (y follows it) */
+    double push_t0, push_duration;      /* s */
+    double push_fx, push_fy;            /* N, the peak force */
 } gs_walk;
 
 /* The controller at state y, given the model inputs with the contact loads in them: the six joint
@@ -64,7 +79,7 @@ void gs_walk_control(const gs_walk *w, const double *y, const double *inputs, do
                      double *pitch_set);
 /* The same, computing the contact loads itself (for output). */
 void gs_walk_control_at(const gs_walk *w, const double *y, double *tau, double *phase_rate, double *pitch_set);
-/* y' for y = [x, z, s, v_est]; returns 0 or the model's status. */
+/* y' for y = [x, z, s, v_est, E]; returns 0 or the model's status. */
 int gs_walk_rhs(const gs_walk *w, double t, const double *y, double *ydot);
 /* Events, in this order: per contact its clearance (touchdown falling, lift-off rising), then the
  * fall margins: hip height above hip_min, pitch_limit - |p|, the height of each watched point; last

@@ -41,13 +41,12 @@ void gs_walk_control(const gs_walk *w, const double *y, const double *inputs, do
     const gs_system *sys = &w->system;
     const gs_model *m = sys->model;
     const int nq = m->nq, iz = m->nx + sys->nz;
-    const double s = y[iz], v_est = y[iz + 1];
+    const double s = y[iz], v_est = y[iz + 1], e_int = y[iz + 2];
     const double p = -y[w->pitch_q], pdot = -y[nq + w->pitch_q];
-    const double p_set = clamp(w->pitch_set0 + w->speed_gain * (w->speed_target - v_est),
+    const double p_set = clamp(w->pitch_set0 + w->speed_gain * (w->speed_target - v_est) + w->speed_igain * e_int,
                                w->pitch_set_min, w->pitch_set_max);
     const double r = clamp(1.0 + w->balance_gain * (p - p_set) + w->balance_rate_gain * pdot,
                            w->rate_min, w->rate_max);
-    const double sdot = r / w->period;
     double load[2] = {0.0, 0.0}, share[2] = {0.0, 0.0};
     for (int c = 0; c < sys->ncontact; ++c)
         load[w->contact_side[c]] += inputs[sys->contact[c].input_fx + 1];
@@ -56,6 +55,17 @@ void gs_walk_control(const gs_walk *w, const double *y, const double *inputs, do
         share[1] = load[1] / (load[0] + load[1]);
     }
     const double trunk = w->trunk_kp * (p - p_set) + w->trunk_kd * pdot;
+    /* Phase resetting: a foot loaded before its heel strike is due (late swing) advances the phase
+     * toward the strike, so the legs take up the stance instead of swinging on into the floor. */
+    double sdot = r / w->period;
+    if (w->strike_rate > 0.0)
+        for (int side = 0; side < 2; ++side) {
+            const double ss = s + 0.5 * side - floor(s + 0.5 * side);  /* this leg's phase in [0, 1) */
+            if (ss > w->strike_window) {
+                const double x = (ss - w->strike_window) / (1.0 - w->strike_window);
+                sdot += w->strike_rate * share[side] * sin(M_PI * x);
+            }
+        }
     double sn[2][GS_WALK_HARMONICS], cs[2][GS_WALK_HARMONICS];
     harmonics(s, sn[0], cs[0]);
     harmonics(s + 0.5, sn[1], cs[1]);
@@ -69,6 +79,8 @@ void gs_walk_control(const gs_walk *w, const double *y, const double *inputs, do
             const double free = w->swing_world * (1.0 - share[side]);
             ref += free * p;  /* Winter's hip angle is the thigh's, measured from an upright HAT */
             dref += free * pdot;
+            /* Foot placement: too fast, the swing foot lands further ahead and brakes the body. */
+            ref += (1.0 - share[side]) * w->placement_gain * (v_est - w->speed_target);
             extra = -share[side] * trunk;
         }
         const int q = w->joint_q[j];
@@ -96,9 +108,21 @@ int gs_walk_rhs(const gs_walk *w, double t, const double *y, double *ydot)
     gs_walk_control(w, y, inputs, tau, &sdot, &p_set);
     for (int j = 0; j < 6; ++j)
         inputs[w->joint_input[j]] += tau[j];
+    if (w->push_input >= 0 && w->push_duration > 0.0 && t > w->push_t0 && t < w->push_t0 + w->push_duration) {
+        const double shape = sin(M_PI * (t - w->push_t0) / w->push_duration);
+        inputs[w->push_input] += w->push_fx * shape;
+        inputs[w->push_input + 1] += w->push_fy * shape;
+    }
     int rc = m->rhs(t, y, inputs, s->params, ydot);
     ydot[iz] = sdot;
     ydot[iz + 1] = (y[w->speed_u] - y[iz + 1]) / w->speed_tau;
+    /* The integral of the speed error, held while the set lean is at a limit that the error pushes
+     * it past (no wind-up: a walk that cannot reach its speed does not store a lean it cannot use). */
+    const double err = w->speed_target - y[iz + 1];
+    const double lean = w->pitch_set0 + w->speed_gain * err + w->speed_igain * y[iz + 2];
+    const int held = (lean >= w->pitch_set_max && err * w->speed_igain > 0.0)
+                     || (lean <= w->pitch_set_min && err * w->speed_igain < 0.0);
+    ydot[iz + 2] = held ? 0.0 : err;
     return rc;
 }
 

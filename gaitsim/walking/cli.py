@@ -13,23 +13,104 @@ def _walk(args) -> int:
     from .job import run_walk
 
     check_target(args.out)
+    if args.params and (args.mass or args.height):
+        raise ValueError("give either --params or --mass/--height: a parameter file names its own subject")
+    push = None
+    if args.push:
+        from .walker import Push
+
+        push = Push(*args.push)
     print(f"gaitsim walk: {args.steps} steps of the default gait (trajectories fitted to Winter, "
           "controllers in C) ...", file=sys.stderr, flush=True)
-    summary = run_walk(args.out, args.settings, args.trajectories, steps=args.steps, animate=not args.no_animation)
+    summary = run_walk(args.out, args.settings, args.trajectories, steps=args.steps, animate=not args.no_animation,
+                       params_path=args.params, body_mass_kg=args.mass, height_m=args.height, speed_m_s=args.speed,
+                       push=push)
     if not summary["fell"] and summary["steps"] < args.steps:
         print(f"gaitsim walk: {summary['fall_reason']}", file=sys.stderr)
     return 1 if summary["fell"] or summary["steps"] < args.steps else 0
 
 
+def _push_arg(text: str):
+    """IMPULSE@ONSET[/DURATION]: N s (+ forward) at s, lasting s (default 0.1)."""
+    import argparse
+    import math
+
+    try:
+        impulse, rest = text.split("@")
+        onset, _, duration = rest.partition("/")
+        values = [float(impulse), float(onset)] + ([float(duration)] if duration else [])
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: give IMPULSE@ONSET[/DURATION], e.g. 15@2.0 or -20@2.3/0.2 "
+                                         "(N s, forward +; s; s)") from None
+    if not all(map(math.isfinite, values)):
+        raise argparse.ArgumentTypeError(f"{text!r}: the numbers must be finite")
+    return values
+
+
+def _study(args) -> int:
+    import json
+
+    from ..core.outputs import check_target, in_target, output_folder
+    from . import studies
+
+    check_target(args.out)
+    if args.study == "subjects":
+        cases = studies.subject_cases()
+    elif args.study == "speeds":
+        cases = studies.speed_cases()
+    elif args.study == "pushes":
+        cases = studies.push_cases()
+    else:
+        cases = studies.perturb_cases(args.draws, args.fraction, args.seed)
+    print(f"gaitsim study {args.study}: {len(cases)} ten-step walks ...", file=sys.stderr, flush=True)
+    rows = studies.run_cases(cases, processes=args.processes, label=args.study)
+    result = studies.summary(args.study, rows)
+    extra = studies.push_recovery_series() if args.study == "pushes" else None
+    with output_folder(args.out, job=f"gaitsim.walking.studies {args.study}") as out:
+        (out / "study.json").write_text(json.dumps(_json_safe(result), indent=1, allow_nan=False))
+        studies.figure(result, out / f"study_{args.study}.png", extra)
+        files = [in_target(out / f, out, args.out) for f in ("study.json", f"study_{args.study}.png")]
+    if args.json:
+        print(json.dumps(_json_safe(result), indent=1, allow_nan=False))
+    else:
+        print(studies.format_table(result))
+        print("wrote " + ", ".join(map(str, files)))
+    return 0
+
+
+def _study_defaults(args) -> int:
+    if args.out is None:
+        args.out = f"out/study_{args.study}"
+    return _study(args)
+
+
+def _json_safe(v):
+    from .job import _finite
+
+    return _finite(v)
+
+
 def _tune_walk(args) -> int:
     from ..core.outputs import check_file_target, write_file_atomically
-    from .tune import settings_text, tune
+    from .tune import settings_text, tune, tune_cma
 
     check_file_target(args.out)  # before a search of minutes, not after it
-    print(f"gaitsim tune-walk: {args.samples} random walks, then {args.iterations} pattern-search sweeps "
-          "(minutes) ...", file=sys.stderr, flush=True)
-    result = tune(args.seed, args.samples, args.iterations, progress=lambda m: print(m, file=sys.stderr, flush=True))
-    command = f"gaitsim tune-walk --seed {args.seed} --samples {args.samples} --iterations {args.iterations}"
+
+    def say(m):
+        print(m, file=sys.stderr, flush=True)
+
+    if args.method == "cma":
+        say(f"gaitsim tune-walk: CMA-ES, {args.generations} generations of {args.popsize} candidates, each scored on "
+            "the training walks (minutes) ...")
+        result = tune_cma(args.seed, args.generations, args.popsize, args.sigma, progress=say)
+        command = (f"gaitsim tune-walk --method cma --seed {args.seed} --generations {args.generations} "
+                   f"--popsize {args.popsize} --sigma {args.sigma:g}")
+    else:
+        say(f"gaitsim tune-walk: {args.samples} random walks, then {args.iterations} pattern-search sweeps "
+            "(minutes) ...")
+        result = tune(args.seed, args.samples, args.iterations, progress=say, start_from_defaults=False)
+        command = f"gaitsim tune-walk --method compass --seed {args.seed} --samples {args.samples} " \
+                  f"--iterations {args.iterations}"
     write_file_atomically(args.out, settings_text(result, command))
     print(f"score {result['score']:.3f}; wrote {args.out} (use it with gaitsim walk --settings {args.out})")
     return 0
@@ -58,12 +139,38 @@ def add_commands(sub) -> None:
     p.add_argument("--settings", type=path_arg, help="walk settings file (TOML) overriding gaitsim/data/walk.toml")
     p.add_argument("--trajectories", type=path_arg, help="trajectory file (default: gaitsim/data/trajectories.toml)")
     p.add_argument("--no-animation", action="store_true", help="skip the stick-figure GIF")
+    p.add_argument("--params", type=path_arg, help="the subject's parameter file (TOML, `gaitsim parameters`): the "
+                   "walk settings scale to its mass and leg length by dynamic similarity")
+    p.add_argument("--mass", type=number(30.0, 200.0), help="body mass of a Winter-proportioned subject, kg (30..200)")
+    p.add_argument("--height", type=number(1.0, 2.3), help="height of a Winter-proportioned subject, m (1.0..2.3)")
+    p.add_argument("--speed", type=number(0.2, 3.0), help="target speed, m/s (default: the subject's preferred speed, "
+                   "Froude-similar to 1.325 m/s at 1.8 m)")
+    p.add_argument("--push", type=_push_arg, metavar="IMPULSE@ONSET[/DURATION]",
+                   help="a half-sine push on the trunk: N s (+ forward) at s, lasting s (default 0.1)")
     p.set_defaults(func=_walk)
 
+    p = sub.add_parser("study", help="walking studies counted strictly: subjects, speeds, pushes, perturbed gaits")
+    p.add_argument("study", choices=["subjects", "speeds", "pushes", "perturb"],
+                   help="subjects: 5 x 5 grid 50-110 kg x 1.5-2.0 m; speeds: 0.8-1.6 m/s; pushes: +-5 to 40 N s at "
+                        "8 phases; perturb: Fourier coefficients x (1 + U(-f, f))")
+    p.add_argument("--out", type=path_arg, help="output folder (default: out/study_STUDY)")
+    p.add_argument("--json", action="store_true", help="print the result as JSON (cases, clean_fraction)")
+    p.add_argument("--processes", type=integer(1, 256), help="worker processes (default: all cores)")
+    p.add_argument("--draws", type=integer(1, 100_000), default=200, help="perturb: walks (default 200)")
+    p.add_argument("--fraction", type=number(0.0, 0.5), default=0.10, help="perturb: f (default 0.10)")
+    p.add_argument("--seed", type=integer(0, 2**32 - 1), default=0, help="perturb: seed (default 0)")
+    p.set_defaults(func=_study_defaults)
+
     p = sub.add_parser("tune-walk", help="search the walking gains and initial condition (how the defaults were found)")
-    p.add_argument("--seed", type=integer(0, 2**32 - 1), default=2)
-    p.add_argument("--samples", type=integer(1, 100_000), default=600, help="random walks first (default 600)")
-    p.add_argument("--iterations", type=integer(0, 1000), default=10, help="pattern-search sweeps then (default 10)")
+    p.add_argument("--method", choices=["cma", "compass"], default="cma",
+                   help="cma: CMA-ES from the previous defaults (how walk.toml was found); compass: random search, "
+                        "then a compass search")
+    p.add_argument("--seed", type=integer(0, 2**32 - 1), default=1)
+    p.add_argument("--generations", type=integer(1, 10_000), default=40, help="cma: generations (default 40)")
+    p.add_argument("--popsize", type=integer(2, 1000), default=12, help="cma: candidates per generation (default 12)")
+    p.add_argument("--sigma", type=number(0.001, 1.0), default=0.1, help="cma: first step, in units of the box (0.1)")
+    p.add_argument("--samples", type=integer(1, 100_000), default=600, help="compass: random walks first (default 600)")
+    p.add_argument("--iterations", type=integer(0, 1000), default=10, help="compass: sweeps then (default 10)")
     p.add_argument("--out", type=path_arg, default="out/walk_tuned.toml", help="settings file to write")
     p.set_defaults(func=_tune_walk)
 

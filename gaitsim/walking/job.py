@@ -14,7 +14,7 @@ from .trajectories import JOINTS, load_reference
 from .walker import SIDES, WalkResult, Walker
 
 G = 9.81
-SUMMARY_KEYS = ("fell", "steps", "distance_m", "speed_m_s", "cadence_steps_min", "stride_length_m",
+SUMMARY_KEYS = ("fell", "steps", "scuffs", "clean", "distance_m", "speed_m_s", "cadence_steps_min", "stride_length_m",
                 "cost_of_transport_J_kg_m", "peak_grf_y_bw", "peak_heel_compression_mm", "peak_meta_compression_mm")
 
 
@@ -74,6 +74,64 @@ def winter_reference_values() -> dict:
             "peak_grf_y_bw": float(kin["grf_y_n_kg"].max() / G)}
 
 
+def _crossing(t, f, level, a, b):
+    """The first time in rows a..b where f rises through level (linear between rows)."""
+    above = np.nonzero(f[a:b] >= level)[0]
+    if not len(above) or above[0] == 0:
+        return float(t[a])
+    i = a + int(above[0])
+    return float(t[i - 1] + (level - f[i - 1]) / (f[i] - f[i - 1]) * (t[i] - t[i - 1]))
+
+
+def stride_table(walker: Walker, result: WalkResult) -> list[dict]:
+    """One row per step: its foot, time since the previous step, step length (heel to the other
+    heel at the strike), speed over the step, peak swing clearance; and of the stance it begins:
+    duration, its first peak of vertical ground reaction and the loading rate up to it (20 to 80 % of
+    the peak, the usual average loading rate), the stance and double support as % of the stride
+    (to the same foot's next step; null for the last two steps, whose strides are not complete)."""
+    m, t, Y = walker.model, result.time_s, result.states
+    w = result.body_mass_kg * G
+    steps = result.heel_strikes
+    x = result.states[:, 0]
+    both_down = (result.grf["r"]["fy"] > 1.0) & (result.grf["l"]["fy"] > 1.0)
+    rows = []
+    for k, ((ts, side), clearance) in enumerate(zip(steps, result.gait.swing_clearance_m)):
+        t_prev = steps[k - 1][0] if k else 0.0
+        i = min(int(np.searchsorted(t, ts)), len(t) - 1)
+        pts = dict(zip(m.point_names, m.points(Y[i, :m.nx], walker.params)))
+        other = "l" if side == "r" else "r"
+        i_prev = int(np.searchsorted(t, t_prev))
+        row = {"time_s": round(ts, 4), "side": side, "step_time_s": ts - t_prev,
+               "step_length_m": float(pts[f"heel_{side}"][0] - pts[f"heel_{other}"][0]),
+               "speed_m_s": float((x[i] - x[i_prev]) / (t[i] - t[i_prev])) if t[i] > t[i_prev] else float("nan"),
+               "swing_clearance_mm": 1e3 * clearance, "stance_s": None, "first_peak_bw": None,
+               "loading_rate_bw_s": None, "stance_pct": None, "double_support_pct": None}
+        off = next((to for to, s in result.toe_offs if s == side and to > ts), None)
+        nxt = next((tn for tn, s in steps[k + 1:] if s == side), None)
+        if off is not None:
+            a, b = i, int(np.searchsorted(t, off))
+            fy = result.grf[side]["fy"] / w
+            row["stance_s"] = off - ts
+            half = a + max(1, (b - a) // 2)
+            j = a + int(np.argmax(fy[a:half]))
+            peak = float(fy[j])
+            row["first_peak_bw"] = peak
+            t20, t80 = _crossing(t, fy, 0.2 * peak, a, j + 1), _crossing(t, fy, 0.8 * peak, a, j + 1)
+            row["loading_rate_bw_s"] = 0.6 * peak / (t80 - t20) if t80 > t20 else float("nan")
+            if nxt is not None:
+                stride = nxt - ts
+                c = int(np.searchsorted(t, nxt))
+                row["stance_pct"] = 100.0 * (off - ts) / stride
+                row["double_support_pct"] = 100.0 * float(np.mean(both_down[a:c]))
+        rows.append(row)
+    return rows
+
+
+def _mean_of(rows, key):
+    v = [r[key] for r in rows if r[key] is not None and math.isfinite(r[key])]
+    return float(np.mean(v)) if v else float("nan")
+
+
 def summarize(walker: Walker, result: WalkResult) -> dict:
     strikes = [t for t, _ in result.heel_strikes]
     cadence = stride = float("nan")
@@ -87,8 +145,11 @@ def summarize(walker: Walker, result: WalkResult) -> dict:
     peak_grf = max(float(np.max(result.grf[s]["fy"], initial=0.0)) for s in SIDES) / w
     margaria = cost_of_walk(result, "margaria")
     effort = cost_of_walk(result, "torque_squared")
+    strides = stride_table(walker, result)
+    faults = result.gait.faults()
     summary = {
-        "fell": bool(result.fell), "steps": int(result.steps), "distance_m": result.distance_m(),
+        "fell": bool(result.fell), "steps": int(result.steps), **faults, "clean": bool(result.clean),
+        "not_clean_because": result.not_clean_because(), "distance_m": result.distance_m(),
         "speed_m_s": result.speed_m_s(), "cadence_steps_min": cadence, "stride_length_m": stride,
         "cost_of_transport_J_kg_m": margaria["cost_of_transport_J_kg_m"], "peak_grf_y_bw": peak_grf,
         "peak_heel_compression_mm": max(float(np.max(result.compression_mm[c], initial=0.0)) for c in heel),
@@ -97,7 +158,16 @@ def summarize(walker: Walker, result: WalkResult) -> dict:
         "cost_of_transport": margaria["cost_of_transport"], "cost_model": "margaria (DESIGN.md section 4)",
         "positive_work_J": margaria["positive_work_J"], "negative_work_J": margaria["negative_work_J"],
         "torque_squared_per_kg_m": effort["cost_of_transport_J_kg_m"],
+        "stance_pct": _mean_of(strides, "stance_pct"), "double_support_pct": _mean_of(strides, "double_support_pct"),
+        "first_peak_bw": _mean_of(strides, "first_peak_bw"), "loading_rate_bw_s": _mean_of(strides, "loading_rate_bw_s"),
         "heel_strikes": [[round(t, 4), s] for t, s in result.heel_strikes],
+        "faults": {"scuffs": [[round(t, 4), s] for t, s in result.gait.scuffs],
+                   "bounces": [[round(t, 4), s] for t, s in result.gait.bounces],
+                   "stutters": [[round(t, 4), s] for t, s in result.gait.stutters],
+                   "off_rhythm": [[round(t, 4), s, round(d, 4)] for t, s, d in result.gait.off_rhythm],
+                   "shuffles": [[round(t, 4), s, round(1e3 * c, 2)] for t, s, c in result.gait.shuffles],
+                   "flights": [[round(t, 4), round(d, 4)] for t, d in result.gait.flights]},
+        "strides": strides,
         "wall_s": result.wall_s, "integrator": {k: result.stats[k] for k in ("steps", "rejected", "rhs_evals", "status_name")},
     }
     return summary
@@ -259,23 +329,50 @@ def _defined(value: float, fmt: str) -> str:
 
 
 def format_summary(summary: dict, winter: dict) -> str:
+    faults = ", ".join(f"{summary[k]} {k.replace('_', ' ')}" for k in ("scuffs", "bounces", "stutters", "off_rhythm",
+                                                                        "shuffles", "flights"))
     rows = [("fell", "no" if not summary["fell"] else f"YES: {summary['fall_reason']}", ""),
-            ("steps", f"{summary['steps']}", ""),
+            ("steps", f"{summary['steps']} (alternating heel strikes)", ""),
+            ("clean", "yes" if summary["clean"] else "NO: " + "; ".join(summary["not_clean_because"]), ""),
+            ("faults", faults, ""),
             ("distance", f"{summary['distance_m']:.2f} m", ""),
-            ("speed", f"{summary['speed_m_s']:.3f} m/s", _ref(winter, "speed_m_s", "{:.3f} m/s")),
+            ("speed", f"{summary['speed_m_s']:.3f} m/s" + (f" (target {summary['target_speed_m_s']:.3f})"
+                                                            if "target_speed_m_s" in summary else ""),
+             _ref(winter, "speed_m_s", "{:.3f} m/s")),
             ("cadence", _defined(summary["cadence_steps_min"], "{:.1f} steps/min"),
              _ref(winter, "cadence_steps_min", "{:.1f} steps/min")),
             ("stride length", _defined(summary["stride_length_m"], "{:.3f} m"), _ref(winter, "stride_length_m", "{:.3f} m")),
             ("cost of transport", f"{summary['cost_of_transport_J_kg_m']:.2f} J/(kg m) "
                                   f"({summary['cost_of_transport']:.3f})", ""),
             ("peak vertical GRF", f"{summary['peak_grf_y_bw']:.2f} BW", _ref(winter, "peak_grf_y_bw", "{:.2f} BW")),
+            ("loading rate", _defined(summary["loading_rate_bw_s"], "{:.0f} BW/s"), "about 10 BW/s (issue 9)"),
+            ("stance", _defined(summary["stance_pct"], "{:.1f} % of the stride"), "60-62 %"),
+            ("double support", _defined(summary["double_support_pct"], "{:.1f} % of the stride"), "about 20-24 %"),
             ("peak heel compression", f"{summary['peak_heel_compression_mm']:.1f} mm", "7-10 mm (DESIGN.md)"),
             ("peak metatarsal compression", f"{summary['peak_meta_compression_mm']:.1f} mm", "about 7 mm (DESIGN.md)"),
             ("wall time", f"{summary['wall_s'] * 1e3:.0f} ms", "")]
     width = max(len(r[0]) for r in rows)
     lines = [f"{'':<{width}}  {'gaitsim':<34} Winter (normal cadence)"]
     lines += [f"{name:<{width}}  {ours:<34} {theirs}" for name, ours, theirs in rows]
-    return "\n".join(lines)
+    return "\n".join(lines) + "\n\n" + format_strides(summary["strides"])
+
+
+def format_strides(strides: list[dict]) -> str:
+    """The stride-by-stride table (one row per step; '-' where the stride is not complete)."""
+    cols = [("step", None, "{}"), ("foot", "side", "{}"), ("t s", "time_s", "{:.3f}"), ("dt s", "step_time_s", "{:.3f}"),
+            ("length m", "step_length_m", "{:.3f}"), ("speed m/s", "speed_m_s", "{:.3f}"),
+            ("clear mm", "swing_clearance_mm", "{:.0f}"), ("stance %", "stance_pct", "{:.1f}"),
+            ("double %", "double_support_pct", "{:.1f}"), ("peak BW", "first_peak_bw", "{:.2f}"),
+            ("load BW/s", "loading_rate_bw_s", "{:.0f}")]
+    lines = ["  ".join(f"{c[0]:>9}" for c in cols)]
+    for k, r in enumerate(strides, start=1):
+        cells = []
+        for _, key, fmt in cols:
+            v = k if key is None else r[key]
+            ok = v is not None and (not isinstance(v, float) or math.isfinite(v))
+            cells.append(f"{fmt.format(v) if ok else '-':>9}")
+        lines.append("  ".join(cells))
+    return "steps, one per row:\n" + "\n".join(lines)
 
 
 def _finite(v):
@@ -292,18 +389,36 @@ def _finite(v):
 
 
 def run_walk(out_dir: str | Path = "out/walk", settings_path=None, trajectories_path=None, steps: int = 10,
-             animate: bool = True) -> dict:
+             animate: bool = True, params_path=None, body_mass_kg: float | None = None, height_m: float | None = None,
+             speed_m_s: float | None = None, push=None) -> dict:
     """Walk and write the run into `out_dir` whole (core/outputs.py: a reader sees this run or the
-    previous one, and no file of the previous one survives beside this one's)."""
+    previous one, and no file of the previous one survives beside this one's). A subject other than
+    the settings' (params_path, or a Winter-proportioned body_mass_kg / height_m) gets the settings
+    scaled by dynamic similarity (subject.py); speed_m_s replaces the preferred speed."""
+    from ..core.model import load_model
     from ..core.outputs import check_target, in_target, output_folder
     from .trajectories import DEFAULT_FILE, load_trajectories
     from .walker import DEFAULTS_FILE, load_walk_settings
 
     target = check_target(out_dir)  # before the walk: a bad --out costs nothing
-    walker = Walker(load_walk_settings(settings_path), load_trajectories(trajectories_path))
-    result = walker.simulate(steps=steps)
+    model = load_model("gait2d")
+    params = None
+    if params_path is not None:
+        params = model.load_parameters(params_path)
+    elif body_mass_kg is not None or height_m is not None:
+        params = model.default_parameters(body_mass_kg, height_m)
+    walker = Walker(load_walk_settings(settings_path), load_trajectories(trajectories_path), params,
+                    speed_m_s=speed_m_s)
+    result = walker.simulate(steps=steps, push=push)
     summary = summarize(walker, result)
     summary["steps_requested"] = steps
+    summary["subject"] = {"body_mass_kg": result.body_mass_kg, "mass_ratio": walker.mass_ratio,
+                          "leg_length_ratio": walker.size_ratio, "parameters": walker.params.source}
+    summary["target_speed_m_s"] = walker.settings["velocity"]["speed_target"]
+    summary["period_s"] = walker.traj.period_s
+    if push is not None:
+        summary["push"] = {"impulse_Ns": push.impulse_Ns, "onset_s": push.onset_s, "duration_s": push.duration_s,
+                           "peak_force_N": push.peak_force_N}
     if not summary["fell"] and summary["steps"] < steps:  # no fall, but not the walk asked for either
         summary["fall_reason"] = (f"walked {summary['steps']} of {steps} steps in the {summary['duration_s']:.2f} s "
                                   "allowed (two cycles a step) without a fall being detected")
@@ -311,7 +426,8 @@ def run_walk(out_dir: str | Path = "out/walk", settings_path=None, trajectories_
     if not reference:
         print("note: winter-normative-gait not found (set GAITSIM_DATA): figures and summary without Winter's values")
     winter = winter_reference_values() if reference else {}
-    inputs = [DEFAULTS_FILE, *([settings_path] if settings_path else []), trajectories_path or DEFAULT_FILE]
+    inputs = [DEFAULTS_FILE, *([settings_path] if settings_path else []), trajectories_path or DEFAULT_FILE,
+              *([params_path] if params_path else [])]
     with output_folder(target, inputs, job="gaitsim.walking.job.run_walk") as out:
         files = list(write_timeseries(result, out))
         (out / "walk_summary.json").write_text(json.dumps(_finite({**summary, "winter": winter}), indent=2,

@@ -1,11 +1,22 @@
 """The search that found the default walking gains and initial condition (DESIGN.md section 7).
 
-Ten numbers are searched: the set lean, the speed gain, the trunk gains, the swing-world weight,
-the two balance gains, the starting speed, a common scale of the joint PD gains and the starting
-penetration. First a random search (uniform in the box below), then a compass pattern search from
-its best point. A candidate's score is the mean over three starting speeds (its own, and 0.15 m/s
-slower and faster) of: 10 - 5 |speed - 1.3 m/s| - 0.5 (stuttering steps) for a walk that lasts
-10 s, else (time walked - 10). Same seed, same result.
+The numbers in NAMES are searched: the set lean, the speed gain, the trunk gains, the swing-world
+weight, the two balance gains, the starting speed, a common scale of the joint PD gains, the
+starting penetration, the foot-placement gain, the phase-reset rate, the two speed-scaling
+numbers and the speed integral gain. First a random search (uniform in the box below), then a compass pattern search from its
+best point. Same seed, same result.
+
+A candidate is scored on a *training set* of ten-step walks counted strictly (steps.py): the
+default walk, walks asked for other speeds, walks with perturbed trajectories and walks pushed on
+the trunk. Each walk scores its fraction of the steps asked for, +1 when clean, -0.1 per fault (at
+most 5), and, where a speed was asked for (the default and the speed cases), -4 per m/s of speed
+error beyond 0.03 m/s; such a walk more than 0.05 m/s off its target is not counted clean. Each walk
+also pays for loading unlike a human's (human_likeness_penalty: issue 9's targets of peak, double
+support and stance), so the search cannot buy robustness with a hopping gait. The candidate's score is the mean; the default
+walk counts three times. The training cases are deliberately *not* those of `gaitsim study`
+(speeds 0.75-1.65 m/s off the study's 0.8-1.6 grid points, eight perturbation draws from another
+seed stream, pushes of 12 N s at three times), so the studies measure how the
+tuned controller generalizes rather than what it was fitted to.
 """
 from __future__ import annotations
 
@@ -15,55 +26,156 @@ from multiprocessing import Pool
 import numpy as np
 
 NAMES = ("pitch_set0", "speed_gain", "trunk_kp", "trunk_kd", "swing_world", "balance_gain",
-         "balance_rate_gain", "speed", "pd_scale", "penetration")
-LOWER = np.array([-0.1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.9, 0.5, 0.0])
-UPPER = np.array([0.15, 0.3, 1500.0, 150.0, 1.0, 5.0, 1.0, 1.6, 2.0, 0.006])
+         "balance_rate_gain", "speed", "pd_scale", "penetration", "placement_gain", "reset_rate",
+         "stride_exponent", "pitch_per_speed", "speed_integral_gain")
+LOWER = np.array([-0.25, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.8, 0.5, 0.0, -0.2, 0.0, 0.0, -0.3, 0.0])
+UPPER = np.array([0.15, 0.5, 2000.0, 200.0, 1.0, 8.0, 1.0, 1.8, 2.0, 0.008, 0.3, 10.0, 1.2, 0.3, 0.3])
 PD_BASE = {"kp": (1500.0, 1500.0, 1000.0), "kd": (60.0, 50.0, 30.0)}  # scaled by pd_scale
-TARGET_SPEED = 1.3
-DURATION_S = 10.0
-SPEED_SPREAD = (-0.15, 0.0, 0.15)
+TRAINING_SPEEDS = (0.75, 0.95, 1.15, 1.45, 1.65)
+TRAINING_PERTURBATIONS = tuple(range(1000, 1008))  # seeds
+TRAINING_PERTURBATION_FRACTION = 0.10
+TRAINING_PUSHES = ((12.0, 2.1), (-12.0, 2.4), (12.0, 2.6))  # (N s, onset s)
+SPEED_BAND_M_S = 0.05
 
 
 def overrides(x) -> dict:
     d = dict(zip(NAMES, (float(v) for v in x)))
-    return {"velocity": {"pitch_set0": d["pitch_set0"], "gain": d["speed_gain"]},
+    return {"velocity": {"pitch_set0": d["pitch_set0"], "gain": d["speed_gain"], "integral_gain": d["speed_integral_gain"]},
             "trunk": {"kp": d["trunk_kp"], "kd": d["trunk_kd"], "swing_world": d["swing_world"]},
             "balance": {"gain": d["balance_gain"], "rate_gain": d["balance_rate_gain"]},
             "initial": {"speed": d["speed"], "penetration": d["penetration"]},
-            "joints": {k: [v * d["pd_scale"] for v in base] for k, base in PD_BASE.items()}}
+            "joints": {k: [v * d["pd_scale"] for v in base] for k, base in PD_BASE.items()},
+            "placement": {"gain": d["placement_gain"]}, "phase_reset": {"rate": d["reset_rate"]},
+            "speed_scaling": {"stride_exponent": d["stride_exponent"], "pitch_per_speed": d["pitch_per_speed"]}}
 
 
-def _score(args) -> float:
-    from .walker import Walker, load_walk_settings
+def training_cases() -> list:
+    from .studies import Case
 
-    x, dv = args
-    x = np.array(x, dtype=float)
-    x[NAMES.index("speed")] += dv
+    cases = [Case()] * 3
+    cases += [Case(target_speed_m_s=v) for v in TRAINING_SPEEDS]
+    cases += [Case(perturbation_seed=s, perturbation_fraction=TRAINING_PERTURBATION_FRACTION)
+              for s in TRAINING_PERTURBATIONS]
+    cases += [Case(push_impulse_Ns=j, push_onset_s=t) for j, t in TRAINING_PUSHES]
+    return cases
+
+
+def walk_score(row: dict) -> float:
+    """One walk's score (module docstring). Speed counts where it was asked for: the default walk
+    and the speed cases (a perturbed or pushed gait may go at its own speed)."""
+    error = abs(row["speed_m_s"] - row["target_speed_m_s"]) if np.isfinite(row["speed_m_s"]) else 1.0
+    if "perturbation_seed" in row or "push_impulse_Ns" in row:
+        error = 0.0
+    faults = sum(row[k] for k in ("scuffs", "bounces", "stutters", "off_rhythm", "shuffles", "flights"))
+    clean = row["clean"] and error <= SPEED_BAND_M_S
+    score = row["steps"] / 10 + (1.0 if clean else 0.0) - 0.1 * min(faults, 5) - 4.0 * max(0.0, error - 0.03)
+    return score - human_likeness_penalty(row)
+
+
+def human_likeness_penalty(row: dict) -> float:
+    """Issue 9's loading targets, softly: 0.3 per body weight of first peak above 1.3 BW, 0.03 per
+    percentage point of double support below 15 % and of stance below 58 % (a walk without a
+    complete stride pays the most of each)."""
+    def value(key, worst):
+        v = row.get(key, float("nan"))
+        return v if np.isfinite(v) else worst
+
+    return (0.3 * max(0.0, value("first_peak_bw", 5.0) - 1.3) + 0.03 * max(0.0, 15.0 - value("double_support_pct", 0.0))
+            + 0.03 * max(0.0, 58.0 - value("stance_pct", 40.0)))
+
+
+def _walk(args) -> float:
+    from .studies import run_case
+    from .walker import load_walk_settings
+
+    x, case = args
     try:
-        r = Walker(load_walk_settings(overrides=overrides(x))).simulate(duration_s=DURATION_S)
+        row = run_case(case, load_walk_settings(overrides=overrides(x)))
     except (ValueError, ArithmeticError):
-        return -100.0
-    t = float(r.time_s[-1]) if len(r.time_s) else 0.0
-    if t < DURATION_S - 1e-6:
-        return t - DURATION_S
-    sides = [s for _, s in r.heel_strikes]
-    stutter = sum(a == b for a, b in zip(sides, sides[1:]))
-    return 10.0 - 5.0 * abs(r.speed_m_s() - TARGET_SPEED) - 0.5 * stutter
+        return -2.0
+    return walk_score(row)
 
 
-def robust_score(pool, x) -> float:
-    return float(np.mean(pool.map(_score, [(list(x), dv) for dv in SPEED_SPREAD])))
+def score(pool, x, cases=None) -> float:
+    cases = cases or training_cases()
+    return float(np.mean(pool.map(_walk, [(list(x), c) for c in cases])))
 
 
-def tune(seed: int = 2, samples: int = 600, iterations: int = 10, processes: int | None = None, progress=print) -> dict:
+def current_x() -> np.ndarray:
+    """The defaults of data/walk.toml as a point of the search (pd_scale from the hip's kp)."""
+    from .walker import load_walk_settings
+
+    s = load_walk_settings()
+    d = {"pitch_set0": s["velocity"]["pitch_set0"], "speed_gain": s["velocity"]["gain"], "trunk_kp": s["trunk"]["kp"],
+         "trunk_kd": s["trunk"]["kd"], "swing_world": s["trunk"]["swing_world"], "balance_gain": s["balance"]["gain"],
+         "balance_rate_gain": s["balance"]["rate_gain"], "speed": s["initial"]["speed"],
+         "pd_scale": s["joints"]["kp"][0] / PD_BASE["kp"][0], "penetration": s["initial"]["penetration"],
+         "placement_gain": s["placement"]["gain"], "reset_rate": s["phase_reset"]["rate"],
+         "stride_exponent": s["speed_scaling"]["stride_exponent"], "pitch_per_speed": s["speed_scaling"]["pitch_per_speed"],
+         "speed_integral_gain": s["velocity"]["integral_gain"]}
+    return np.array([d[n] for n in NAMES])
+
+
+# The start of the CMA-ES search: the defaults that the compass search of `gaitsim tune-walk --seed 2
+# --samples 600 --iterations 10` had found for the loose step count (walk.toml until issue 9), with the
+# mechanisms added since switched off. Written out, so that the search does not depend on walk.toml.
+START = {"pitch_set0": -0.1, "speed_gain": 0.126725, "trunk_kp": 1243.6, "trunk_kd": 150.0, "swing_world": 0.24884,
+         "balance_gain": 4.4847, "balance_rate_gain": 0.0, "speed": 1.44048, "pd_scale": 0.736134,
+         "penetration": 0.00533447, "placement_gain": 0.0, "reset_rate": 0.0, "stride_exponent": 0.6,
+         "pitch_per_speed": 0.0, "speed_integral_gain": 0.0}
+
+
+def _scores(pool, X, cases) -> list[float]:
+    """The scores of the candidates X, all their walks in one parallel pass (order kept: same seed, same result)."""
+    jobs = [(list(x), c) for x in X for c in cases]
+    per_walk = np.array(pool.map(_walk, jobs, chunksize=max(1, len(jobs) // 64))).reshape(len(X), len(cases))
+    return per_walk.mean(axis=1).tolist()
+
+
+def tune_cma(seed: int = 1, generations: int = 40, popsize: int = 12, sigma: float = 0.1,
+             processes: int | None = None, progress=print) -> dict:
+    """CMA-ES (Hansen's `cma` package) over the box scaled to [0, 1], from START; the best candidate
+    seen. Same seed, same result."""
+    import cma
+
+    span = UPPER - LOWER
+    z0 = np.clip((np.array([START[n] for n in NAMES]) - LOWER) / span, 0.0, 1.0)
+    es = cma.CMAEvolutionStrategy(z0, sigma, {"bounds": [0.0, 1.0], "popsize": popsize, "seed": seed + 1,
+                                              "verbose": -9})  # cma's seed 0 would mean "random"
+    cases = training_cases()
+    best_x, best_f = None, -np.inf
+    with Pool(processes) as pool:
+        for gen in range(generations):
+            Z = es.ask()
+            X = [LOWER + span * np.asarray(z) for z in Z]
+            f = _scores(pool, X, cases)
+            es.tell(Z, [-v for v in f])
+            k = int(np.argmax(f))
+            if f[k] > best_f:
+                best_x, best_f = X[k].copy(), float(f[k])
+            progress(f"CMA-ES generation {gen + 1}/{generations}: best of generation {f[k]:.3f}, best so far "
+                     f"{best_f:.3f} (of at most 2)")
+    return {"score": best_f, "x": dict(zip(NAMES, best_x.tolist())), "overrides": overrides(best_x)}
+
+
+def tune(seed: int = 2, samples: int = 600, iterations: int = 10, processes: int | None = None, progress=print,
+         start_from_defaults: bool = True) -> dict:
+    """Random search (the defaults among the candidates when start_from_defaults), then a compass
+    search from the best; returns the score, the point and its settings overrides."""
     rng = np.random.default_rng(seed)
     X = LOWER + (UPPER - LOWER) * rng.random((samples, len(NAMES)))
+    if start_from_defaults:
+        X = np.vstack([current_x(), X])
+    cases = training_cases()
     with Pool(processes) as pool:
-        first = pool.map(_score, [(list(x), 0.0) for x in X])
-        x = X[int(np.argmax(first))].copy()
-        f = robust_score(pool, x)
-        progress(f"random search: {sum(v >= 0 for v in first)} of {samples} walked {DURATION_S:g} s; "
-                 f"best robust score {f:.3f}")
+        # A cheap first pass on the default walk alone: only candidates that walk it get the whole set.
+        first = pool.map(_walk, [(list(x), cases[0]) for x in X])
+        order = np.argsort(first)[::-1][:max(8, len(X) // 20)]
+        full = [score(pool, X[i], cases) for i in order]
+        best = int(order[int(np.argmax(full))])
+        x, f = X[best].copy(), float(max(full))
+        progress(f"random search: {sum(v >= 1.5 for v in first)} of {len(X)} walked the default cleanly; "
+                 f"best score {f:.3f} (of at most 2)")
         step = (UPPER - LOWER) * 0.1
         for it in range(iterations):
             improved = False
@@ -71,7 +183,7 @@ def tune(seed: int = 2, samples: int = 600, iterations: int = 10, processes: int
                 for sign in (1, -1):
                     trial = x.copy()
                     trial[i] = np.clip(trial[i] + sign * step[i], LOWER[i], UPPER[i])
-                    ft = robust_score(pool, trial)
+                    ft = score(pool, trial, cases)
                     if ft > f + 1e-9:
                         x, f, improved = trial, ft, True
                         break

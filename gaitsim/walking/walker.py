@@ -18,6 +18,7 @@ from .. import _sim
 from ..core.contact import ContactSystem, load_settings
 from ..core.model import load_model
 from ..core.tomlfiles import finite_number, overlay, read_toml
+from .steps import GaitEvents, StepRules, add_clearances, classify, contacts, is_clean
 from .trajectories import JOINTS, Trajectories, load_trajectories
 
 DEFAULTS_FILE = Path(__file__).resolve().parent.parent / "data" / "walk.toml"
@@ -58,10 +59,18 @@ def _check(settings: dict, where: str) -> None:
     for key in ("speed_target", "pitch_set0", "gain", "pitch_set_min", "pitch_set_max"):
         num("velocity", key)
     num("velocity", "tau", positive=True)
+    num("velocity", "integral_gain")
     if settings["velocity"]["pitch_set_min"] > settings["velocity"]["pitch_set_max"]:
         raise WalkSettingsError(f"{where}: field 'velocity.pitch_set_min' exceeds 'velocity.pitch_set_max'")
     for key in ("kp", "kd"):
         num("trunk", key, nonneg=True)
+    num("placement", "gain")
+    num("phase_reset", "rate", nonneg=True)
+    num("speed_scaling", "stride_exponent", nonneg=True)
+    num("speed_scaling", "pitch_per_speed")
+    num("phase_reset", "window", nonneg=True)
+    if not settings["phase_reset"]["window"] < 1:
+        raise WalkSettingsError(f"{where}: field 'phase_reset.window' must be a phase below 1")
     num("trunk", "swing_world", nonneg=True)
     num("fall", "hip_min", positive=True)
     num("fall", "pitch_limit", positive=True)
@@ -76,6 +85,14 @@ def _check(settings: dict, where: str) -> None:
         num("integration", key, nonneg=True)
     num("integration", "jacobian_max_age", positive=True)
     num("integration", "h_event", nonneg=True)
+    for key in ("body_mass_kg", "height_m"):
+        num("subject", key, positive=True)
+    for key in ("min_swing_s", "min_stance_s", "min_clearance_m", "max_flight_s"):
+        num("steps", key, nonneg=True)
+    st = settings["steps"]["step_time_s"]
+    if not (isinstance(st, list) and len(st) == 2 and all(_non_negative_number(v) for v in st) and st[0] < st[1]):
+        raise WalkSettingsError(f"{where}: field 'steps.step_time_s' must be [shortest, longest] seconds, "
+                                f"0 <= shortest < longest, got {st!r}")
     if settings["contact"]["normal"] not in ("impact", "volumetric"):
         raise WalkSettingsError(f"{where}: field 'contact.normal' must be 'impact' or 'volumetric'")
     if settings["contact"]["friction"] not in ("none", "coulomb", "bristle"):
@@ -105,18 +122,36 @@ class WalkResult:
     pitch_set: np.ndarray           # rad forward
     grf: dict                       # per side: fx, fy (N), cop_x (m)
     compression_mm: dict            # per contact sphere (n,)
-    heel_strikes: list              # (time, side)
-    toe_offs: list                  # (time, side)
+    gait: GaitEvents                # steps (alternating heel strikes), toe-offs and faults (steps.py)
     fell: bool
     fall_reason: str
     stats: dict
     body_mass_kg: float
+    steps_requested: int | None = None  # None: a walk of a set duration
     wall_s: float = 0.0
     notes: list = field(default_factory=list)
+    push: object = None             # the Push applied, if any
+
+    @property
+    def heel_strikes(self) -> list:
+        """The steps: (time, side) of alternating heel strikes (scuffs, bounces, stutters not among them)."""
+        return self.gait.steps
+
+    @property
+    def toe_offs(self) -> list:
+        return self.gait.toe_offs
 
     @property
     def steps(self) -> int:
-        return len(self.heel_strikes)
+        return len(self.gait.steps)
+
+    @property
+    def clean(self) -> bool:
+        """No fall, the steps asked for, and no scuff, bounce, stutter, off-rhythm step or shuffle."""
+        return is_clean(self.gait, self.fell, self.steps_requested)[0]
+
+    def not_clean_because(self) -> list[str]:
+        return is_clean(self.gait, self.fell, self.steps_requested)[1]
 
     def distance_m(self) -> float:
         return float(self.states[-1, 0] - self.states[0, 0])
@@ -124,6 +159,35 @@ class WalkResult:
     def speed_m_s(self) -> float:
         d = self.time_s[-1] - self.time_s[0]
         return self.distance_m() / d if d > 0 else float("nan")
+
+
+@dataclass(frozen=True)
+class Push:
+    """A push on the trunk (the HAT's centre of mass): a half-sine force pulse starting at onset_s,
+    lasting duration_s, carrying impulse_Ns (N s) horizontally: > 0 forward, < 0 backward. Pulses
+    of 0.1-0.2 s at the pelvis or trunk are the usual perturbation of push-recovery experiments."""
+    impulse_Ns: float
+    onset_s: float
+    duration_s: float = 0.1
+
+    def __post_init__(self):
+        for name in ("impulse_Ns", "onset_s", "duration_s"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) or not math.isfinite(v):
+                raise ValueError(f"Push: {name} must be a finite number, got {v!r}")
+        if self.onset_s < 0 or not 0.005 <= self.duration_s <= 2.0:
+            raise ValueError(f"Push: onset_s must be >= 0 and duration_s 0.005-2 s, got {self.onset_s}, {self.duration_s}")
+        if abs(self.impulse_Ns) > 1000:
+            raise ValueError(f"Push: |impulse_Ns| at most 1000 N s (a car, not a push), got {self.impulse_Ns}")
+
+    @property
+    def peak_force_N(self) -> float:
+        return math.pi * self.impulse_Ns / (2.0 * self.duration_s)  # impulse of a half sine: 2 F d / pi
+
+    def force_N(self, t) -> np.ndarray:
+        t = np.asarray(t, dtype=float)
+        inside = (t > self.onset_s) & (t < self.onset_s + self.duration_s)
+        return np.where(inside, self.peak_force_N * np.sin(np.pi * (t - self.onset_s) / self.duration_s), 0.0)
 
 
 class Walker:
@@ -134,15 +198,32 @@ class Walker:
     and each C run has its own copy of the controller (see gaitsim._sim.Walk)."""
 
     def __init__(self, settings: dict | None = None, trajectories: Trajectories | None = None, params=None,
-                 contact_settings: dict | None = None):
-        self.settings = copy.deepcopy(settings) if settings is not None else load_walk_settings()
-        self.traj = trajectories or load_trajectories()
+                 contact_settings: dict | None = None, speed_m_s: float | None = None):
+        """settings are those of the subject in their [subject] table (data/walk.toml: the 75 kg,
+        1.8 m subject the defaults were tuned for); `params` of another subject (a different body
+        mass or leg length) scale them by dynamic similarity (subject.py), so any subject walks at
+        their Froude-similar speed, or at `speed_m_s` when given (period and stride by subject.for_speed)."""
+        from .subject import for_speed, scale_settings
+
+        settings = copy.deepcopy(settings) if settings is not None else load_walk_settings()
+        traj = trajectories or load_trajectories()
         self.model = load_model("gait2d")
         m = self.model
         self.params = m.default_parameters() if params is None else params
-        c = self.settings["contact"]
-        self.system = ContactSystem(m, self.params, c["normal"], c["friction"], contact_settings or load_settings(),
-                                    passive_joints=False)
+        contact_settings = contact_settings or load_settings()
+        c = settings["contact"]
+        self.mass_ratio, self.size_ratio = self._subject_ratios(settings)
+        if abs(self.mass_ratio - 1) > 1e-9 or abs(self.size_ratio - 1) > 1e-9:
+            exponent = 2.0 if c["normal"] == "volumetric" else float(contact_settings["impact"]["e"])
+            ref = settings["subject"]
+            settings = scale_settings(settings, ref["body_mass_kg"] * self.mass_ratio,
+                                      ref["height_m"] * self.size_ratio, exponent)
+            traj = _with_period(traj, traj.period_s * math.sqrt(self.size_ratio))
+        self.preferred_speed_m_s = float(settings["velocity"]["speed_target"])
+        if speed_m_s is not None:
+            settings, traj = for_speed(settings, traj, speed_m_s, self.preferred_speed_m_s)
+        self.settings, self.traj = settings, traj
+        self.system = ContactSystem(m, self.params, c["normal"], c["friction"], contact_settings, passive_joints=False)
         fourier = np.array([self.traj.series[j].vector() for j in JOINTS])
         names = [f"{j}_{s}" for s in SIDES for j in JOINTS]
         joint_q = [m.coordinate_names.index(n) for n in names]
@@ -157,17 +238,32 @@ class Walker:
         ctrl = {"period": self.traj.period_s, "kp": j["kp"], "kd": j["kd"], "tau_max": j["tau_max"],
                 "balance_gain": b["gain"], "balance_rate_gain": b["rate_gain"], "rate_min": b["rate_min"],
                 "rate_max": b["rate_max"], "pitch_set0": v["pitch_set0"], "pitch_set_min": v["pitch_set_min"],
-                "pitch_set_max": v["pitch_set_max"], "speed_target": v["speed_target"], "speed_gain": v["gain"],
+                "pitch_set_max": v["pitch_set_max"], "speed_target": v["speed_target"], "speed_gain": v["gain"], "speed_igain": v["integral_gain"],
                 "speed_tau": v["tau"], "hip_min": f["hip_min"], "pitch_limit": f["pitch_limit"],
                 "trunk_kp": self.settings["trunk"]["kp"], "trunk_kd": self.settings["trunk"]["kd"],
-                "swing_world": self.settings["trunk"]["swing_world"]}
+                "swing_world": self.settings["trunk"]["swing_world"],
+                "placement_gain": self.settings["placement"]["gain"],
+                "strike_window": self.settings["phase_reset"]["window"], "strike_rate": self.settings["phase_reset"]["rate"]}
         contact_side = [0 if c.endswith("_r") else 1 for c in m.contact_names]
         self.kernel = _sim.Walk(self.system.kernel, fourier, joint_q, joint_input,
                                 m.coordinate_names.index("trunk_pitch"), m.nq + m.coordinate_names.index("hip_x"),
-                                m.coordinate_names.index("hip_y"), watch, contact_side, ctrl)
+                                m.coordinate_names.index("hip_y"), watch, contact_side, ctrl,
+                                m.input_names.index("ext_hat_fx"))
         self.joint_names = tuple(names)
         self.watch = tuple(self.settings["fall"]["watch"])
-        self.state_names = self.system.state_names + ("phase", "speed_estimate")
+        self.state_names = self.system.state_names + ("phase", "speed_estimate", "speed_error_integral")
+        self.phase_index = self.state_names.index("phase")
+        self.step_rules = StepRules.from_settings(self.settings)
+
+    def _subject_ratios(self, settings: dict) -> tuple[float, float]:
+        """(mass, size) of self.params against the settings' subject; size by leg length (thigh +
+        shank), the length that sets a walker's Froude number."""
+        ref = self.model.default_parameters(settings["subject"]["body_mass_kg"], settings["subject"]["height_m"])
+
+        def leg(p):
+            return p["l_thigh_r"] + p["l_shank_r"] + p["l_thigh_l"] + p["l_shank_l"]
+
+        return self.model.body_mass(self.params) / self.model.body_mass(ref), leg(self.params) / leg(ref)
 
     def event_names(self) -> list[str]:
         return ([f"clearance {c}" for c in self.model.contact_names] + ["hip below hip_min", "HAT pitch beyond its limit"]
@@ -204,21 +300,24 @@ class Walker:
         x[m.coordinate_names.index("hip_y")] -= m.sphere_clearances(x, self.params).min() + ini["penetration"]
         y = np.zeros(self.kernel.ny)
         y[:m.nx] = x
-        y[-1] = ini["speed"]  # speed estimate; phase 0
+        y[self.state_names.index("speed_estimate")] = ini["speed"]  # phase 0, no speed error yet
         return y
 
-    def simulate(self, steps: int = 10, duration_s: float | None = None, y0=None, dt_out: float = 0.005) -> WalkResult:
+    def simulate(self, steps: int = 10, duration_s: float | None = None, y0=None, dt_out: float = 0.005,
+                 push: Push | None = None) -> WalkResult:
         """Walk until `steps` heel strikes after the start (or for `duration_s`), or a fall.
 
-        A walk of so many steps stops at the phase where its last heel strike is due (steps / 2
-        cycles after the starting phase, plus a tenth); if that strike has not come yet, it goes on
+        Steps are counted strictly (steps.py: alternating heel strikes; scuffs, bounces and stutters
+        are counted apart). A walk of so many steps stops at the phase where its last heel strike is
+        due and confirmed (steps / 2 cycles after the starting phase, plus a fifth); if that strike
+        has not come yet, it goes on
         half a cycle at a time, for at most 2 `steps` periods in all, so no time is spent past the
         last step.
 
         Refused with a ValueError naming the argument: steps not a whole number >= 1; dt_out or
         duration_s not positive and finite (duration_s must exceed dt_out; dt_out at most 0.05 s); y0 not a finite state
         of the walk (state_names); more than gaitsim._sim.MAX_OUTPUT_ROWS output rows (a dt_out
-        too fine for the walk: refused, not truncated). The settings' integration.max_wall_s caps
+        too fine for the walk: refused, not truncated); push not a Push. The settings' integration.max_wall_s caps
         the whole walk, continuations included (0: gaitsim._sim.DEFAULT_MAX_WALL_S)."""
         import time
 
@@ -233,6 +332,9 @@ class Walker:
             duration_s = _sim.positive("duration_s", duration_s)
             if not duration_s > dt_out:
                 raise ValueError(f"duration_s must exceed dt_out ({dt_out} s), got {duration_s!r}")
+        if push is not None and not isinstance(push, Push):
+            raise ValueError(f"push must be a gaitsim.walking.walker.Push, got {type(push).__name__}")
+        pulse = None if push is None else (push.onset_s, push.duration_s, push.peak_force_N, 0.0)
         m = self.model
         y = self.initial_state() if y0 is None else _sim.state_vector("y0", y0, self.state_names)
         y_start = y.copy()
@@ -247,7 +349,8 @@ class Walker:
         if n_rows > _sim.MAX_OUTPUT_ROWS:
             raise ValueError(f"dt_out = {dt_out:g} s over the walk's {t_max:g} s would be {n_rows} output rows, more "
                              f"than the {_sim.MAX_OUTPUT_ROWS} allowed: use a coarser dt_out")
-        phase_stop = 1e300 if duration_s is not None else float(y[-2]) + steps / 2 + 0.1
+        # A fifth of a cycle past the last strike's phase: time for that stance to outlast a scuff.
+        phase_stop = 1e300 if duration_s is not None else float(y[self.phase_index]) + steps / 2 + 0.2
         wall_budget = ig["max_wall_s"] or _sim.DEFAULT_MAX_WALL_S
         t0_wall = time.perf_counter()
         t_start, times, rows, events = 0.0, [], [], [[], [], []]
@@ -259,7 +362,7 @@ class Walker:
             Y, stats, (ev_t, ev_i, ev_d) = self.kernel.integrate(
                 t_start, y, t_out, rtol=ig["rtol"], atol=ig["atol"], h_max=ig["h_max"],
                 max_wall_s=max(wall_left, 1e-9), terminal=terminal, jacobian_max_age=ig["jacobian_max_age"],
-                h_event=ig["h_event"], phase_stop=phase_stop)
+                h_event=ig["h_event"], phase_stop=phase_stop, push=pulse)
             if stats["status"] == 5:  # the C knows only what was left of the budget: name the budget
                 stats["message"] = (f"wall-time limit ({wall_budget:g} s for the walk) reached at "
                                     f"t = {stats['t_reached']:.3f} s")
@@ -272,7 +375,8 @@ class Walker:
             for store, new in zip(events, (ev_t, ev_i, ev_d)):
                 store.extend(new.tolist())
             stopped_by_phase = stats["status"] == 8 and stats["stop_event"] == phase_event
-            strikes, _ = _steps(m.contact_names, *events, y_start, self.system)
+            t_data = float(t_out[n - 1]) if n else t_start
+            strikes = self._gait(events, y_start, t_data, y0 is None).steps
             if not stopped_by_phase or len(strikes) >= steps or n == 0 or t_out[n - 1] >= t_max - 1e-9:
                 break
             if time.perf_counter() - t0_wall >= wall_budget:
@@ -296,20 +400,26 @@ class Walker:
         elif stats["status"] not in (0, 8):
             fell = True
             reason = f"integration failed: {stats['message']}"
-        keep_events = ev_i != phase_event if len(ev_i) else np.zeros(0, dtype=bool)
-        heel_strikes, toe_offs = _steps(m.contact_names, ev_t[keep_events], ev_i[keep_events], ev_d[keep_events],
-                                        y_start, self.system)
         t = np.concatenate(times)
         Y = np.concatenate(rows)
         t_cut = t[-1] if len(t) else 0.0
-        if not fell and duration_s is None and len(heel_strikes) >= steps:
-            t_cut = heel_strikes[steps - 1][0]
-        heel_strikes = [h for h in heel_strikes if h[0] <= t_cut + 1e-12]
-        toe_offs = [h for h in toe_offs if h[0] <= t_cut + 1e-12]
+        gait = self._gait(events, y_start, t_cut, y0 is None)
+        if not fell and duration_s is None and len(gait.steps) >= steps:
+            t_cut = gait.steps[steps - 1][0]
         keep = t <= t_cut + 1e-12
-        return self._result(t[keep], Y[keep], heel_strikes, toe_offs, fell, reason, stats, wall)
+        result = self._result(t[keep], Y[keep], gait.cut(t_cut), fell, reason, stats, wall,
+                              None if duration_s is not None else steps)
+        result.push = push
+        return result
 
-    def _result(self, t, Y, heel_strikes, toe_offs, fell, reason, stats, wall) -> WalkResult:
+    def _gait(self, events, y_start, t_end: float, from_heel_strike: bool) -> GaitEvents:
+        """The strict step count of the contact events so far (the phase-stop events are ignored)."""
+        touching0 = self.system.clearance(y_start[:self.system.ny]) < 0
+        stays = contacts(self.model.contact_names, *events, touching0)
+        # The default start is the right heel strike at phase 0, so the first step is the left foot's.
+        return classify(stays, t_end, self.step_rules, "r" if from_heel_strike else None)
+
+    def _result(self, t, Y, gait, fell, reason, stats, wall, steps_requested) -> WalkResult:
         m = self.model
         tau, rate, pset = self.kernel.control(Y)
         system_states = Y[:, :self.system.ny]
@@ -317,27 +427,14 @@ class Walker:
         grf = {s: self.system.ground_reaction(system_states, out, [c for c in m.contact_names if c.endswith(f"_{s}")],
                                               min_load_n=1.0) for s in SIDES}
         comp = {c: 1e3 * np.maximum(out["penetration"][:, i], 0.0) for i, c in enumerate(m.contact_names)}
-        return WalkResult(t, Y, self.state_names, tau, rate, pset, grf, comp, heel_strikes, toe_offs, fell, reason,
-                          stats, m.body_mass(self.params), wall)
+        foot_clearance = {s: -np.max(out["penetration"][:, [i for i, c in enumerate(m.contact_names)
+                                                            if c.endswith(f"_{s}")]], axis=1) for s in SIDES}
+        add_clearances(gait, t, foot_clearance, self.step_rules)
+        return WalkResult(t, Y, self.state_names, tau, rate, pset, grf, comp, gait, fell, reason,
+                          stats, m.body_mass(self.params), steps_requested, wall)
 
 
-def _steps(contact_names, ev_t, ev_i, ev_d, y0, system):
-    """Heel strikes (a foot touching down after being fully off the floor) and toe-offs (a foot
-    leaving the floor entirely), from the contact events; (time, side) each."""
-    touching = {i: system.clearance(y0[:system.ny])[i] < 0 for i in range(len(contact_names))}
-    foot = {s: [i for i, c in enumerate(contact_names) if c.endswith(f"_{s}")] for s in SIDES}
-    down = {s: any(touching[i] for i in foot[s]) for s in SIDES}
-    strikes, offs = [], []
-    for t, k, d in zip(ev_t, ev_i, ev_d):
-        k = int(k)
-        if k >= len(contact_names):
-            continue
-        touching[k] = d < 0
-        for s in SIDES:
-            now = any(touching[i] for i in foot[s])
-            if now and not down[s]:
-                strikes.append((float(t), s))
-            elif down[s] and not now:
-                offs.append((float(t), s))
-            down[s] = now
-    return strikes, offs
+def _with_period(traj: Trajectories, period_s: float) -> Trajectories:
+    from dataclasses import replace
+
+    return replace(traj, period_s=float(period_s))

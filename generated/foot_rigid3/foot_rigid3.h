@@ -21,7 +21,7 @@
 #define FOOT_RIGID3_X_ANKLE_Y_RATE 4
 #define FOOT_RIGID3_X_FOOT_ANGLE_RATE 5
 
-/* Inputs: joint torques, then per contact fx, fy (at the sphere centre) and mz. */
+/* Inputs, segment by segment: external forces (fx, fy at the COM), joint torques, then per contact fx, fy (at the sphere centre) and mz. */
 #define FOOT_RIGID3_IN_HEEL_FX 0
 #define FOOT_RIGID3_IN_HEEL_FY 1
 #define FOOT_RIGID3_IN_HEEL_MZ 2

@@ -23,7 +23,7 @@
 #define FOOT_TOE_X_FOOT_ANGLE_RATE 6
 #define FOOT_TOE_X_MTP_RATE 7
 
-/* Inputs: joint torques, then per contact fx, fy (at the sphere centre) and mz. */
+/* Inputs, segment by segment: external forces (fx, fy at the COM), joint torques, then per contact fx, fy (at the sphere centre) and mz. */
 #define FOOT_TOE_IN_HEEL_FX 0
 #define FOOT_TOE_IN_HEEL_FY 1
 #define FOOT_TOE_IN_HEEL_MZ 2

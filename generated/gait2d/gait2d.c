@@ -60,24 +60,26 @@ void gait2d_dynamics(const double *x, const double *inputs, const double *p,
     const double heel_l_y = p[43];
     const double metatarsal_l_x = p[45];
     const double metatarsal_l_y = p[46];
-    const double tau_hip_r = inputs[0];
-    const double tau_knee_r = inputs[1];
-    const double tau_ankle_r = inputs[2];
-    const double heel_r_fx = inputs[3];
-    const double heel_r_fy = inputs[4];
-    const double heel_r_mz = inputs[5];
-    const double metatarsal_r_fx = inputs[6];
-    const double metatarsal_r_fy = inputs[7];
-    const double metatarsal_r_mz = inputs[8];
-    const double tau_hip_l = inputs[9];
-    const double tau_knee_l = inputs[10];
-    const double tau_ankle_l = inputs[11];
-    const double heel_l_fx = inputs[12];
-    const double heel_l_fy = inputs[13];
-    const double heel_l_mz = inputs[14];
-    const double metatarsal_l_fx = inputs[15];
-    const double metatarsal_l_fy = inputs[16];
-    const double metatarsal_l_mz = inputs[17];
+    const double ext_hat_fx = inputs[0];
+    const double ext_hat_fy = inputs[1];
+    const double tau_hip_r = inputs[2];
+    const double tau_knee_r = inputs[3];
+    const double tau_ankle_r = inputs[4];
+    const double heel_r_fx = inputs[5];
+    const double heel_r_fy = inputs[6];
+    const double heel_r_mz = inputs[7];
+    const double metatarsal_r_fx = inputs[8];
+    const double metatarsal_r_fy = inputs[9];
+    const double metatarsal_r_mz = inputs[10];
+    const double tau_hip_l = inputs[11];
+    const double tau_knee_l = inputs[12];
+    const double tau_ankle_l = inputs[13];
+    const double heel_l_fx = inputs[14];
+    const double heel_l_fy = inputs[15];
+    const double heel_l_mz = inputs[16];
+    const double metatarsal_l_fx = inputs[17];
+    const double metatarsal_l_fy = inputs[18];
+    const double metatarsal_l_mz = inputs[19];
     const double w0 = m_foot_l + m_foot_r + m_hat + m_shank_l + m_shank_r + m_thigh_l + m_thigh_r;
     const double w1 = sin(trunk_pitch);
     const double w2 = com_x_hat*w1;
@@ -358,9 +360,9 @@ void gait2d_dynamics(const double *x, const double *inputs, const double *p,
     mass_matrix[70] = m_foot_l*(w131 + w133) + m_shank_l*w137 + w139;
     mass_matrix[71] = I_foot_l + m_foot_l*w131;
     mass_matrix[80] = I_foot_l + m_foot_l*w130;
-    forcing[0] = com_y_thigh_l*w148*w41 + com_y_thigh_r*w151*w8 + heel_l_fx + heel_r_fx + metatarsal_l_fx + metatarsal_r_fx + w145*w71 - w145*w72 + w148*w89 + w151*w73 - w152*w153 - w153*w154 - w155*w156 - w156*w157 + w161*w50 + w165*w17 + w166*w53 + w167*w20 - w169*w53 - w171*w20 + w174*w63 + w177*w30 + w178*w67 + w179*w34;
-    forcing[1] = com_x_thigh_l*w148*w40 + com_x_thigh_r*w151*w7 + heel_l_fy + heel_r_fy + metatarsal_l_fy + metatarsal_r_fy + w10*w151 + w100*w178 - w11*w155 - w11*w157 + w145*w2 + w145*w4 + w148*w43 - w152*w44 - w154*w44 + w161*w92 + w165*w76 + w166*w94 + w167*w78 - w169*w94 - w171*w78 + w174*w98 + w177*w82 + w179*w84 - w180 - w181 - w182 - w183 - w184 - w185 - w186;
-    forcing[2] = -w182*w71 + w182*w72 + w210 + w234;
+    forcing[0] = com_y_thigh_l*w148*w41 + com_y_thigh_r*w151*w8 + ext_hat_fx + heel_l_fx + heel_r_fx + metatarsal_l_fx + metatarsal_r_fx + w145*w71 - w145*w72 + w148*w89 + w151*w73 - w152*w153 - w153*w154 - w155*w156 - w156*w157 + w161*w50 + w165*w17 + w166*w53 + w167*w20 - w169*w53 - w171*w20 + w174*w63 + w177*w30 + w178*w67 + w179*w34;
+    forcing[1] = com_x_thigh_l*w148*w40 + com_x_thigh_r*w151*w7 + ext_hat_fy + heel_l_fy + heel_r_fy + metatarsal_l_fy + metatarsal_r_fy + w10*w151 + w100*w178 - w11*w155 - w11*w157 + w145*w2 + w145*w4 + w148*w43 - w152*w44 - w154*w44 + w161*w92 + w165*w76 + w166*w94 + w167*w78 - w169*w94 - w171*w78 + w174*w98 + w177*w82 + w179*w84 - w180 - w181 - w182 - w183 - w184 - w185 - w186;
+    forcing[2] = com_x_hat*(-ext_hat_fx*w1 + ext_hat_fy*w3) - com_y_hat*(ext_hat_fx*w3 + ext_hat_fy*w1) - w182*w71 + w182*w72 + w210 + w234;
     forcing[3] = tau_hip_r + w210;
     forcing[4] = com_x_foot_r*l_shank_r*m_foot_r*w175*w23 + com_y_foot_r*g*m_foot_r*w82 + com_y_shank_r*g*m_shank_r*w76 + heel_r_mz + heel_r_x*w202 + l_shank_r*w187 + l_shank_r*w188 + metatarsal_r_mz + metatarsal_r_x*w203 + tau_knee_r - w189 - w190 - w193 - w200 - w201 - w204 - w205 - w206 - w207 - w208;
     forcing[5] = tau_ankle_r + w209;
@@ -1331,6 +1333,16 @@ const char *gait2d_metadata(void)
     " },\n"
     " \"description\": \"planar 7-segment 9-dof gait model (HAT, thighs, shanks, rigid feet)\",\n"
     " \"inputs\": [\n"
+    "  {\n"
+    "   \"description\": \"external force on hat, x, applied at its centre of mass\",\n"
+    "   \"name\": \"ext_hat_fx\",\n"
+    "   \"unit\": \"N\"\n"
+    "  },\n"
+    "  {\n"
+    "   \"description\": \"external force on hat, y, applied at its centre of mass\",\n"
+    "   \"name\": \"ext_hat_fy\",\n"
+    "   \"unit\": \"N\"\n"
+    "  },\n"
     "  {\n"
     "   \"description\": \"hip_r joint torque on thigh_r (+ccw), reaction on hat\",\n"
     "   \"name\": \"tau_hip_r\",\n"

@@ -7,7 +7,7 @@
 
 #define GAIT2D_NQ 9
 #define GAIT2D_NX 18
-#define GAIT2D_NINPUT 18
+#define GAIT2D_NINPUT 20
 #define GAIT2D_NPARAM 48
 #define GAIT2D_NCONTACT 4
 #define GAIT2D_NPOINT 11
@@ -33,25 +33,27 @@
 #define GAIT2D_X_KNEE_L_RATE 16
 #define GAIT2D_X_ANKLE_L_RATE 17
 
-/* Inputs: joint torques, then per contact fx, fy (at the sphere centre) and mz. */
-#define GAIT2D_IN_TAU_HIP_R 0
-#define GAIT2D_IN_TAU_KNEE_R 1
-#define GAIT2D_IN_TAU_ANKLE_R 2
-#define GAIT2D_IN_HEEL_R_FX 3
-#define GAIT2D_IN_HEEL_R_FY 4
-#define GAIT2D_IN_HEEL_R_MZ 5
-#define GAIT2D_IN_METATARSAL_R_FX 6
-#define GAIT2D_IN_METATARSAL_R_FY 7
-#define GAIT2D_IN_METATARSAL_R_MZ 8
-#define GAIT2D_IN_TAU_HIP_L 9
-#define GAIT2D_IN_TAU_KNEE_L 10
-#define GAIT2D_IN_TAU_ANKLE_L 11
-#define GAIT2D_IN_HEEL_L_FX 12
-#define GAIT2D_IN_HEEL_L_FY 13
-#define GAIT2D_IN_HEEL_L_MZ 14
-#define GAIT2D_IN_METATARSAL_L_FX 15
-#define GAIT2D_IN_METATARSAL_L_FY 16
-#define GAIT2D_IN_METATARSAL_L_MZ 17
+/* Inputs, segment by segment: external forces (fx, fy at the COM), joint torques, then per contact fx, fy (at the sphere centre) and mz. */
+#define GAIT2D_IN_EXT_HAT_FX 0
+#define GAIT2D_IN_EXT_HAT_FY 1
+#define GAIT2D_IN_TAU_HIP_R 2
+#define GAIT2D_IN_TAU_KNEE_R 3
+#define GAIT2D_IN_TAU_ANKLE_R 4
+#define GAIT2D_IN_HEEL_R_FX 5
+#define GAIT2D_IN_HEEL_R_FY 6
+#define GAIT2D_IN_HEEL_R_MZ 7
+#define GAIT2D_IN_METATARSAL_R_FX 8
+#define GAIT2D_IN_METATARSAL_R_FY 9
+#define GAIT2D_IN_METATARSAL_R_MZ 10
+#define GAIT2D_IN_TAU_HIP_L 11
+#define GAIT2D_IN_TAU_KNEE_L 12
+#define GAIT2D_IN_TAU_ANKLE_L 13
+#define GAIT2D_IN_HEEL_L_FX 14
+#define GAIT2D_IN_HEEL_L_FY 15
+#define GAIT2D_IN_HEEL_L_MZ 16
+#define GAIT2D_IN_METATARSAL_L_FX 17
+#define GAIT2D_IN_METATARSAL_L_FY 18
+#define GAIT2D_IN_METATARSAL_L_MZ 19
 
 /* Parameters p. */
 #define GAIT2D_P_G 0

@@ -1,0 +1,262 @@
+"""Walking studies: how far the default walk carries, counted strictly (steps.py).
+
+`gaitsim study subjects|speeds|pushes|perturb` each runs a set of ten-step walks (cases) in
+parallel, prints a table (or `--json`: `cases`, each with its inputs, `clean`, `fell`, `scuffs`,
+`speed_m_s` and the other faults, and `clean_fraction`), and writes the cases and a figure into
+--out:
+
+- subjects: a grid of body masses x heights, each at its Froude-similar preferred speed (subject.py);
+- speeds: target speeds, with the achieved mean speed (a case tracks when within 0.05 m/s);
+- pushes: half-sine pushes on the trunk of several impulses, forward and backward, at several
+  phases of a stride (after the fourth step), with the recovery of speed and pitch drawn;
+- perturb: every Fourier coefficient of the joint trajectories scaled by 1 + U(-f, f), a fixed seed.
+"""
+from __future__ import annotations
+
+import copy
+import math
+import sys
+from dataclasses import dataclass
+from multiprocessing import Pool
+
+import numpy as np
+
+SPEED_TOLERANCE_M_S = 0.05  # issue 9: tracked when the mean speed is within this of the target
+PUSH_AFTER_STEP = 4         # pushes land in the stride that begins at this step's heel strike
+
+
+@dataclass(frozen=True)
+class Case:
+    """One walk of a study: its inputs, each optional (None: the default)."""
+    body_mass_kg: float | None = None
+    height_m: float | None = None
+    target_speed_m_s: float | None = None
+    push_impulse_Ns: float | None = None
+    push_onset_s: float | None = None
+    push_phase: float | None = None          # where in the stride the push begins (0: heel strike), for tables
+    perturbation_seed: int | None = None
+    perturbation_fraction: float | None = None
+
+    def inputs(self) -> dict:
+        return {k: v for k, v in self.__dict__.items() if v is not None}
+
+
+def perturbed(traj, seed: int, fraction: float):
+    """The trajectories with every Fourier coefficient (C0, A_k, B_k of each joint) times 1 + U(-f, f)."""
+    rng = np.random.default_rng(seed)
+    out = copy.deepcopy(traj)
+    for joint in sorted(out.series):
+        fs = out.series[joint]
+        fs.c0 *= 1 + fraction * rng.uniform(-1, 1)
+        fs.a = fs.a * (1 + fraction * rng.uniform(-1, 1, len(fs.a)))
+        fs.b = fs.b * (1 + fraction * rng.uniform(-1, 1, len(fs.b)))
+    return out
+
+
+def walker_for(case: Case, settings=None, trajectories=None):
+    from ..core.model import load_model
+    from .trajectories import load_trajectories
+    from .walker import Walker
+
+    traj = trajectories or load_trajectories()
+    if case.perturbation_seed is not None:
+        traj = perturbed(traj, case.perturbation_seed, case.perturbation_fraction)
+    params = None
+    if case.body_mass_kg is not None or case.height_m is not None:
+        params = load_model("gait2d").default_parameters(case.body_mass_kg, case.height_m)
+    return Walker(settings, traj, params, speed_m_s=case.target_speed_m_s)
+
+
+def run_case(case: Case, settings=None, trajectories=None, steps: int = 10, keep_series: bool = False) -> dict:
+    """Walk one case; the row of the study (and, with keep_series, time, speed and pitch)."""
+    from .walker import Push
+
+    walker = walker_for(case, settings, trajectories)
+    push = None
+    if case.push_impulse_Ns is not None:
+        push = Push(case.push_impulse_Ns, case.push_onset_s)
+    r = walker.simulate(steps=steps, push=push)
+    case_inputs = {**case.inputs(), "target_speed_m_s": walker.settings["velocity"]["speed_target"]}
+    faults = r.gait.faults()
+    from .job import _mean_of, stride_table
+
+    strides = stride_table(walker, r)
+    row = {**case_inputs, "clean": bool(r.clean),
+           "fell": bool(r.fell), "steps": r.steps, **faults, "speed_m_s": r.speed_m_s(),
+           **{k: _mean_of(strides, k) for k in ("first_peak_bw", "stance_pct", "double_support_pct")},
+           "not_clean_because": r.not_clean_because(), "fall_reason": r.fall_reason}
+    if keep_series:
+        names = list(r.state_names)
+        row["series"] = {"time_s": r.time_s, "speed_m_s": r.states[:, names.index("hip_x_rate")],
+                         "pitch_deg": -np.degrees(r.states[:, names.index("trunk_pitch")])}
+    return row
+
+
+def _run(args):
+    case, settings, trajectories, steps = args
+    try:
+        return run_case(case, settings, trajectories, steps)
+    except (ValueError, ArithmeticError) as e:  # a case the walker refuses is a row, not the end of the study
+        return {**case.inputs(), "clean": False, "fell": True, "steps": 0, "scuffs": 0, "bounces": 0, "stutters": 0,
+                "off_rhythm": 0, "shuffles": 0, "flights": 0, "speed_m_s": float("nan"), "first_peak_bw": float("nan"),
+                "stance_pct": float("nan"), "double_support_pct": float("nan"), "not_clean_because": [f"error: {e}"],
+                "fall_reason": str(e), "target_speed_m_s": case.target_speed_m_s}
+
+
+def run_cases(cases, settings=None, trajectories=None, steps: int = 10, processes: int | None = None,
+              label: str = "walks") -> list[dict]:
+    """The rows of all cases, in order, walked on `processes` processes (default: all cores), with a
+    progress bar on stderr."""
+    from tqdm import tqdm
+
+    jobs = [(c, settings, trajectories, steps) for c in cases]
+    processes = processes or None
+    rows = []
+    with Pool(processes) as pool, tqdm(total=len(jobs), desc=label, unit="walk", file=sys.stderr,
+                                       disable=None, leave=False) as bar:
+        for row in pool.imap(_run, jobs, chunksize=max(1, len(jobs) // 64)):
+            rows.append(row)
+            bar.update()
+    return rows
+
+
+def subject_cases(masses=(50.0, 65.0, 80.0, 95.0, 110.0), heights=(1.5, 1.625, 1.75, 1.875, 2.0)) -> list[Case]:
+    return [Case(body_mass_kg=float(m), height_m=float(h)) for m in masses for h in heights]
+
+
+def speed_cases(speeds=(0.8, 0.9, 1.0, 1.1, 1.2, 1.3, 1.4, 1.5, 1.6)) -> list[Case]:
+    return [Case(target_speed_m_s=float(v)) for v in speeds]
+
+
+def perturb_cases(draws: int = 200, fraction: float = 0.10, seed: int = 0) -> list[Case]:
+    seeds = np.random.SeedSequence(seed).generate_state(draws)
+    return [Case(perturbation_seed=int(s), perturbation_fraction=float(fraction)) for s in seeds]
+
+
+def push_cases(settings=None, trajectories=None, impulses=(-40.0, -30.0, -20.0, -15.0, -10.0, -5.0, 5.0, 10.0, 15.0,
+                                                           20.0, 30.0, 40.0), phases: int = 8) -> list[Case]:
+    """Pushes starting at `phases` evenly spaced points of the stride that begins at the
+    PUSH_AFTER_STEP-th step of the unpushed walk (so each lands at a known phase of the gait)."""
+    from .walker import Walker
+
+    base = Walker(settings, trajectories).simulate(steps=PUSH_AFTER_STEP + 2)
+    strikes = [t for t, _ in base.heel_strikes]
+    if len(strikes) < PUSH_AFTER_STEP + 2:
+        raise RuntimeError(f"the unpushed walk made {len(strikes)} steps, fewer than the "
+                           f"{PUSH_AFTER_STEP + 2} that place the pushes: {base.fall_reason}")
+    t0, t1 = strikes[PUSH_AFTER_STEP - 1], strikes[PUSH_AFTER_STEP + 1]
+    return [Case(push_impulse_Ns=float(j), push_onset_s=float(t0 + k / phases * (t1 - t0)), push_phase=k / phases)
+            for j in impulses for k in range(phases)]
+
+
+def summary(study: str, rows: list[dict]) -> dict:
+    clean = [r["clean"] for r in rows]
+    out = {"study": study, "cases": rows, "clean_fraction": float(np.mean(clean)) if rows else float("nan"),
+           "clean": int(sum(clean)), "fell": int(sum(r["fell"] for r in rows)), "total": len(rows)}
+    if study == "speeds":
+        for r in rows:
+            r["speed_error_m_s"] = r["speed_m_s"] - r["target_speed_m_s"]
+            r["tracked"] = bool(r["clean"] and abs(r["speed_error_m_s"]) <= SPEED_TOLERANCE_M_S)
+        out["tracked_fraction"] = float(np.mean([r["tracked"] for r in rows]))
+    return out
+
+
+def format_table(result: dict) -> str:
+    rows = result["cases"]
+    keys = [k for k in rows[0] if k not in ("not_clean_because", "fall_reason", "series")] if rows else []
+    width = {k: max(len(k), 6) for k in keys}
+
+    def cell(v, k):
+        if isinstance(v, bool):
+            text = "yes" if v else "no"
+        elif isinstance(v, float):
+            text = f"{v:.3f}" if math.isfinite(v) else "-"
+        else:
+            text = str(v)
+        return f"{text:>{width[k]}}"
+
+    lines = ["  ".join(f"{k:>{width[k]}}" for k in keys) + "  why not clean"]
+    lines += ["  ".join(cell(r[k], k) for k in keys) + "  " + "; ".join(r["not_clean_because"]) for r in rows]
+    tail = f"{result['study']}: {result['clean']} of {result['total']} clean ({100 * result['clean_fraction']:.0f} %), " \
+           f"{result['fell']} fell"
+    if "tracked_fraction" in result:
+        tail += f"; speed within {SPEED_TOLERANCE_M_S} m/s of the target and clean in " \
+                f"{100 * result['tracked_fraction']:.0f} %"
+    return "\n".join(lines + [tail])
+
+
+def figure(result: dict, path, extra=None) -> None:
+    from ..plots import save, use_agg
+
+    plt = use_agg()
+    rows, study = result["cases"], result["study"]
+    if study == "subjects":
+        masses = sorted({r["body_mass_kg"] for r in rows})
+        heights = sorted({r["height_m"] for r in rows})
+        fig, ax = plt.subplots(figsize=(7, 5))
+        grid = np.zeros((len(heights), len(masses)))
+        for r in rows:
+            grid[heights.index(r["height_m"]), masses.index(r["body_mass_kg"])] = 1.0 if r["clean"] else (
+                0.0 if r["fell"] else 0.5)
+        ax.imshow(grid, origin="lower", cmap="RdYlGn", vmin=0, vmax=1, aspect="auto")
+        for r in rows:
+            i, j = heights.index(r["height_m"]), masses.index(r["body_mass_kg"])
+            ax.text(j, i, f"{r['speed_m_s']:.2f} m/s\n" + ("clean" if r["clean"] else ", ".join(r["not_clean_because"])),
+                    ha="center", va="center", fontsize=6)
+        ax.set_xticks(range(len(masses)), [f"{m:g}" for m in masses])
+        ax.set_yticks(range(len(heights)), [f"{h:g}" for h in heights])
+        ax.set(xlabel="body mass (kg)", ylabel="height (m)",
+               title=f"Ten-step walks by subject (green clean, yellow faults, red fell): "
+                     f"{result['clean']} of {result['total']} clean")
+    elif study == "speeds":
+        fig, ax = plt.subplots(figsize=(6, 5))
+        tgt = np.array([r["target_speed_m_s"] for r in rows])
+        got = np.array([r["speed_m_s"] for r in rows])
+        lo, hi = min(tgt.min(), np.nanmin(got, initial=tgt.min())) - 0.1, max(tgt.max(), np.nanmax(got, initial=0)) + 0.1
+        ax.fill_between([lo, hi], [lo - SPEED_TOLERANCE_M_S, hi - SPEED_TOLERANCE_M_S],
+                        [lo + SPEED_TOLERANCE_M_S, hi + SPEED_TOLERANCE_M_S], color="0.9", label="within 0.05 m/s")
+        for r in rows:
+            ax.plot(r["target_speed_m_s"], r["speed_m_s"], "o" if r["clean"] else "x",
+                    color="tab:green" if r["clean"] else ("tab:red" if r["fell"] else "tab:orange"))
+        ax.plot([], [], "o", color="tab:green", label="clean")
+        ax.plot([], [], "x", color="tab:orange", label="faults")
+        ax.plot([], [], "x", color="tab:red", label="fell")
+        ax.set(xlabel="target speed (m/s)", ylabel="mean speed of the walk (m/s)", xlim=(lo, hi), ylim=(lo, hi),
+               title="Speed tracking over ten steps")
+        ax.legend(fontsize=8)
+    elif study == "pushes":
+        impulses = sorted({r["push_impulse_Ns"] for r in rows})
+        phases = sorted({r["push_phase"] for r in rows})
+        fig, axes = plt.subplots(1, 2, figsize=(13, 5), gridspec_kw={"width_ratios": [1, 1.4]})
+        grid = np.zeros((len(impulses), len(phases)))
+        for r in rows:
+            grid[impulses.index(r["push_impulse_Ns"]), phases.index(r["push_phase"])] = 1.0 if r["clean"] else (
+                0.0 if r["fell"] else 0.5)
+        axes[0].imshow(grid, origin="lower", cmap="RdYlGn", vmin=0, vmax=1, aspect="auto")
+        axes[0].set_xticks(range(len(phases)), [f"{100 * p:.0f}" for p in phases])
+        axes[0].set_yticks(range(len(impulses)), [f"{j:+g}" for j in impulses])
+        axes[0].set(xlabel="push onset, % of the stride after a right heel strike", ylabel="impulse (N s; + forward)",
+                    title="Recovery (green clean, yellow faults, red fell)")
+        for label, series in (extra or {}).items():
+            axes[1].plot(series["time_s"], series["speed_m_s"], label=label, lw=1)
+        axes[1].set(xlabel="time (s)", ylabel="hip forward velocity (m/s)", title="Recovery of speed after pushes")
+        axes[1].legend(fontsize=7)
+    else:  # perturb
+        fig, ax = plt.subplots(figsize=(7, 4))
+        names = ["clean", "fell", "scuffs", "bounces", "stutters", "off_rhythm", "shuffles", "flights"]
+        counts = [result["clean"], result["fell"]] + [sum(r[k] > 0 for r in rows) for k in names[2:]]
+        ax.bar(names, counts, color=["tab:green", "tab:red"] + ["tab:orange"] * 6)
+        ax.set(ylabel="walks", title=f"{result['total']} walks, Fourier coefficients x (1 +- "
+                                     f"{rows[0]['perturbation_fraction'] if rows else 0:g}): walks with each fault")
+    save(fig, path)
+
+
+def push_recovery_series(settings=None, trajectories=None, impulse_Ns: float = 15.0) -> dict:
+    """Speed of the unpushed walk and of walks pushed forward and backward at 0, 25, 50 and 75 % of the stride."""
+    cases = [c for c in push_cases(settings, trajectories, impulses=(-impulse_Ns, impulse_Ns), phases=4)]
+    out = {"unpushed": run_case(Case(), settings, trajectories, keep_series=True)["series"]}
+    for c in cases:
+        row = run_case(c, settings, trajectories, keep_series=True)
+        out[f"{c.push_impulse_Ns:+g} N s at {100 * c.push_phase:.0f} %" + ("" if row["clean"] else " (not clean)")] = \
+            row["series"]
+    return out
