@@ -12,7 +12,7 @@ def test_wrong_sizes_raise_value_error_naming_the_layout(model, params):
         model.rhs(0.0, x[:-1], u, params)
     with pytest.raises(ValueError, match=r"params must be a vector of 48 floats in the layout \(g, m_hat"):
         model.rhs(0.0, x, u, np.asarray(params)[:40])
-    with pytest.raises(ValueError, match=r"inputs must be a vector of 18 floats.*tau_hip_r"):
+    with pytest.raises(ValueError, match=rf"inputs must be a vector of {len(model.input_names)} floats.*ext_hat_fx.*tau_hip_r"):
         model.dynamics(x, u[:, None], params)
     with pytest.raises(ValueError, match="state x must be numeric"):
         model.energy(["a"] * 18, params)
@@ -28,7 +28,7 @@ def test_any_memory_layout_and_dtype_gives_the_same_answer(model, params):
     fortran = np.asfortranarray(np.tile(p, (2, 1)))[0]
     np.testing.assert_array_equal(model.rhs(0.0, strided[:, 1], u, p), expected)
     np.testing.assert_array_equal(model.rhs(0.0, list(x), u.astype(np.float32).astype(object), fortran), expected)
-    np.testing.assert_array_equal(model.rhs(0.0, x, np.zeros(18, dtype=int) + u.astype(int), p),
+    np.testing.assert_array_equal(model.rhs(0.0, x, np.zeros(len(u), dtype=int) + u.astype(int), p),
                                   model.rhs(0.0, x, u.astype(int), p))
 
 
