@@ -202,12 +202,12 @@ def figure(result: dict, path, extra=None) -> None:
         for r in rows:
             i, j = heights.index(r["height_m"]), masses.index(r["body_mass_kg"])
             ax.text(j, i, f"{r['speed_m_s']:.2f} m/s\n" + ("clean" if r["clean"] else ", ".join(r["not_clean_because"])),
-                    ha="center", va="center", fontsize=6)
+                    ha="center", va="center", fontsize=7, color="black" if grid[i, j] == 0.5 else "white")
         ax.set_xticks(range(len(masses)), [f"{m:g}" for m in masses])
         ax.set_yticks(range(len(heights)), [f"{h:g}" for h in heights])
         ax.set(xlabel="body mass (kg)", ylabel="height (m)",
-               title=f"Ten-step walks by subject (green clean, yellow faults, red fell): "
-                     f"{result['clean']} of {result['total']} clean")
+               title=f"Ten-step walks at the preferred speed: {result['clean']} of {result['total']} clean\n"
+                     "(green clean, yellow faults, red fell; mean speed in each)")
     elif study == "speeds":
         fig, ax = plt.subplots(figsize=(6, 5))
         tgt = np.array([r["target_speed_m_s"] for r in rows])
