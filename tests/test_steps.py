@@ -271,3 +271,14 @@ def test_a_walk_scores_its_steps_cleanliness_speed_and_loading():
     assert walk_score({**row, "first_peak_bw": 2.3}) == pytest.approx(1.7)
     pushed = {**row, "push_impulse_Ns": 12.0, "speed_m_s": 1.0}
     assert walk_score(pushed) == pytest.approx(2.0)  # a pushed walk may go at its own speed
+
+
+def test_the_footslap_study_softens_the_feet_it_says():
+    from gaitsim.walking.studies import Case, footslap_cases, walker_for
+
+    w = walker_for(Case(contact_damping_s_m=2.0, contact_stiffness_scale=0.25))
+    default = Walker()
+    assert w.system.settings["volumetric"]["a"] == 2.0
+    assert w.system.settings["volumetric"]["k_v"] == pytest.approx(default.system.settings["volumetric"]["k_v"] / 4)
+    assert w.settings["initial"]["penetration"] == pytest.approx(default.settings["initial"]["penetration"] * 2)
+    assert len(footslap_cases()) == 12

@@ -60,6 +60,8 @@ def _study(args) -> int:
         cases = studies.speed_cases()
     elif args.study == "pushes":
         cases = studies.push_cases()
+    elif args.study == "footslap":
+        cases = studies.footslap_cases()
     else:
         cases = studies.perturb_cases(args.draws, args.fraction, args.seed)
     print(f"gaitsim study {args.study}: {len(cases)} ten-step walks ...", file=sys.stderr, flush=True)
@@ -150,9 +152,9 @@ def add_commands(sub) -> None:
     p.set_defaults(func=_walk)
 
     p = sub.add_parser("study", help="walking studies counted strictly: subjects, speeds, pushes, perturbed gaits")
-    p.add_argument("study", choices=["subjects", "speeds", "pushes", "perturb"],
+    p.add_argument("study", choices=["subjects", "speeds", "pushes", "perturb", "footslap"],
                    help="subjects: 5 x 5 grid 50-110 kg x 1.5-2.0 m; speeds: 0.8-1.6 m/s; pushes: +-5 to 40 N s at "
-                        "8 phases; perturb: Fourier coefficients x (1 + U(-f, f))")
+                        "8 phases; perturb: Fourier coefficients x (1 + U(-f, f)); footslap: softer, more damped feet")
     p.add_argument("--out", type=path_arg, help="output folder (default: out/study_STUDY)")
     p.add_argument("--json", action="store_true", help="print the result as JSON (cases, clean_fraction)")
     p.add_argument("--processes", type=integer(1, 256), help="worker processes (default: all cores)")

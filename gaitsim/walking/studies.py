@@ -9,7 +9,9 @@ parallel, prints a table (or `--json`: `cases`, each with its inputs, `clean`, `
 - speeds: target speeds, with the achieved mean speed (a case tracks when within 0.05 m/s);
 - pushes: half-sine pushes on the trunk of several impulses, forward and backward, at several
   phases of a stride (after the fourth step), with the recovery of speed and pitch drawn;
-- perturb: every Fourier coefficient of the joint trajectories scaled by 1 + U(-f, f), a fixed seed.
+- perturb: every Fourier coefficient of the joint trajectories scaled by 1 + U(-f, f), a fixed seed;
+- footslap: the feet's volumetric contact made softer and more damped (issue 9's question of what
+  softens the heel strike's foot slap), the controller left as tuned for the default feet.
 """
 from __future__ import annotations
 
@@ -36,6 +38,8 @@ class Case:
     push_phase: float | None = None          # where in the stride the push begins (0: heel strike), for tables
     perturbation_seed: int | None = None
     perturbation_fraction: float | None = None
+    contact_damping_s_m: float | None = None     # volumetric a (contact.toml's is 0.5 s/m)
+    contact_stiffness_scale: float | None = None  # times contact.toml's k_v
 
     def inputs(self) -> dict:
         return {k: v for k, v in self.__dict__.items() if v is not None}
@@ -64,7 +68,20 @@ def walker_for(case: Case, settings=None, trajectories=None):
     params = None
     if case.body_mass_kg is not None or case.height_m is not None:
         params = load_model("gait2d").default_parameters(case.body_mass_kg, case.height_m)
-    return Walker(settings, traj, params, speed_m_s=case.target_speed_m_s)
+    contact = None
+    if case.contact_damping_s_m is not None or case.contact_stiffness_scale is not None:
+        from ..core.contact import load_settings
+        from .walker import load_walk_settings
+
+        contact = load_settings()
+        scale = 1.0 if case.contact_stiffness_scale is None else case.contact_stiffness_scale
+        contact["volumetric"]["k_v"] *= scale
+        if case.contact_damping_s_m is not None:
+            contact["volumetric"]["a"] = case.contact_damping_s_m
+        # The same load on a softer sphere: volumetric force ~ k_v d^2, so the start sinks by 1/sqrt(scale).
+        settings = copy.deepcopy(settings) if settings is not None else load_walk_settings()
+        settings["initial"]["penetration"] /= math.sqrt(scale)
+    return Walker(settings, traj, params, contact_settings=contact, speed_m_s=case.target_speed_m_s)
 
 
 def run_case(case: Case, settings=None, trajectories=None, steps: int = 10, keep_series: bool = False) -> dict:
@@ -83,7 +100,8 @@ def run_case(case: Case, settings=None, trajectories=None, steps: int = 10, keep
     strides = stride_table(walker, r)
     row = {**case_inputs, "clean": bool(r.clean),
            "fell": bool(r.fell), "steps": r.steps, **faults, "speed_m_s": r.speed_m_s(),
-           **{k: _mean_of(strides, k) for k in ("first_peak_bw", "stance_pct", "double_support_pct")},
+           **{k: _mean_of(strides, k) for k in ("first_peak_bw", "loading_rate_bw_s", "stance_pct",
+                                                 "double_support_pct")},
            "not_clean_because": r.not_clean_because(), "fall_reason": r.fall_reason}
     if keep_series:
         names = list(r.state_names)
@@ -99,6 +117,7 @@ def _run(args):
     except (ValueError, ArithmeticError) as e:  # a case the walker refuses is a row, not the end of the study
         return {**case.inputs(), "clean": False, "fell": True, "steps": 0, "scuffs": 0, "bounces": 0, "stutters": 0,
                 "off_rhythm": 0, "shuffles": 0, "flights": 0, "speed_m_s": float("nan"), "first_peak_bw": float("nan"),
+                "loading_rate_bw_s": float("nan"),
                 "stance_pct": float("nan"), "double_support_pct": float("nan"), "not_clean_because": [f"error: {e}"],
                 "fall_reason": str(e), "target_speed_m_s": case.target_speed_m_s}
 
@@ -147,6 +166,11 @@ def push_cases(settings=None, trajectories=None, impulses=(-40.0, -30.0, -20.0, 
     t0, t1 = strikes[PUSH_AFTER_STEP - 1], strikes[PUSH_AFTER_STEP + 1]
     return [Case(push_impulse_Ns=float(j), push_onset_s=float(t0 + k / phases * (t1 - t0)), push_phase=k / phases)
             for j in impulses for k in range(phases)]
+
+
+def footslap_cases(dampings=(0.5, 1.0, 2.0, 4.0), stiffness_scales=(1.0, 0.5, 0.25)) -> list[Case]:
+    return [Case(contact_damping_s_m=float(a), contact_stiffness_scale=float(k)) for k in stiffness_scales
+            for a in dampings]
 
 
 def summary(study: str, rows: list[dict]) -> dict:
@@ -241,6 +265,23 @@ def figure(result: dict, path, extra=None) -> None:
             axes[1].plot(series["time_s"], series["speed_m_s"], label=label, lw=1)
         axes[1].set(xlabel="time (s)", ylabel="hip forward velocity (m/s)", title="Recovery of speed after pushes")
         axes[1].legend(fontsize=7)
+    elif study == "footslap":
+        fig, axes = plt.subplots(1, 3, figsize=(14, 4.2))
+        for k in sorted({r["contact_stiffness_scale"] for r in rows}, reverse=True):
+            sub = [r for r in rows if r["contact_stiffness_scale"] == k]
+            a = [r["contact_damping_s_m"] for r in sub]
+            for ax, key, label in zip(axes, ("first_peak_bw", "loading_rate_bw_s", "double_support_pct"),
+                                      ("first vertical peak (BW)", "loading rate (BW/s)", "double support (% stride)")):
+                line, = ax.plot(a, [r[key] for r in sub], "-", label=f"k_v x {k:g}")
+                for r in sub:
+                    ax.plot(r["contact_damping_s_m"], r[key], "o" if r["clean"] else "x", color=line.get_color())
+                ax.set(xlabel="volumetric damping a (s/m)", ylabel=label)
+        targets = (1.3, 30.0, 15.0)
+        for ax, t in zip(axes, targets):
+            ax.axhline(t, color="0.5", ls="--", lw=1)
+        axes[0].legend(fontsize=8)
+        fig.suptitle("What softens the foot slap: softer and more damped feet, controller as tuned "
+                     "(o clean, x not; dashed: issue 9's targets)", fontsize=10)
     else:  # perturb
         fig, ax = plt.subplots(figsize=(7, 4))
         names = ["clean", "fell", "scuffs", "bounces", "stutters", "off_rhythm", "shuffles", "flights"]
