@@ -314,28 +314,10 @@ def parse_spec(raw: dict, source: str = "<memory>") -> ModelSpec:
     actuation = _table(where, raw.get("actuation", {}))
     _known(where, actuation, "actuation")
     joints = [s.coordinates[0] for s in segments[1:]]
-    torques = actuation.get("joint_torques", [])
-    if not isinstance(torques, list):
-        raise SpecError(f"{where}: field 'joint_torques' must be a list of joint coordinates, "
-                        f"got {_shown.repr(torques)}")
-    torques = tuple(torques)
-    for t in torques:
-        if not isinstance(t, str) or t not in joints:
-            raise SpecError(f"{where}: field 'joint_torques' names {_shown.repr(t)}, "
-                            f"which is not a joint coordinate (joints: {joints})")
-    if len(set(torques)) != len(torques):
-        raise SpecError(f"{where}: field 'joint_torques' lists a joint twice: {list(torques)}")
-    pushed = actuation.get("external_forces", [])
-    names = [seg.name for seg in segments]
-    if not isinstance(pushed, list):
-        raise SpecError(f"{where}: field 'external_forces' must be a list of segment names, got {_shown.repr(pushed)}")
-    pushed = tuple(pushed)
-    for seg in pushed:
-        if not isinstance(seg, str) or seg not in names:
-            raise SpecError(f"{where}: field 'external_forces' names {_shown.repr(seg)}, which is not a segment "
-                            f"(segments: {names})")
-    if len(set(pushed)) != len(pushed):
-        raise SpecError(f"{where}: field 'external_forces' lists a segment twice: {list(pushed)}")
+    torques = _name_list(where, actuation, "joint_torques", joints, "joint coordinates", "joint coordinate",
+                         "joints", "joint")
+    pushed = _name_list(where, actuation, "external_forces", [seg.name for seg in segments], "segment names",
+                        "segment", "segments", "segment")
     _no_clashes(source, segments, torques, pushed)
 
     where = f"{source}: [model]"
@@ -352,6 +334,22 @@ def parse_spec(raw: dict, source: str = "<memory>") -> ModelSpec:
         source=source,
         raw=raw,
     )
+
+
+def _name_list(where: str, table: dict, key: str, allowed: list, listing: str, item: str, plural: str, one: str) -> tuple:
+    """table[key] as a tuple of distinct names out of `allowed` (default: none), or a SpecError
+    naming the field: not a list, a name not allowed, a name twice."""
+    names = table.get(key, [])
+    if not isinstance(names, list):
+        raise SpecError(f"{where}: field '{key}' must be a list of {listing}, got {_shown.repr(names)}")
+    names = tuple(names)
+    for n in names:
+        if not isinstance(n, str) or n not in allowed:
+            raise SpecError(f"{where}: field '{key}' names {_shown.repr(n)}, which is not a {item} "
+                            f"({plural}: {allowed})")
+    if len(set(names)) != len(names):
+        raise SpecError(f"{where}: field '{key}' lists a {one} twice: {list(names)}")
+    return names
 
 
 def c_symbols(segments, torques, pushed=()) -> list[tuple[str, str, str]]:

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from .cost import cost_of_walk
+from .steps import FAULTS
 from .trajectories import JOINTS, load_reference
 from .walker import SIDES, WalkResult, Walker
 
@@ -329,8 +330,7 @@ def _defined(value: float, fmt: str) -> str:
 
 
 def format_summary(summary: dict, winter: dict) -> str:
-    faults = ", ".join(f"{summary[k]} {k.replace('_', ' ')}" for k in ("scuffs", "bounces", "stutters", "off_rhythm",
-                                                                        "shuffles", "flights"))
+    faults = ", ".join(f"{summary[k]} {k.replace('_', ' ')}" for k in FAULTS)
     rows = [("fell", "no" if not summary["fell"] else f"YES: {summary['fall_reason']}", ""),
             ("steps", f"{summary['steps']} (alternating heel strikes)", ""),
             ("clean", "yes" if summary["clean"] else "NO: " + "; ".join(summary["not_clean_because"]), ""),

@@ -30,6 +30,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 SIDES = ("r", "l")
+# The GaitEvents lists of which any one entry makes a walk unclean, in the order reports give them.
+FAULTS = ("scuffs", "bounces", "stutters", "off_rhythm", "shuffles", "flights")
 
 
 @dataclass(frozen=True)
@@ -61,8 +63,7 @@ class GaitEvents:
     swing_start: list = field(default_factory=list)    # per step, when its swing began (None: unknown)
 
     def faults(self) -> dict:
-        return {"scuffs": len(self.scuffs), "bounces": len(self.bounces), "stutters": len(self.stutters),
-                "off_rhythm": len(self.off_rhythm), "shuffles": len(self.shuffles), "flights": len(self.flights)}
+        return {name: len(getattr(self, name)) for name in FAULTS}
 
     def cut(self, t_end: float) -> "GaitEvents":
         """The events up to t_end (a walk's output stops at its last step)."""

@@ -23,6 +23,8 @@ from multiprocessing import Pool
 
 import numpy as np
 
+from .steps import FAULTS
+
 SPEED_TOLERANCE_M_S = 0.05  # issue 9: tracked when the mean speed is within this of the target
 PUSH_AFTER_STEP = 4         # pushes land in the stride that begins at this step's heel strike
 
@@ -115,8 +117,8 @@ def _run(args):
     try:
         return run_case(case, settings, trajectories, steps)
     except (ValueError, ArithmeticError) as e:  # a case the walker refuses is a row, not the end of the study
-        return {**case.inputs(), "clean": False, "fell": True, "steps": 0, "scuffs": 0, "bounces": 0, "stutters": 0,
-                "off_rhythm": 0, "shuffles": 0, "flights": 0, "speed_m_s": float("nan"), "first_peak_bw": float("nan"),
+        return {**case.inputs(), "clean": False, "fell": True, "steps": 0, **dict.fromkeys(FAULTS, 0),
+                "speed_m_s": float("nan"), "first_peak_bw": float("nan"),
                 "loading_rate_bw_s": float("nan"),
                 "stance_pct": float("nan"), "double_support_pct": float("nan"), "not_clean_because": [f"error: {e}"],
                 "fall_reason": str(e), "target_speed_m_s": case.target_speed_m_s}
@@ -284,9 +286,9 @@ def figure(result: dict, path, extra=None) -> None:
                      "(o clean, x not; dashed: issue 9's targets)", fontsize=10)
     else:  # perturb
         fig, ax = plt.subplots(figsize=(7, 4))
-        names = ["clean", "fell", "scuffs", "bounces", "stutters", "off_rhythm", "shuffles", "flights"]
+        names = ["clean", "fell", *FAULTS]
         counts = [result["clean"], result["fell"]] + [sum(r[k] > 0 for r in rows) for k in names[2:]]
-        ax.bar(names, counts, color=["tab:green", "tab:red"] + ["tab:orange"] * 6)
+        ax.bar(names, counts, color=["tab:green", "tab:red"] + ["tab:orange"] * len(FAULTS))
         ax.set(ylabel="walks", title=f"{result['total']} walks, Fourier coefficients x (1 +- "
                                      f"{rows[0]['perturbation_fraction'] if rows else 0:g}): walks with each fault")
     save(fig, path)

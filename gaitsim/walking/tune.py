@@ -25,6 +25,8 @@ from multiprocessing import Pool
 
 import numpy as np
 
+from .steps import FAULTS
+
 NAMES = ("pitch_set0", "speed_gain", "trunk_kp", "trunk_kd", "swing_world", "balance_gain",
          "balance_rate_gain", "speed", "pd_scale", "penetration", "placement_gain", "reset_rate",
          "stride_exponent", "pitch_per_speed", "speed_integral_gain")
@@ -66,7 +68,7 @@ def walk_score(row: dict) -> float:
     error = abs(row["speed_m_s"] - row["target_speed_m_s"]) if np.isfinite(row["speed_m_s"]) else 1.0
     if "perturbation_seed" in row or "push_impulse_Ns" in row:
         error = 0.0
-    faults = sum(row[k] for k in ("scuffs", "bounces", "stutters", "off_rhythm", "shuffles", "flights"))
+    faults = sum(row[k] for k in FAULTS)
     clean = row["clean"] and error <= SPEED_BAND_M_S
     score = row["steps"] / 10 + (1.0 if clean else 0.0) - 0.1 * min(faults, 5) - 4.0 * max(0.0, error - 0.03)
     return score - human_likeness_penalty(row)
