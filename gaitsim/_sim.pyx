@@ -97,6 +97,12 @@ cdef extern from "gaitsim_walk.h" nogil:
         double balance_gain, balance_rate_gain, rate_min, rate_max
         double pitch_set0, pitch_set_min, pitch_set_max, speed_target, speed_gain, speed_igain, speed_tau
         double trunk_kp, trunk_kd, swing_world, placement_gain, strike_window, strike_rate
+        double stand[3]
+        double pitch_stand, ramp_s, ramp_rate_floor, start_lean
+        double stand_com_gain, stand_speed_gain, stand_com_offset
+        int com_point, nfeet_points
+        int feet_point[4]
+        double ramp_goal
         int contact_side[16]
         int hip_y_q
         double hip_min, pitch_limit
@@ -791,13 +797,14 @@ cdef void _walk_events(void *ctx, double t, const double *y, double *g) noexcept
 WALK_FIELDS = ("period", "kp", "kd", "tau_max", "balance_gain", "balance_rate_gain", "rate_min", "rate_max",
                "pitch_set0", "pitch_set_min", "pitch_set_max", "speed_target", "speed_gain", "speed_igain", "speed_tau",
                "hip_min", "pitch_limit", "trunk_kp", "trunk_kd", "swing_world", "placement_gain",
-               "strike_window", "strike_rate")
+               "strike_window", "strike_rate", "stand", "pitch_stand", "ramp_s", "ramp_rate_floor", "start_lean",
+               "stand_com_gain", "stand_speed_gain", "stand_com_offset", "com_point", "feet_points")
 
 
 cdef class Walk:
     """A System with the walking controller in its right-hand side (gaitsim_walk.h);
     state y = [model state x, bristle deflections z, phase s (cycles), speed estimate (m/s), integral
-    of the speed error (m)].
+    of the speed error (m), walk ramp c (0 standing .. 1 walking)].
 
     Never written after construction: each integrate() runs on its own copy of the controller (the
     phase stop is per run), so one Walk may be shared between threads. It once set the phase stop
@@ -843,7 +850,7 @@ cdef class Walk:
         if missing:
             raise ValueError(f"controller settings lack {', '.join(missing)}")
         for k in WALK_FIELDS:
-            if k in ("kp", "kd", "tau_max"):
+            if k in ("kp", "kd", "tau_max", "stand", "feet_points"):
                 continue
             v = c[k]
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
@@ -872,6 +879,25 @@ cdef class Walk:
         if not 0.0 <= c["strike_window"] < 1.0 or c["strike_rate"] < 0.0:
             raise ValueError("strike_window must be in [0, 1) and strike_rate >= 0")
         self.w.strike_window, self.w.strike_rate = c["strike_window"], c["strike_rate"]
+        stand = real_array("stand", c["stand"])
+        if stand.shape != (3,) or not np.all(np.isfinite(stand)):
+            raise ValueError("stand must hold 3 finite angles (hip, knee, ankle; rad)")
+        for i in range(3):
+            self.w.stand[i] = stand[i]
+        if not c["ramp_s"] > 0 or not 0.0 <= c["ramp_rate_floor"] <= 1.0:
+            raise ValueError(f"ramp_s must be positive and ramp_rate_floor 0 to 1, got {c['ramp_s']}, {c['ramp_rate_floor']}")
+        self.w.pitch_stand, self.w.ramp_s, self.w.ramp_rate_floor = c["pitch_stand"], c["ramp_s"], c["ramp_rate_floor"]
+        self.w.start_lean, self.w.stand_com_gain = c["start_lean"], c["stand_com_gain"]
+        self.w.stand_speed_gain, self.w.stand_com_offset = c["stand_speed_gain"], c["stand_com_offset"]
+        feet = np.asarray(c["feet_points"], dtype=int)
+        com = int(c["com_point"])
+        if feet.ndim != 1 or feet.size > 4 or np.any(feet < 0) or np.any(feet >= m.npoint) or not -1 <= com < m.npoint:
+            raise ValueError(f"feet_points: at most 4 point indices and com_point one (or -1: no standing balance), "
+                             f"in [0, {m.npoint})")
+        self.w.com_point, self.w.nfeet_points = com, feet.size
+        for k in range(feet.size):
+            self.w.feet_point[k] = feet[k]
+        self.w.ramp_goal = 1.0
         cs = np.asarray(contact_side, dtype=int)
         if cs.shape != (m.ncontact,) or np.any((cs != 0) & (cs != 1)):
             raise ValueError(f"contact_side must give 0 (right) or 1 (left) for each of the {m.ncontact} contacts")
@@ -882,15 +908,15 @@ cdef class Walk:
             raise ValueError(f"push_input {push_input}: -1 (none) or the index of an external force's x input")
         self.w.push_input = push_input
         self.nx = m.nx
-        self.ny = m.nx + system.s.nz + 3
-        self.state_names = system.state_names + ("phase", "speed_estimate", "speed_error_integral")
+        self.ny = m.nx + system.s.nz + 4
+        self.state_names = system.state_names + ("phase", "speed_estimate", "speed_error_integral", "walk_ramp")
         self.nevents = gs_walk_nevents(&self.w)
 
     cdef object _y(self, y, str name="y"):
         arr = real_array(name, y)
         if arr.shape != (self.ny,):
             raise ValueError(f"walk state must have {self.ny} entries (model state, bristle deflections, "
-                             f"phase, speed estimate); got shape {arr.shape}")
+                             f"phase, speed estimate, speed error integral, walk ramp); got shape {arr.shape}")
         return arr
 
     def rhs(self, double t, y):
@@ -930,11 +956,12 @@ cdef class Walk:
 
     def integrate(self, t0, y0, t_out, rtol=1e-5, atol=1e-6, h_max=0.0, max_steps=0, max_wall_s=0.0,
                   terminal=None, max_events=4096, jacobian_max_age=20, h_event=0.0, phase_stop=1e300,
-                  push=None):
+                  push=None, ramp_goal=1.0):
         """Integrate in C until t_out[-1] or a terminal event (status 8; the last event is the phase
         reaching phase_stop); returns (y_out, stats, events (times, index, direction)). Rows past
         the stop are NaN. max_steps / max_wall_s 0: DEFAULT_MAX_STEPS / DEFAULT_MAX_WALL_S.
-        push: None or (t0 s, duration s, peak fx N, peak fy N), a half-sine pulse on the push input."""
+        push: None or (t0 s, duration s, peak fx N, peak fy N), a half-sine pulse on the push input.
+        ramp_goal: the walk ramp's goal in this run (1: walk, 0: stand)."""
         cdef double t_start = real_number("t0", t0)
         if not math.isfinite(t_start):
             raise ValueError(f"t0 is {t_start!r}: the start time must be finite")
@@ -966,6 +993,10 @@ cdef class Walk:
         # This run's own controller: the phase stop is per run, and self.w is shared (see the class).
         cdef gs_walk run = self.w
         run.phase_stop = stop
+        run.ramp_goal = real_number("ramp_goal", ramp_goal)
+        if not 0.0 <= run.ramp_goal <= 1.0:
+            raise ValueError(f"ramp_goal must be 0 to 1, got {ramp_goal!r}")
+
         if push is not None:
             if self.w.push_input < 0:
                 raise ValueError("push: this walk was built without a push input (push_input = -1)")

@@ -69,6 +69,7 @@ def _airborne(walker, pitch_forward=0.0, speed=1.3, phase=0.2):
     y[m.coordinate_names.index("hip_y")] = 3.0
     y[m.coordinate_names.index("trunk_pitch")] = -pitch_forward
     y[walker.state_names.index("phase")], y[walker.state_names.index("speed_estimate")] = phase, speed
+    y[walker.state_names.index("walk_ramp")] = 1.0  # walking
     return y
 
 

@@ -25,7 +25,27 @@
  *     so the swing foot lands ahead and brakes; slower than the target, it lands closer and the body
  *     vaults over it sooner. Acting every step, it is also what recovers from a push.
  *
- * The state is y = [x (model), z (bristle deflections), s, v_est, E].
+ * Starting from standing (ours): a ramp c in [0, 1] (0 standing, 1 walking) sets the walking
+ * amplitude a = 3 c^2 - 2 c^3 (smooth at both ends); c moves towards a goal (per run: 1 walk, 0
+ * stand) at 1 / T_ramp. Everything that makes the gait grows with a out of a standing posture
+ * theta_stand (both legs alike, feet flat) and lean p_stand:
+ *   theta_ref = theta_stand + a (theta_ref,walk(s) - theta_stand), v_target -> a v_target,
+ *   p_set0 -> p_stand + a (p_set0 - p_stand), the speed integral and swing-hip terms x a,
+ *   s' = (rho + (1 - rho) a) r / T (rho: the share of the phase rate that does not wait for the
+ *   amplitude; 0 while standing with the ramp at 0 and staying there, so the posture holds).
+ * With a = 1 the walk is exactly the walk without the ramp. Started at the right toe-off's phase,
+ * the growing amplitude lifts the right foot into its swing and, with a dorsiflexion bump of the
+ * ankles (start_lean sin(pi c)), tips the body forward over the left foot: the centre of pressure
+ * moves back first, the human anticipatory postural adjustment (Breniere, Do & Bouisset 1987;
+ * Crenna & Frigo 1991).
+ * Standing balance (the ankle strategy; weight 1 - a): the ankles' reference moves the body back
+ * when the centre of mass is ahead of its standing place over the feet, and when moving forward:
+ *   theta_ref,ankle -= (1 - a) (k_x (x_com - x_feet - x_off) + k_dx v_hip), x_feet the mean x of
+ *   the feet's contact points and x_off the centre of mass's place in the standing posture.
+ * PD joints alone do not stand: held at the standing posture the body tips forward at the ankles
+ * within 4 s.
+ *
+ * The state is y = [x (model), z (bristle deflections), s, v_est, E, c].
  */
 #ifndef GAITSIM_WALK_H
 #define GAITSIM_WALK_H
@@ -57,6 +77,16 @@ typedef struct gs_walk {
     double swing_world;                 /* c_w, 0..1 */
     double placement_gain;              /* c_v, rad of swing-hip flexion per m/s above the target speed */
     double strike_window, strike_rate;  /* phase resetting: from this leg phase, cycles/s per load share */
+    double stand[3];                    /* standing posture: hip, knee, ankle (rad), both legs */
+    double pitch_stand;                 /* p_stand, rad forward: the set lean when standing */
+    double ramp_s;                      /* T_ramp: s for the ramp c to go from 0 to 1 */
+    double ramp_rate_floor;             /* rho */
+    double start_lean;                  /* rad of ankle dorsiflexion at the middle of the ramp up */
+    double stand_com_gain;              /* k_x, rad per m */
+    double stand_speed_gain;            /* k_dx, rad per m/s */
+    double stand_com_offset;            /* x_off, m */
+    int com_point, nfeet_points, feet_point[4];  /* model points: the centre of mass, the feet's */
+    double ramp_goal;                   /* per run: the ramp's goal, 1 walk, 0 stand */
     int contact_side[GS_MAX_CONTACTS];  /* 0: right foot, 1: left foot */
     /* Falls (event functions; the walk stops where one turns negative): */
     int hip_y_q;                        /* the hip height coordinate */
@@ -75,11 +105,13 @@ typedef struct gs_walk {
 
 /* The controller at state y, given the model inputs with the contact loads in them: the six joint
  * torques, the phase rate s' (cycles/s) and p_set. */
+/* The walking amplitude a of ramp c, and its rate a' = da/dc c' (c' from the ramp's goal). */
+double gs_walk_amplitude(const gs_walk *w, double c, double *a_rate);
 void gs_walk_control(const gs_walk *w, const double *y, const double *inputs, double *tau, double *phase_rate,
                      double *pitch_set);
 /* The same, computing the contact loads itself (for output). */
 void gs_walk_control_at(const gs_walk *w, const double *y, double *tau, double *phase_rate, double *pitch_set);
-/* y' for y = [x, z, s, v_est, E]; returns 0 or the model's status. */
+/* y' for y = [x, z, s, v_est, E, c]; returns 0 or the model's status. */
 int gs_walk_rhs(const gs_walk *w, double t, const double *y, double *ydot);
 /* Events, in this order: per contact its clearance (touchdown falling, lift-off rising), then the
  * fall margins: hip height above hip_min, pitch_limit - |p|, the height of each watched point; last

@@ -35,6 +35,31 @@ static void fourier(const double *c, const double *sn, const double *cs, double 
     *dtheta = d;
 }
 
+/* c' of the ramp: towards its goal at 1 / T_ramp, easing in over the last 0.02 of the way so that
+ * it settles at the goal instead of chattering about it. */
+static double ramp_rate(const gs_walk *w, double c)
+{
+    const double gap = w->ramp_goal - c;
+    return gap == 0.0 ? 0.0 : clamp(gap / 0.02, -1.0, 1.0) / w->ramp_s;
+}
+
+/* The set lean's base at amplitude a (exactly p_set0 when walking). */
+static double lean_base(const gs_walk *w, double a)
+{
+    return a < 1.0 ? w->pitch_stand + a * (w->pitch_set0 - w->pitch_stand) : w->pitch_set0;
+}
+
+double gs_walk_amplitude(const gs_walk *w, double c, double *a_rate)
+{
+    if (c >= 1.0 - 1e-9) {  /* walking: exactly the walk without the ramp */
+        *a_rate = 0.0;
+        return 1.0;
+    }
+    const double cc = clamp(c, 0.0, 1.0);
+    *a_rate = 6.0 * cc * (1.0 - cc) * ramp_rate(w, c);
+    return cc * cc * (3.0 - 2.0 * cc);
+}
+
 void gs_walk_control(const gs_walk *w, const double *y, const double *inputs, double *tau, double *phase_rate,
                      double *pitch_set)
 {
@@ -42,9 +67,12 @@ void gs_walk_control(const gs_walk *w, const double *y, const double *inputs, do
     const gs_model *m = sys->model;
     const int nq = m->nq, iz = m->nx + sys->nz;
     const double s = y[iz], v_est = y[iz + 1], e_int = y[iz + 2];
+    double a_rate;
+    const double a = gs_walk_amplitude(w, y[iz + 3], &a_rate);
+    const double v_target = a * w->speed_target;
     const double p = -y[w->pitch_q], pdot = -y[nq + w->pitch_q];
-    const double p_set = clamp(w->pitch_set0 + w->speed_gain * (w->speed_target - v_est) + w->speed_igain * e_int,
-                               w->pitch_set_min, w->pitch_set_max);
+    const double p_set = clamp(lean_base(w, a) + w->speed_gain * (v_target - v_est)
+                               + a * w->speed_igain * e_int, w->pitch_set_min, w->pitch_set_max);
     const double r = clamp(1.0 + w->balance_gain * (p - p_set) + w->balance_rate_gain * pdot,
                            w->rate_min, w->rate_max);
     double load[2] = {0.0, 0.0}, share[2] = {0.0, 0.0};
@@ -58,7 +86,7 @@ void gs_walk_control(const gs_walk *w, const double *y, const double *inputs, do
     /* Phase resetting: a foot loaded before its heel strike is due (late swing) advances the phase
      * toward the strike, so the legs take up the stance instead of swinging on into the floor. */
     double sdot = r / w->period;
-    if (w->strike_rate > 0.0)
+    if (w->strike_rate > 0.0 && a > 0.0)
         for (int side = 0; side < 2; ++side) {
             const double ss = s + 0.5 * side - floor(s + 0.5 * side);  /* this leg's phase in [0, 1) */
             if (ss > w->strike_window) {
@@ -66,6 +94,18 @@ void gs_walk_control(const gs_walk *w, const double *y, const double *inputs, do
                 sdot += w->strike_rate * share[side] * sin(M_PI * x);
             }
         }
+    /* Standing still (the ramp at 0 and staying there) the phase waits; otherwise a floor of its rate
+     * does not wait for the amplitude. */
+    sdot *= (w->ramp_goal > 0.0 || y[iz + 3] > 0.0) ? w->ramp_rate_floor + (1.0 - w->ramp_rate_floor) * a : 0.0;
+    double standing = 0.0;  /* the standing balance's ankle correction, weighted by 1 - a */
+    if (a < 1.0 && w->com_point >= 0 && w->nfeet_points > 0) {
+        double pts[2 * 64], feet = 0.0;
+        m->points(y, sys->params, pts);
+        for (int k = 0; k < w->nfeet_points; ++k)
+            feet += pts[2 * w->feet_point[k]] / w->nfeet_points;
+        standing = (1.0 - a) * (w->stand_com_gain * (pts[2 * w->com_point] - feet - w->stand_com_offset)
+                                + w->stand_speed_gain * y[w->speed_u]);
+    }
     double sn[2][GS_WALK_HARMONICS], cs[2][GS_WALK_HARMONICS];
     harmonics(s, sn[0], cs[0]);
     harmonics(s + 0.5, sn[1], cs[1]);
@@ -80,9 +120,21 @@ void gs_walk_control(const gs_walk *w, const double *y, const double *inputs, do
             ref += free * p;  /* Winter's hip angle is the thigh's, measured from an upright HAT */
             dref += free * pdot;
             /* Foot placement: too fast, the swing foot lands further ahead and brakes the body. */
-            ref += (1.0 - share[side]) * w->placement_gain * (v_est - w->speed_target);
+            ref += (1.0 - share[side]) * w->placement_gain * (v_est - v_target);
             extra = -share[side] * trunk;
         }
+        /* The gait grows out of (and shrinks back to) the standing posture with the amplitude. */
+        if (a < 1.0) {
+            dref = a * dref + a_rate * (ref - w->stand[kind]);
+            ref = w->stand[kind] + a * (ref - w->stand[kind]);
+            if (kind == 2 && w->ramp_goal >= 1.0) {  /* starting */
+                const double cc = clamp(y[iz + 3], 0.0, 1.0);
+                ref += w->start_lean * sin(M_PI * cc);
+                dref += w->start_lean * M_PI * cos(M_PI * cc) * ramp_rate(w, y[iz + 3]);
+            }
+        }
+        if (kind == 2)
+            ref -= standing;
         const int q = w->joint_q[j];
         const double t = w->kp[kind] * (ref - y[q]) + w->kd[kind] * (dref - y[nq + q]) + extra;
         tau[j] = clamp(t, -w->tau_max[kind], w->tau_max[kind]);
@@ -118,11 +170,15 @@ int gs_walk_rhs(const gs_walk *w, double t, const double *y, double *ydot)
     ydot[iz + 1] = (y[w->speed_u] - y[iz + 1]) / w->speed_tau;
     /* The integral of the speed error, held while the set lean is at a limit that the error pushes
      * it past (no wind-up: a walk that cannot reach its speed does not store a lean it cannot use). */
-    const double err = w->speed_target - y[iz + 1];
-    const double lean = w->pitch_set0 + w->speed_gain * err + w->speed_igain * y[iz + 2];
+    double a_rate;
+    const double a = gs_walk_amplitude(w, y[iz + 3], &a_rate);
+    const double err = a * w->speed_target - y[iz + 1];
+    const double lean = lean_base(w, a) + w->speed_gain * err
+                        + a * w->speed_igain * y[iz + 2];
     const int held = (lean >= w->pitch_set_max && err * w->speed_igain > 0.0)
                      || (lean <= w->pitch_set_min && err * w->speed_igain < 0.0);
-    ydot[iz + 2] = held ? 0.0 : err;
+    ydot[iz + 2] = held ? 0.0 : a * err;  /* standing, nothing to integrate */
+    ydot[iz + 3] = ramp_rate(w, y[iz + 3]);
     return rc;
 }
 

@@ -24,7 +24,7 @@ def _walk(args) -> int:
           "controllers in C) ...", file=sys.stderr, flush=True)
     summary = run_walk(args.out, args.settings, args.trajectories, steps=args.steps, animate=not args.no_animation,
                        params_path=args.params, body_mass_kg=args.mass, height_m=args.height, speed_m_s=args.speed,
-                       push=push)
+                       push=push, from_standing=args.from_standing)
     if not summary["fell"] and summary["steps"] < args.steps:
         print(f"gaitsim walk: {summary['fall_reason']}", file=sys.stderr)
     return 1 if summary["fell"] or summary["steps"] < args.steps else 0
@@ -62,6 +62,8 @@ def _study(args) -> int:
         cases = studies.push_cases()
     elif args.study == "footslap":
         cases = studies.footslap_cases()
+    elif args.study == "starts":
+        cases = studies.start_cases()
     else:
         cases = studies.perturb_cases(args.draws, args.fraction, args.seed)
     print(f"gaitsim study {args.study}: {len(cases)} ten-step walks ...", file=sys.stderr, flush=True)
@@ -147,14 +149,18 @@ def add_commands(sub) -> None:
     p.add_argument("--height", type=number(1.0, 2.3), help="height of a Winter-proportioned subject, m (1.0..2.3)")
     p.add_argument("--speed", type=number(0.2, 3.0), help="target speed, m/s (default: the subject's preferred speed, "
                    "Froude-similar to 1.325 m/s at 1.8 m)")
+    p.add_argument("--from-standing", action="store_true",
+                   help="start from quiet standing (both feet down, at rest; walk.toml [standing]) instead of a heel strike "
+                        "at walking speed; the summary's 'start' says how the walk began")
     p.add_argument("--push", type=_push_arg, metavar="IMPULSE@ONSET[/DURATION]",
                    help="a half-sine push on the trunk: N s (+ forward) at s, lasting s (default 0.1)")
     p.set_defaults(func=_walk)
 
     p = sub.add_parser("study", help="walking studies counted strictly: subjects, speeds, pushes, perturbed gaits")
-    p.add_argument("study", choices=["subjects", "speeds", "pushes", "perturb", "footslap"],
+    p.add_argument("study", choices=["subjects", "speeds", "pushes", "perturb", "footslap", "starts"],
                    help="subjects: 5 x 5 grid 50-110 kg x 1.5-2.0 m; speeds: 0.8-1.6 m/s; pushes: +-5 to 40 N s at "
-                        "8 phases; perturb: Fourier coefficients x (1 + U(-f, f)); footslap: softer, more damped feet")
+                        "8 phases; perturb: Fourier coefficients x (1 + U(-f, f)); footslap: softer, more damped feet; "
+                        "starts: from quiet standing, the subjects' grid and the speeds")
     p.add_argument("--out", type=path_arg, help="output folder (default: out/study_STUDY)")
     p.add_argument("--json", action="store_true", help="print the result as JSON (cases, clean_fraction)")
     p.add_argument("--processes", type=integer(1, 256), help="worker processes (default: all cores)")

@@ -97,7 +97,7 @@ def stride_table(walker: Walker, result: WalkResult) -> list[dict]:
     both_down = (result.grf["r"]["fy"] > 1.0) & (result.grf["l"]["fy"] > 1.0)
     rows = []
     for k, ((ts, side), clearance) in enumerate(zip(steps, result.gait.swing_clearance_m)):
-        t_prev = steps[k - 1][0] if k else 0.0
+        t_prev = steps[k - 1][0] if k else result.start_s  # the first step: from the start of walking
         i = min(int(np.searchsorted(t, ts)), len(t) - 1)
         pts = dict(zip(m.point_names, m.points(Y[i, :m.nx], walker.params)))
         other = "l" if side == "r" else "r"
@@ -131,6 +131,36 @@ def stride_table(walker: Walker, result: WalkResult) -> list[dict]:
 def _mean_of(rows, key):
     v = [r[key] for r in rows if r[key] is not None and math.isfinite(r[key])]
     return float(np.mean(v)) if v else float("nan")
+
+
+def start_summary(walker: Walker, result: WalkResult, strides: list[dict]) -> dict:
+    """How a walk from standing started: the anticipatory shift of the centre of pressure (both feet
+    together) backwards from where it stood, before the first toe-off (the human pattern: Breniere,
+    Do & Bouisset 1987; Crenna & Frigo 1991: 2-5 cm back before the swing heel rises); the first
+    toe-off and heel strike after the start; and the step at which the step speed first comes within
+    SPEED_TOLERANCE of the target (issue 9: within three steps). Times from the start of walking."""
+    from .studies import SPEED_TOLERANCE_M_S
+
+    t, onset = result.time_s, result.start_s
+    fy = {s: result.grf[s]["fy"] for s in SIDES}
+    total = fy["r"] + fy["l"]
+    moment = sum(np.where(fy[s] > 0, fy[s] * np.nan_to_num(result.grf[s]["cop_x"]), 0.0) for s in SIDES)
+    cop = np.where(total > 1.0, moment / np.maximum(total, 1.0), np.nan)
+    first_off = next((to for to, _ in result.toe_offs if to > onset), None)
+    quiet = (t >= onset - 0.1) & (t <= onset)
+    window = (t > onset) & (t <= (first_off if first_off is not None else onset))
+    shift = at = float("nan")
+    if quiet.any() and window.any() and np.isfinite(cop[window]).any():
+        k = int(np.nanargmin(np.where(window, cop, np.nan)))
+        shift, at = 1e3 * float(np.nanmean(cop[quiet]) - cop[k]), float(t[k] - onset)
+    target = walker.settings["velocity"]["speed_target"]
+    speeds = [r["speed_m_s"] for r in strides]
+    reached = next((k + 1 for k, v in enumerate(speeds) if v >= target - SPEED_TOLERANCE_M_S), None)
+    strike = result.heel_strikes[0][0] - onset if result.heel_strikes else float("nan")
+    return {"onset_s": onset, "cop_shift_back_mm": shift, "cop_shift_at_s": at,
+            "first_toe_off_s": (first_off - onset) if first_off is not None else float("nan"),
+            "first_heel_strike_s": strike, "target_speed_m_s": target, "steps_to_target": reached,
+            "step_speeds_m_s": speeds}
 
 
 def summarize(walker: Walker, result: WalkResult) -> dict:
@@ -171,6 +201,8 @@ def summarize(walker: Walker, result: WalkResult) -> dict:
         "strides": strides,
         "wall_s": result.wall_s, "integrator": {k: result.stats[k] for k in ("steps", "rejected", "rhs_evals", "status_name")},
     }
+    if result.from_standing:
+        summary["start"] = start_summary(walker, result, strides)
     return summary
 
 
@@ -351,6 +383,14 @@ def format_summary(summary: dict, winter: dict) -> str:
             ("peak heel compression", f"{summary['peak_heel_compression_mm']:.1f} mm", "7-10 mm (DESIGN.md)"),
             ("peak metatarsal compression", f"{summary['peak_meta_compression_mm']:.1f} mm", "about 7 mm (DESIGN.md)"),
             ("wall time", f"{summary['wall_s'] * 1e3:.0f} ms", "")]
+    if "start" in summary:
+        st = summary["start"]
+        reached = (f"step {st['steps_to_target']}" if st["steps_to_target"] is not None
+                   else "not within the walk")
+        rows[5:5] = [("start from standing", f"COP {st['cop_shift_back_mm']:.0f} mm back at {st['cop_shift_at_s']:.2f} s; "
+                                             f"first toe-off {st['first_toe_off_s']:.2f} s, heel strike "
+                                             f"{st['first_heel_strike_s']:.2f} s; target speed at {reached}",
+                      "COP 20-50 mm back; target within 3 steps")]
     width = max(len(r[0]) for r in rows)
     lines = [f"{'':<{width}}  {'gaitsim':<34} Winter (normal cadence)"]
     lines += [f"{name:<{width}}  {ours:<34} {theirs}" for name, ours, theirs in rows]
@@ -390,11 +430,12 @@ def _finite(v):
 
 def run_walk(out_dir: str | Path = "out/walk", settings_path=None, trajectories_path=None, steps: int = 10,
              animate: bool = True, params_path=None, body_mass_kg: float | None = None, height_m: float | None = None,
-             speed_m_s: float | None = None, push=None) -> dict:
+             speed_m_s: float | None = None, push=None, from_standing: bool = False) -> dict:
     """Walk and write the run into `out_dir` whole (core/outputs.py: a reader sees this run or the
     previous one, and no file of the previous one survives beside this one's). A subject other than
     the settings' (params_path, or a Winter-proportioned body_mass_kg / height_m) gets the settings
-    scaled by dynamic similarity (subject.py); speed_m_s replaces the preferred speed."""
+    scaled by dynamic similarity (subject.py); speed_m_s replaces the preferred speed; from_standing
+    starts from quiet standing (Walker.simulate), and the summary's `start` says how."""
     from ..core.model import load_model
     from ..core.outputs import check_target, in_target, output_folder
     from .trajectories import DEFAULT_FILE, load_trajectories
@@ -409,7 +450,7 @@ def run_walk(out_dir: str | Path = "out/walk", settings_path=None, trajectories_
         params = model.default_parameters(body_mass_kg, height_m)
     walker = Walker(load_walk_settings(settings_path), load_trajectories(trajectories_path), params,
                     speed_m_s=speed_m_s)
-    result = walker.simulate(steps=steps, push=push)
+    result = walker.simulate(steps=steps, push=push, from_standing=from_standing)
     summary = summarize(walker, result)
     summary["steps_requested"] = steps
     summary["subject"] = {"body_mass_kg": result.body_mass_kg, "mass_ratio": walker.mass_ratio,

@@ -11,7 +11,11 @@ parallel, prints a table (or `--json`: `cases`, each with its inputs, `clean`, `
   phases of a stride (after the fourth step), with the recovery of speed and pitch drawn;
 - perturb: every Fourier coefficient of the joint trajectories scaled by 1 + U(-f, f), a fixed seed;
 - footslap: the feet's volumetric contact made softer and more damped (issue 9's question of what
-  softens the heel strike's foot slap), the controller left as tuned for the default feet.
+  softens the heel strike's foot slap), the controller left as tuned for the default feet;
+- starts: walks from quiet standing, for the subjects' grid at their preferred speeds and for the
+  default subject at the speeds' targets, with how each started (job.start_summary: the backward
+  shift of the centre of pressure, the first heel strike, the step at which the target speed is
+  reached).
 """
 from __future__ import annotations
 
@@ -42,6 +46,7 @@ class Case:
     perturbation_fraction: float | None = None
     contact_damping_s_m: float | None = None     # volumetric a (contact.toml's is 0.5 s/m)
     contact_stiffness_scale: float | None = None  # times contact.toml's k_v
+    from_standing: bool | None = None            # start from quiet standing (Walker.simulate)
 
     def inputs(self) -> dict:
         return {k: v for k, v in self.__dict__.items() if v is not None}
@@ -94,10 +99,10 @@ def run_case(case: Case, settings=None, trajectories=None, steps: int = 10, keep
     push = None
     if case.push_impulse_Ns is not None:
         push = Push(case.push_impulse_Ns, case.push_onset_s)
-    r = walker.simulate(steps=steps, push=push)
+    r = walker.simulate(steps=steps, push=push, from_standing=bool(case.from_standing))
     case_inputs = {**case.inputs(), "target_speed_m_s": walker.settings["velocity"]["speed_target"]}
     faults = r.gait.faults()
-    from .job import _mean_of, stride_table
+    from .job import _mean_of, start_summary, stride_table
 
     strides = stride_table(walker, r)
     row = {**case_inputs, "clean": bool(r.clean),
@@ -105,6 +110,9 @@ def run_case(case: Case, settings=None, trajectories=None, steps: int = 10, keep
            **{k: _mean_of(strides, k) for k in ("first_peak_bw", "loading_rate_bw_s", "stance_pct",
                                                  "double_support_pct")},
            "not_clean_because": r.not_clean_because(), "fall_reason": r.fall_reason}
+    if case.from_standing:
+        st = start_summary(walker, r, strides)
+        row.update({k: st[k] for k in ("cop_shift_back_mm", "first_heel_strike_s", "steps_to_target")})
     if keep_series:
         names = list(r.state_names)
         row["series"] = {"time_s": r.time_s, "speed_m_s": r.states[:, names.index("hip_x_rate")],
@@ -175,10 +183,20 @@ def footslap_cases(dampings=(0.5, 1.0, 2.0, 4.0), stiffness_scales=(1.0, 0.5, 0.
             for a in dampings]
 
 
+def start_cases() -> list[Case]:
+    """From standing: every subject of the grid at the preferred speed, and the default subject at
+    each target speed of the speeds study."""
+    return ([Case(body_mass_kg=c.body_mass_kg, height_m=c.height_m, from_standing=True) for c in subject_cases()]
+            + [Case(target_speed_m_s=c.target_speed_m_s, from_standing=True) for c in speed_cases()])
+
+
 def summary(study: str, rows: list[dict]) -> dict:
     clean = [r["clean"] for r in rows]
     out = {"study": study, "cases": rows, "clean_fraction": float(np.mean(clean)) if rows else float("nan"),
            "clean": int(sum(clean)), "fell": int(sum(r["fell"] for r in rows)), "total": len(rows)}
+    if study == "starts":
+        within = [r.get("steps_to_target") is not None and r["steps_to_target"] <= 3 and r["clean"] for r in rows]
+        out["target_within_3_steps_fraction"] = float(np.mean(within)) if rows else float("nan")
     if study == "speeds":
         for r in rows:
             r["speed_error_m_s"] = r["speed_m_s"] - r["target_speed_m_s"]
@@ -189,11 +207,15 @@ def summary(study: str, rows: list[dict]) -> dict:
 
 def format_table(result: dict) -> str:
     rows = result["cases"]
-    keys = [k for k in rows[0] if k not in ("not_clean_because", "fall_reason", "series")] if rows else []
+    keys = []  # every column any row has, in the order they first appear (a study may mix case kinds)
+    for r in rows:
+        keys += [k for k in r if k not in keys and k not in ("not_clean_because", "fall_reason", "series")]
     width = {k: max(len(k), 6) for k in keys}
 
     def cell(v, k):
-        if isinstance(v, bool):
+        if v is None:
+            text = "-"
+        elif isinstance(v, bool):
             text = "yes" if v else "no"
         elif isinstance(v, float):
             text = f"{v:.3f}" if math.isfinite(v) else "-"
@@ -202,9 +224,11 @@ def format_table(result: dict) -> str:
         return f"{text:>{width[k]}}"
 
     lines = ["  ".join(f"{k:>{width[k]}}" for k in keys) + "  why not clean"]
-    lines += ["  ".join(cell(r[k], k) for k in keys) + "  " + "; ".join(r["not_clean_because"]) for r in rows]
+    lines += ["  ".join(cell(r.get(k), k) for k in keys) + "  " + "; ".join(r["not_clean_because"]) for r in rows]
     tail = f"{result['study']}: {result['clean']} of {result['total']} clean ({100 * result['clean_fraction']:.0f} %), " \
            f"{result['fell']} fell"
+    if "target_within_3_steps_fraction" in result:
+        tail += f"; clean and at the target speed within 3 steps in {100 * result['target_within_3_steps_fraction']:.0f} %"
     if "tracked_fraction" in result:
         tail += f"; speed within {SPEED_TOLERANCE_M_S} m/s of the target and clean in " \
                 f"{100 * result['tracked_fraction']:.0f} %"
@@ -216,7 +240,35 @@ def figure(result: dict, path, extra=None) -> None:
 
     plt = use_agg()
     rows, study = result["cases"], result["study"]
-    if study == "subjects":
+    if study == "starts":
+        fig, axes = plt.subplots(1, 2, figsize=(13, 5), gridspec_kw={"width_ratios": [1.3, 1]})
+        grid_rows = [r for r in rows if r.get("body_mass_kg") is not None]
+        masses = sorted({r["body_mass_kg"] for r in grid_rows})
+        heights = sorted({r["height_m"] for r in grid_rows})
+        grid = np.zeros((len(heights), len(masses)))
+        for r in grid_rows:
+            grid[heights.index(r["height_m"]), masses.index(r["body_mass_kg"])] = 1.0 if r["clean"] else (
+                0.0 if r["fell"] else 0.5)
+        axes[0].imshow(grid, origin="lower", cmap="RdYlGn", vmin=0, vmax=1, aspect="auto")
+        for r in grid_rows:
+            i, j = heights.index(r["height_m"]), masses.index(r["body_mass_kg"])
+            n = r.get("steps_to_target")
+            reached = f"target at step {n}" if n is not None else "target not reached"
+            axes[0].text(j, i, ("clean" if r["clean"] else ", ".join(r["not_clean_because"])) + "\n" + reached,
+                         ha="center", va="center", fontsize=7, color="black" if grid[i, j] == 0.5 else "white")
+        axes[0].set_xticks(range(len(masses)), [f"{m:g}" for m in masses])
+        axes[0].set_yticks(range(len(heights)), [f"{h:g}" for h in heights])
+        axes[0].set(xlabel="body mass (kg)", ylabel="height (m)", title="Subjects from standing, preferred speed\n"
+                    "(green clean, yellow faults, red fell; step at which the target speed is reached)")
+        speed_rows = [r for r in rows if r.get("body_mass_kg") is None]
+        for r in speed_rows:
+            n = r.get("steps_to_target")
+            axes[1].plot(r["target_speed_m_s"], n if n is not None else 11, "o" if r["clean"] else "x",
+                         color="tab:green" if r["clean"] else ("tab:red" if r["fell"] else "tab:orange"))
+        axes[1].axhline(3, color="0.5", ls="--", lw=1)
+        axes[1].set(xlabel="target speed (m/s)", ylabel="step reaching the target speed (11: never)",
+                    ylim=(0, 11.5), title="Default subject from standing (dashed: issue 9's three steps)")
+    elif study == "subjects":
         masses = sorted({r["body_mass_kg"] for r in rows})
         heights = sorted({r["height_m"] for r in rows})
         fig, ax = plt.subplots(figsize=(7, 5))

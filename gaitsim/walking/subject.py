@@ -8,10 +8,11 @@ lengths scale by L, times by sqrt(L), speeds by sqrt(L), forces by M and moments
 controller that walks the reference subject walks a similar subject with
 - joint and trunk stiffnesses (N m/rad) and torque limits times M L, dampings (N m s/rad) times
   M L^1.5;
-- the gait period, the speed low-pass time and every time of the step rules times sqrt(L); the
+- the gait period, the speed low-pass time, the start's ramp and standing time and every time of
+  the step rules times sqrt(L); the
   target and initial speeds times sqrt(L) (the same Froude number, so the preferred speed of a
   1.5 m subject is 91 % of the 1.8 m one's); gains per m/s divided by sqrt(L), per rad/s times
-  sqrt(L); the fall height and the clearance rule times L.
+  sqrt(L) (the standing balance's per m by L); the fall height and the clearance rule times L.
 - The feet's contact laws are material, not scaled: the starting penetration is the one at which
   the law carries M times the reference's load on spheres L times as large (volumetric: force about
   k_v pi R d^2, so d times sqrt(M / L); Hunt-Crossley force k d^e: d times M^(1/e)).
@@ -73,6 +74,11 @@ def scale_settings(settings: dict, body_mass_kg: float, height_m: float, contact
         ini["penetration"] *= math.sqrt(M / L)
     else:
         ini["penetration"] *= M ** (1.0 / contact_exponent)
+    stand = out["standing"]
+    for key in ("ramp_s", "quiet_s"):
+        stand[key] *= T
+    stand["com_gain"] /= L  # rad per m
+    stand["speed_gain"] /= T  # rad per m/s
     st = out["steps"]
     st["min_swing_s"] *= T
     st["min_stance_s"] *= T

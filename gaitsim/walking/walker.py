@@ -72,6 +72,22 @@ def _check(settings: dict, where: str) -> None:
     if not settings["phase_reset"]["window"] < 1:
         raise WalkSettingsError(f"{where}: field 'phase_reset.window' must be a phase below 1")
     num("trunk", "swing_world", nonneg=True)
+    st = settings["standing"]
+    if not (isinstance(st["posture"], list) and len(st["posture"]) == 3
+            and all(not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v) for v in st["posture"])):
+        raise WalkSettingsError(f"{where}: field 'standing.posture' must be 3 angles in rad (hip, knee, ankle), "
+                                f"got {st['posture']!r}")
+    num("standing", "lean")
+    num("standing", "ramp_s", positive=True)
+    for key in ("quiet_s", "com_gain", "speed_gain"):
+        num("standing", key, nonneg=True)
+    num("standing", "start_lean")
+    num("standing", "ramp_rate_floor", nonneg=True)
+    if not st["ramp_rate_floor"] <= 1:
+        raise WalkSettingsError(f"{where}: field 'standing.ramp_rate_floor' must be 0 to 1 (a share of the phase rate)")
+    num("standing", "start_phase", nonneg=True)
+    if not st["start_phase"] < 1:
+        raise WalkSettingsError(f"{where}: field 'standing.start_phase' must be a phase below 1 (cycles)")
     num("fall", "hip_min", positive=True)
     num("fall", "pitch_limit", positive=True)
     if not isinstance(settings["fall"]["watch"], list):
@@ -131,6 +147,8 @@ class WalkResult:
     wall_s: float = 0.0
     notes: list = field(default_factory=list)
     push: object = None             # the Push applied, if any
+    from_standing: bool = False     # started from quiet standing
+    start_s: float = 0.0            # when the walk began (from standing: the end of the quiet standing)
 
     @property
     def heel_strikes(self) -> list:
@@ -234,7 +252,7 @@ class Walker:
                 raise WalkSettingsError(f"walk settings: field 'fall.watch' names {p!r}, not a point of the model "
                                         f"({', '.join(point_names)})")
         watch = [point_names.index(p) for p in self.settings["fall"]["watch"]]
-        j, b, v, f = (self.settings[k] for k in ("joints", "balance", "velocity", "fall"))
+        j, b, v, f, st = (self.settings[k] for k in ("joints", "balance", "velocity", "fall", "standing"))
         ctrl = {"period": self.traj.period_s, "kp": j["kp"], "kd": j["kd"], "tau_max": j["tau_max"],
                 "balance_gain": b["gain"], "balance_rate_gain": b["rate_gain"], "rate_min": b["rate_min"],
                 "rate_max": b["rate_max"], "pitch_set0": v["pitch_set0"], "pitch_set_min": v["pitch_set_min"],
@@ -243,7 +261,13 @@ class Walker:
                 "trunk_kp": self.settings["trunk"]["kp"], "trunk_kd": self.settings["trunk"]["kd"],
                 "swing_world": self.settings["trunk"]["swing_world"],
                 "placement_gain": self.settings["placement"]["gain"],
-                "strike_window": self.settings["phase_reset"]["window"], "strike_rate": self.settings["phase_reset"]["rate"]}
+                "strike_window": self.settings["phase_reset"]["window"], "strike_rate": self.settings["phase_reset"]["rate"],
+                "stand": st["posture"], "pitch_stand": st["lean"], "ramp_s": st["ramp_s"],
+                "ramp_rate_floor": st["ramp_rate_floor"], "start_lean": st["start_lean"],
+                "stand_com_gain": st["com_gain"], "stand_speed_gain": st["speed_gain"],
+                "com_point": point_names.index("com"),
+                "feet_points": [point_names.index(c) for c in m.contact_names]}
+        ctrl["stand_com_offset"] = self._standing_com_offset(ctrl)
         contact_side = [0 if c.endswith("_r") else 1 for c in m.contact_names]
         self.kernel = _sim.Walk(self.system.kernel, fourier, joint_q, joint_input,
                                 m.coordinate_names.index("trunk_pitch"), m.nq + m.coordinate_names.index("hip_x"),
@@ -251,9 +275,16 @@ class Walker:
                                 m.input_names.index("ext_hat_fx"))
         self.joint_names = tuple(names)
         self.watch = tuple(self.settings["fall"]["watch"])
-        self.state_names = self.system.state_names + ("phase", "speed_estimate", "speed_error_integral")
+        self.state_names = self.system.state_names + ("phase", "speed_estimate", "speed_error_integral", "walk_ramp")
         self.phase_index = self.state_names.index("phase")
         self.step_rules = StepRules.from_settings(self.settings)
+
+    def _standing_com_offset(self, ctrl) -> float:
+        """Where the standing posture holds the centre of mass: its distance ahead of the mean of
+        the feet's points, feet flat (the standing balance's set point)."""
+        x = self._standing_posture()
+        pts = self.model.points(x, self.params).reshape(-1, 2)
+        return float(pts[ctrl["com_point"], 0] - pts[ctrl["feet_points"], 0].mean())
 
     def _subject_ratios(self, settings: dict) -> tuple[float, float]:
         """(mass, size) of self.params against the settings' subject; size by leg length (thigh +
@@ -301,24 +332,63 @@ class Walker:
         y = np.zeros(self.kernel.ny)
         y[:m.nx] = x
         y[self.state_names.index("speed_estimate")] = ini["speed"]  # phase 0, no speed error yet
+        y[self.state_names.index("walk_ramp")] = 1.0  # walking
         return y
 
+    def standing_state(self) -> np.ndarray:
+        """Quiet standing: both legs in the standing posture ([standing] of the settings), both feet
+        flat (the HAT pitched to make them so), the spheres `initial.penetration` into the floor, at
+        rest; the walk ramp at 0 (standing) and the phase at `standing.start_phase`, where the gait
+        will grow from."""
+        m, st = self.model, self.settings["standing"]
+        x = self._standing_posture()
+        y = np.zeros(self.kernel.ny)
+        y[:m.nx] = x
+        y[self.phase_index] = st["start_phase"]
+        return y
+
+    def _standing_posture(self) -> np.ndarray:
+        """The model state of quiet standing (standing_state())."""
+        from scipy.optimize import brentq
+
+        m, st = self.model, self.settings["standing"]
+        values = {"hip_y": 1.0}
+        for name in SIDES:
+            for jn, angle in zip(JOINTS, st["posture"]):
+                values[f"{jn}_{name}"] = float(angle)
+        x = m.state(**values)
+        pitch = m.coordinate_names.index("trunk_pitch")
+        heel, toe = m.contact_names.index("heel_r"), m.contact_names.index("metatarsal_r")
+
+        def tilt(angle):  # the heel's height above the metatarsal head
+            x[pitch] = angle
+            c = m.sphere_clearances(x, self.params)
+            return c[heel] - c[toe]
+
+        x[pitch] = brentq(tilt, -0.5, 0.5, xtol=1e-10)
+        x[m.coordinate_names.index("hip_y")] -= (m.sphere_clearances(x, self.params).min()
+                                                 + self.settings["initial"]["penetration"])
+        return x
+
     def simulate(self, steps: int = 10, duration_s: float | None = None, y0=None, dt_out: float = 0.005,
-                 push: Push | None = None) -> WalkResult:
+                 push: Push | None = None, from_standing: bool = False) -> WalkResult:
         """Walk until `steps` heel strikes after the start (or for `duration_s`), or a fall.
 
         Steps are counted strictly (steps.py: alternating heel strikes; scuffs, bounces and stutters
         are counted apart). A walk of so many steps stops at the phase where its last heel strike is
         due and confirmed (steps / 2 cycles after the starting phase, plus a fifth); if that strike
-        has not come yet, it goes on
-        half a cycle at a time, for at most 2 `steps` periods in all, so no time is spent past the
-        last step.
+        has not come yet, it goes on half a cycle at a time, for at most 2 `steps` periods in all, so
+        no time is spent past the last step.
+
+        from_standing: start from quiet standing (standing_state(): `standing.quiet_s` of standing
+        first), the gait growing in over `standing.ramp_s`; the steps are counted from the first.
 
         Refused with a ValueError naming the argument: steps not a whole number >= 1; dt_out or
-        duration_s not positive and finite (duration_s must exceed dt_out; dt_out at most 0.05 s); y0 not a finite state
-        of the walk (state_names); more than gaitsim._sim.MAX_OUTPUT_ROWS output rows (a dt_out
-        too fine for the walk: refused, not truncated); push not a Push. The settings' integration.max_wall_s caps
-        the whole walk, continuations included (0: gaitsim._sim.DEFAULT_MAX_WALL_S)."""
+        duration_s not positive and finite (duration_s must exceed dt_out; dt_out at most 0.05 s); y0
+        not a finite state of the walk (state_names), or given with from_standing; more than
+        gaitsim._sim.MAX_OUTPUT_ROWS output rows (a dt_out too fine for the walk: refused, not
+        truncated); push not a Push. The settings' integration.max_wall_s caps the whole
+        walk, continuations included (0: gaitsim._sim.DEFAULT_MAX_WALL_S)."""
         import time
 
         if isinstance(steps, (bool, np.bool_)) or not isinstance(steps, (int, np.integer)) or steps < 1:
@@ -334,9 +404,16 @@ class Walker:
                 raise ValueError(f"duration_s must exceed dt_out ({dt_out} s), got {duration_s!r}")
         if push is not None and not isinstance(push, Push):
             raise ValueError(f"push must be a gaitsim.walking.walker.Push, got {type(push).__name__}")
+        if not isinstance(from_standing, (bool, np.bool_)):
+            raise ValueError(f"from_standing must be True or False, got {from_standing!r}")
+        if from_standing and y0 is not None:
+            raise ValueError("y0 and from_standing: give one (from_standing starts from standing_state())")
         pulse = None if push is None else (push.onset_s, push.duration_s, push.peak_force_N, 0.0)
-        m = self.model
-        y = self.initial_state() if y0 is None else _sim.state_vector("y0", y0, self.state_names)
+        m, st = self.model, self.settings["standing"]
+        if from_standing:
+            y = self.standing_state()
+        else:
+            y = self.initial_state() if y0 is None else _sim.state_vector("y0", y0, self.state_names)
         y_start = y.copy()
         nc = len(m.contact_names)
         names = self.event_names()
@@ -344,39 +421,66 @@ class Walker:
         terminal = np.ones(self.kernel.nevents, dtype=int)
         terminal[:nc] = 0
         ig = self.settings["integration"]
-        t_max = duration_s if duration_s is not None else steps * self.traj.period_s * 2.0
+        quiet = st["quiet_s"] if from_standing else 0.0
+        # A start needs its ramp's time and a cycle on top of the steps.
+        t_walk = steps * self.traj.period_s * 2.0 + (st["ramp_s"] + self.traj.period_s if from_standing else 0.0)
+        t_max = duration_s if duration_s is not None else quiet + t_walk
         n_rows = math.ceil((t_max + 1e-12) / dt_out)  # what np.arange below makes, at most
         if n_rows > _sim.MAX_OUTPUT_ROWS:
             raise ValueError(f"dt_out = {dt_out:g} s over the walk's {t_max:g} s would be {n_rows} output rows, more "
                              f"than the {_sim.MAX_OUTPUT_ROWS} allowed: use a coarser dt_out")
-        # A fifth of a cycle past the last strike's phase: time for that stance to outlast a scuff.
-        phase_stop = 1e300 if duration_s is not None else float(y[self.phase_index]) + steps / 2 + 0.2
+        # The last step's phase: from a heel strike (phase 0 by default) steps / 2 cycles on; from
+        # standing, the first strike is the next half cycle's.
+        s0 = float(y[self.phase_index])
+        last_strike = math.floor(2 * s0) / 2 + steps / 2 if from_standing else s0 + steps / 2
+        # A fifth of a cycle past the last strike: time for that stance to outlast a scuff.
+        phase_stop = 1e300 if duration_s is not None else last_strike + 0.2
         wall_budget = ig["max_wall_s"] or _sim.DEFAULT_MAX_WALL_S
         t0_wall = time.perf_counter()
-        t_start, times, rows, events = 0.0, [], [], [[], [], []]
+        times, rows, events = [], [], [[], [], []]
         totals = dict.fromkeys(("steps", "rejected", "rhs_evals", "jacobians", "factorizations"), 0)
-        while True:
-            t_out = t_start + np.arange(0.0, t_max - t_start + 1e-12, dt_out)
-            # One budget for the whole walk: each continuation gets what the earlier runs left.
+
+        def run(t_from, y_from, t_to, stop_at, goal):
+            """Integrate one stretch, appending its rows and events; (stats, rows filled, t_out)."""
+            t_out = t_from + np.arange(0.0, t_to - t_from + 1e-12, dt_out)
+            # One budget for the whole walk: each stretch gets what the earlier ones left.
             wall_left = wall_budget - (time.perf_counter() - t0_wall)
             Y, stats, (ev_t, ev_i, ev_d) = self.kernel.integrate(
-                t_start, y, t_out, rtol=ig["rtol"], atol=ig["atol"], h_max=ig["h_max"],
+                t_from, y_from, t_out, rtol=ig["rtol"], atol=ig["atol"], h_max=ig["h_max"],
                 max_wall_s=max(wall_left, 1e-9), terminal=terminal, jacobian_max_age=ig["jacobian_max_age"],
-                h_event=ig["h_event"], phase_stop=phase_stop, push=pulse)
+                h_event=ig["h_event"], phase_stop=stop_at, push=pulse, ramp_goal=goal)
             if stats["status"] == 5:  # the C knows only what was left of the budget: name the budget
                 stats["message"] = (f"wall-time limit ({wall_budget:g} s for the walk) reached at "
                                     f"t = {stats['t_reached']:.3f} s")
             for k in totals:
                 totals[k] += stats[k]
             n = stats["nout_filled"]
-            skip = 1 if times else 0  # a continuation repeats its start row
+            skip = 1 if times else 0  # a stretch repeats the row it starts from
             times.append(t_out[skip:n])
             rows.append(Y[skip:n])
             for store, new in zip(events, (ev_t, ev_i, ev_d)):
                 store.extend(new.tolist())
+            return stats, n, t_out, Y
+
+        def resume_from(t_out, Y, n):
+            """Go on from the last output row (just before a stop): events after it are found again."""
+            nonlocal events
+            t_from = float(t_out[n - 1])
+            keep = [i for i, t in enumerate(events[0]) if t <= t_from]
+            events = [[e[i] for i in keep] for e in events]
+            return t_from, Y[n - 1].copy()
+
+        t_start, stood = 0.0, True
+        if quiet > 0:
+            stats, n, t_out, Y = run(0.0, y, quiet, 1e300, 0.0)
+            stood = stats["status"] == 0  # else it fell standing, or the integration failed
+            if stood:
+                t_start, y = resume_from(t_out, Y, n)
+        while stood:
+            stats, n, t_out, Y = run(t_start, y, t_max, phase_stop, 1.0)
             stopped_by_phase = stats["status"] == 8 and stats["stop_event"] == phase_event
             t_data = float(t_out[n - 1]) if n else t_start
-            strikes = self._gait(events, y_start, t_data, y0 is None).steps
+            strikes = self._gait(events, y_start, t_data, y0 is None and not from_standing).steps
             if not stopped_by_phase or len(strikes) >= steps or n == 0 or t_out[n - 1] >= t_max - 1e-9:
                 break
             if time.perf_counter() - t0_wall >= wall_budget:
@@ -384,15 +488,11 @@ class Walker:
                              message=f"wall-time limit ({wall_budget:g} s for the walk) reached at "
                                      f"t = {t_out[n - 1]:.3f} s")
                 break
-            # The last strike is late: go on from the last output row (just before the stop), half a
-            # cycle further. Events after that row are found again, so drop them here.
-            t_start, y = float(t_out[n - 1]), Y[n - 1].copy()
-            keep = [i for i, t in enumerate(events[0]) if t <= t_start]
-            events = [[e[i] for i in keep] for e in events]
+            # The last strike is late: go on half a cycle further.
+            t_start, y = resume_from(t_out, Y, n)
             phase_stop += 0.5
         stats.update(totals)
         wall = time.perf_counter() - t0_wall
-        ev_t, ev_i, ev_d = (np.array(e) for e in events)
         fell, reason = False, ""
         if stats["status"] == 8 and stats["stop_event"] != phase_event:
             fell = True
@@ -403,13 +503,15 @@ class Walker:
         t = np.concatenate(times)
         Y = np.concatenate(rows)
         t_cut = t[-1] if len(t) else 0.0
-        gait = self._gait(events, y_start, t_cut, y0 is None)
+        gait = self._gait(events, y_start, t_cut, y0 is None and not from_standing)
         if not fell and duration_s is None and len(gait.steps) >= steps:
             t_cut = gait.steps[steps - 1][0]
         keep = t <= t_cut + 1e-12
         result = self._result(t[keep], Y[keep], gait.cut(t_cut), fell, reason, stats, wall,
                               None if duration_s is not None else steps)
         result.push = push
+        result.from_standing = bool(from_standing)
+        result.start_s = float(quiet)
         return result
 
     def _gait(self, events, y_start, t_end: float, from_heel_strike: bool) -> GaitEvents:

@@ -1,0 +1,128 @@
+"""Gait initiation: quiet standing that stays quiet, and a walk that starts from it (the walk ramp and
+the standing balance of gaitsim_walk.h)."""
+import json
+
+import numpy as np
+import pytest
+
+from gaitsim.walking.walker import Walker, WalkSettingsError, load_walk_settings
+
+G = 9.81
+
+
+@pytest.fixture(scope="module")
+def walker():
+    return Walker()
+
+
+@pytest.fixture(scope="module")
+def start(walker):
+    return walker.simulate(steps=10, from_standing=True)
+
+
+def _stand(walker, seconds=3.0):
+    """Quiet standing: the ramp's goal left at standing, for `seconds`."""
+    t = np.arange(0.0, seconds + 1e-9, 0.01)
+    Y, stats, _ = walker.kernel.integrate(0.0, walker.standing_state(), t, rtol=1e-4, atol=1e-5, h_max=0.01,
+                                          ramp_goal=0.0)
+    assert stats["status"] == 0, stats["message"]
+    return t, Y
+
+
+def test_the_standing_state_is_at_rest_on_both_flat_feet(walker):
+    y = walker.standing_state()
+    m = walker.model
+    assert np.all(y[m.nq:m.nx] == 0.0) and y[walker.state_names.index("walk_ramp")] == 0.0
+    assert np.all(m.sphere_clearances(y[:m.nx], walker.params) < 0)  # all four spheres on the floor
+
+
+def test_quiet_standing_stays_quiet_and_without_its_balance_tips_over(walker):
+    t, Y = _stand(walker)
+    u = walker.model.nq  # hip_x rate
+    last = t > t[-1] - 1.0
+    assert np.max(np.abs(Y[last, u])) < 0.005 and abs(Y[-1, 0] - Y[0, 0]) < 0.01
+    out = walker.system.contact_outputs(Y[-1:, :walker.system.ny])
+    grf = {s: walker.system.ground_reaction(Y[-1:, :walker.system.ny], out,
+                                            [c for c in walker.model.contact_names if c.endswith(f"_{s}")])
+           for s in ("r", "l")}
+    weight = walker.model.body_mass(walker.params) * G
+    assert all(grf[s]["fy"][0] > 0.3 * weight for s in grf)  # both feet carry the body
+    # PD joints alone at the standing posture: the body tips forward at the ankles.
+    loose = Walker(load_walk_settings(overrides={"standing": {"com_gain": 0.0, "speed_gain": 0.0}}))
+    t, Y = _stand(loose, 5.0)
+    assert Y[-1, 0] - Y[0, 0] > 0.1 or not np.all(np.isfinite(Y[-1]))
+
+
+def test_a_walk_starts_from_standing_cleanly_with_the_centre_of_pressure_back_first(walker, start):
+    from gaitsim.walking.job import start_summary, stride_table
+
+    assert start.clean, start.not_clean_because()
+    assert start.from_standing and start.start_s == walker.settings["standing"]["quiet_s"]
+    assert start.states[0, walker.model.nq] == 0.0  # at rest at the start
+    assert start.heel_strikes[0][0] > start.start_s  # the first step after the start, not before
+    rows = stride_table(walker, start)
+    st = start_summary(walker, start, rows)
+    # The anticipatory adjustment: the centre of pressure moves back before the swing foot leaves.
+    assert st["cop_shift_back_mm"] > 20 and st["cop_shift_at_s"] <= st["first_toe_off_s"] + 1e-9
+    assert 0.5 < st["first_heel_strike_s"] < 1.5
+    speeds = st["step_speeds_m_s"]
+    assert speeds[0] < speeds[1] < speeds[2]  # speeding up, step by step
+    target = walker.settings["velocity"]["speed_target"]
+    assert st["steps_to_target"] is not None and abs(np.mean(speeds[-4:]) - target) < 0.05
+
+
+def test_the_walk_ramp_leaves_a_walk_at_full_amplitude_exactly_as_it_was(walker):
+    other = Walker(load_walk_settings(overrides={"standing": {"posture": [0.1, -0.2, 0.1], "com_gain": 50.0,
+                                                              "start_lean": 0.3, "ramp_rate_floor": 0.1}}))
+    a, b = walker.simulate(steps=3), other.simulate(steps=3)
+    np.testing.assert_array_equal(a.states, b.states)
+
+
+def test_a_small_subject_starts_from_standing_too():
+    from gaitsim.core.model import load_model
+
+    w = Walker(params=load_model("gait2d").default_parameters(50.0, 1.5))
+    assert w.settings["standing"]["ramp_s"] < load_walk_settings()["standing"]["ramp_s"]  # times x sqrt(L)
+    r = w.simulate(steps=6, from_standing=True)
+    assert r.clean, r.not_clean_because()
+
+
+@pytest.mark.parametrize("field, value, says", [
+    ("ramp_rate_floor", 1.5, "standing.ramp_rate_floor"),
+    ("posture", [0.0, 0.1], "standing.posture"),
+    ("start_phase", 1.0, "standing.start_phase"),
+    ("ramp_s", 0.0, "standing.ramp_s"),
+])
+def test_bad_standing_settings_are_refused_by_name(field, value, says):
+    with pytest.raises(WalkSettingsError, match=says):
+        load_walk_settings(overrides={"standing": {field: value}})
+
+
+def test_from_standing_takes_no_starting_state(walker):
+    with pytest.raises(ValueError, match="from_standing"):
+        walker.simulate(steps=2, y0=walker.initial_state(), from_standing=True)
+    with pytest.raises(ValueError, match="from_standing"):
+        walker.simulate(steps=2, from_standing="yes")
+
+
+def test_gaitsim_walk_from_standing_writes_how_it_started(tmp_path, capsys):
+    from gaitsim.cli import main
+
+    assert main(["walk", "--from-standing", "--steps", "4", "--no-animation", "--out", str(tmp_path / "w")]) == 0
+    data = json.loads((tmp_path / "w" / "walk_summary.json").read_text())
+    assert {"cop_shift_back_mm", "first_toe_off_s", "first_heel_strike_s", "steps_to_target",
+            "step_speeds_m_s"} <= set(data["start"])
+    assert data["steps"] == 4 and "start from standing" in capsys.readouterr().out
+
+
+def test_the_starts_study_walks_the_grid_and_the_speeds_from_standing():
+    from gaitsim.walking import studies
+
+    cases = studies.start_cases()
+    assert len(cases) == 25 + 9 and all(c.from_standing for c in cases)
+    rows = [studies.run_case(c, steps=4) for c in (cases[0], cases[-1])]
+    for r in rows:
+        assert {"cop_shift_back_mm", "first_heel_strike_s", "steps_to_target", "clean", "speed_m_s"} <= set(r)
+    result = studies.summary("starts", rows)
+    assert 0.0 <= result["target_within_3_steps_fraction"] <= 1.0
+    assert "from_standing" in studies.format_table(result)
