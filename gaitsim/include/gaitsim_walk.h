@@ -105,8 +105,6 @@ typedef struct gs_walk {
 
 /* The controller at state y, given the model inputs with the contact loads in them: the six joint
  * torques, the phase rate s' (cycles/s) and p_set. */
-/* The walking amplitude a of ramp c, and its rate a' = da/dc c' (c' from the ramp's goal). */
-double gs_walk_amplitude(const gs_walk *w, double c, double *a_rate);
 void gs_walk_control(const gs_walk *w, const double *y, const double *inputs, double *tau, double *phase_rate,
                      double *pitch_set);
 /* The same, computing the contact loads itself (for output). */

@@ -43,13 +43,16 @@ static double ramp_rate(const gs_walk *w, double c)
     return gap == 0.0 ? 0.0 : clamp(gap / 0.02, -1.0, 1.0) / w->ramp_s;
 }
 
-/* The set lean's base at amplitude a (exactly p_set0 when walking). */
-static double lean_base(const gs_walk *w, double a)
+/* The set lean before its limits, at amplitude a (its base exactly p_set0 when walking): the
+ * controller clamps it, the speed integral's anti-windup asks whether it is past a limit. */
+static double set_lean(const gs_walk *w, double a, double v_est, double e_int)
 {
-    return a < 1.0 ? w->pitch_stand + a * (w->pitch_set0 - w->pitch_stand) : w->pitch_set0;
+    const double base = a < 1.0 ? w->pitch_stand + a * (w->pitch_set0 - w->pitch_stand) : w->pitch_set0;
+    return base + w->speed_gain * (a * w->speed_target - v_est) + a * w->speed_igain * e_int;
 }
 
-double gs_walk_amplitude(const gs_walk *w, double c, double *a_rate)
+/* The walking amplitude a of ramp c, and its rate a' = da/dc c'. */
+static double amplitude(const gs_walk *w, double c, double *a_rate)
 {
     if (c >= 1.0 - 1e-9) {  /* walking: exactly the walk without the ramp */
         *a_rate = 0.0;
@@ -68,11 +71,10 @@ void gs_walk_control(const gs_walk *w, const double *y, const double *inputs, do
     const int nq = m->nq, iz = m->nx + sys->nz;
     const double s = y[iz], v_est = y[iz + 1], e_int = y[iz + 2];
     double a_rate;
-    const double a = gs_walk_amplitude(w, y[iz + 3], &a_rate);
+    const double a = amplitude(w, y[iz + 3], &a_rate);
     const double v_target = a * w->speed_target;
     const double p = -y[w->pitch_q], pdot = -y[nq + w->pitch_q];
-    const double p_set = clamp(lean_base(w, a) + w->speed_gain * (v_target - v_est)
-                               + a * w->speed_igain * e_int, w->pitch_set_min, w->pitch_set_max);
+    const double p_set = clamp(set_lean(w, a, v_est, e_int), w->pitch_set_min, w->pitch_set_max);
     const double r = clamp(1.0 + w->balance_gain * (p - p_set) + w->balance_rate_gain * pdot,
                            w->rate_min, w->rate_max);
     double load[2] = {0.0, 0.0}, share[2] = {0.0, 0.0};
@@ -171,10 +173,9 @@ int gs_walk_rhs(const gs_walk *w, double t, const double *y, double *ydot)
     /* The integral of the speed error, held while the set lean is at a limit that the error pushes
      * it past (no wind-up: a walk that cannot reach its speed does not store a lean it cannot use). */
     double a_rate;
-    const double a = gs_walk_amplitude(w, y[iz + 3], &a_rate);
+    const double a = amplitude(w, y[iz + 3], &a_rate);
     const double err = a * w->speed_target - y[iz + 1];
-    const double lean = lean_base(w, a) + w->speed_gain * err
-                        + a * w->speed_igain * y[iz + 2];
+    const double lean = set_lean(w, a, y[iz + 1], y[iz + 2]);
     const int held = (lean >= w->pitch_set_max && err * w->speed_igain > 0.0)
                      || (lean <= w->pitch_set_min && err * w->speed_igain < 0.0);
     ydot[iz + 2] = held ? 0.0 : a * err;  /* standing, nothing to integrate */

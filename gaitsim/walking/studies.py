@@ -235,6 +235,26 @@ def format_table(result: dict) -> str:
     return "\n".join(lines + [tail])
 
 
+def _subject_grid(ax, rows, note, title, speed_first=False) -> None:
+    """Rows of a body mass x height grid as cells: green clean, yellow faults, red fell, each with
+    its faults and note(row) written in (the note first when speed_first)."""
+    masses = sorted({r["body_mass_kg"] for r in rows})
+    heights = sorted({r["height_m"] for r in rows})
+    grid = np.zeros((len(heights), len(masses)))
+    for r in rows:
+        grid[heights.index(r["height_m"]), masses.index(r["body_mass_kg"])] = 1.0 if r["clean"] else (
+            0.0 if r["fell"] else 0.5)
+    ax.imshow(grid, origin="lower", cmap="RdYlGn", vmin=0, vmax=1, aspect="auto")
+    for r in rows:
+        i, j = heights.index(r["height_m"]), masses.index(r["body_mass_kg"])
+        state = "clean" if r["clean"] else ", ".join(r["not_clean_because"])
+        ax.text(j, i, f"{note(r)}\n{state}" if speed_first else f"{state}\n{note(r)}",
+                ha="center", va="center", fontsize=7, color="black" if grid[i, j] == 0.5 else "white")
+    ax.set_xticks(range(len(masses)), [f"{m:g}" for m in masses])
+    ax.set_yticks(range(len(heights)), [f"{h:g}" for h in heights])
+    ax.set(xlabel="body mass (kg)", ylabel="height (m)", title=title)
+
+
 def figure(result: dict, path, extra=None) -> None:
     from ..plots import save, use_agg
 
@@ -242,24 +262,14 @@ def figure(result: dict, path, extra=None) -> None:
     rows, study = result["cases"], result["study"]
     if study == "starts":
         fig, axes = plt.subplots(1, 2, figsize=(13, 5), gridspec_kw={"width_ratios": [1.3, 1]})
-        grid_rows = [r for r in rows if r.get("body_mass_kg") is not None]
-        masses = sorted({r["body_mass_kg"] for r in grid_rows})
-        heights = sorted({r["height_m"] for r in grid_rows})
-        grid = np.zeros((len(heights), len(masses)))
-        for r in grid_rows:
-            grid[heights.index(r["height_m"]), masses.index(r["body_mass_kg"])] = 1.0 if r["clean"] else (
-                0.0 if r["fell"] else 0.5)
-        axes[0].imshow(grid, origin="lower", cmap="RdYlGn", vmin=0, vmax=1, aspect="auto")
-        for r in grid_rows:
-            i, j = heights.index(r["height_m"]), masses.index(r["body_mass_kg"])
+
+        def reached(r):
             n = r.get("steps_to_target")
-            reached = f"target at step {n}" if n is not None else "target not reached"
-            axes[0].text(j, i, ("clean" if r["clean"] else ", ".join(r["not_clean_because"])) + "\n" + reached,
-                         ha="center", va="center", fontsize=7, color="black" if grid[i, j] == 0.5 else "white")
-        axes[0].set_xticks(range(len(masses)), [f"{m:g}" for m in masses])
-        axes[0].set_yticks(range(len(heights)), [f"{h:g}" for h in heights])
-        axes[0].set(xlabel="body mass (kg)", ylabel="height (m)", title="Subjects from standing, preferred speed\n"
-                    "(green clean, yellow faults, red fell; step at which the target speed is reached)")
+            return f"target at step {n}" if n is not None else "target not reached"
+
+        _subject_grid(axes[0], [r for r in rows if r.get("body_mass_kg") is not None], reached,
+                      "Subjects from standing, preferred speed\n(green clean, yellow faults, red fell; step at "
+                      "which the target speed is reached)")
         speed_rows = [r for r in rows if r.get("body_mass_kg") is None]
         for r in speed_rows:
             n = r.get("steps_to_target")
@@ -269,23 +279,10 @@ def figure(result: dict, path, extra=None) -> None:
         axes[1].set(xlabel="target speed (m/s)", ylabel="step reaching the target speed (11: never)",
                     ylim=(0, 11.5), title="Default subject from standing (dashed: issue 9's three steps)")
     elif study == "subjects":
-        masses = sorted({r["body_mass_kg"] for r in rows})
-        heights = sorted({r["height_m"] for r in rows})
         fig, ax = plt.subplots(figsize=(7, 5))
-        grid = np.zeros((len(heights), len(masses)))
-        for r in rows:
-            grid[heights.index(r["height_m"]), masses.index(r["body_mass_kg"])] = 1.0 if r["clean"] else (
-                0.0 if r["fell"] else 0.5)
-        ax.imshow(grid, origin="lower", cmap="RdYlGn", vmin=0, vmax=1, aspect="auto")
-        for r in rows:
-            i, j = heights.index(r["height_m"]), masses.index(r["body_mass_kg"])
-            ax.text(j, i, f"{r['speed_m_s']:.2f} m/s\n" + ("clean" if r["clean"] else ", ".join(r["not_clean_because"])),
-                    ha="center", va="center", fontsize=7, color="black" if grid[i, j] == 0.5 else "white")
-        ax.set_xticks(range(len(masses)), [f"{m:g}" for m in masses])
-        ax.set_yticks(range(len(heights)), [f"{h:g}" for h in heights])
-        ax.set(xlabel="body mass (kg)", ylabel="height (m)",
-               title=f"Ten-step walks at the preferred speed: {result['clean']} of {result['total']} clean\n"
-                     "(green clean, yellow faults, red fell; mean speed in each)")
+        _subject_grid(ax, rows, lambda r: f"{r['speed_m_s']:.2f} m/s",
+                      f"Ten-step walks at the preferred speed: {result['clean']} of {result['total']} clean\n"
+                      "(green clean, yellow faults, red fell; mean speed in each)", speed_first=True)
     elif study == "speeds":
         fig, ax = plt.subplots(figsize=(6, 5))
         tgt = np.array([r["target_speed_m_s"] for r in rows])

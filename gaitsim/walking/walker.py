@@ -410,6 +410,7 @@ class Walker:
             raise ValueError("y0 and from_standing: give one (from_standing starts from standing_state())")
         pulse = None if push is None else (push.onset_s, push.duration_s, push.peak_force_N, 0.0)
         m, st = self.model, self.settings["standing"]
+        from_heel_strike = y0 is None and not from_standing  # the default start: the right heel strike
         if from_standing:
             y = self.standing_state()
         else:
@@ -480,7 +481,7 @@ class Walker:
             stats, n, t_out, Y = run(t_start, y, t_max, phase_stop, 1.0)
             stopped_by_phase = stats["status"] == 8 and stats["stop_event"] == phase_event
             t_data = float(t_out[n - 1]) if n else t_start
-            strikes = self._gait(events, y_start, t_data, y0 is None and not from_standing).steps
+            strikes = self._gait(events, y_start, t_data, from_heel_strike).steps
             if not stopped_by_phase or len(strikes) >= steps or n == 0 or t_out[n - 1] >= t_max - 1e-9:
                 break
             if time.perf_counter() - t0_wall >= wall_budget:
@@ -503,7 +504,7 @@ class Walker:
         t = np.concatenate(times)
         Y = np.concatenate(rows)
         t_cut = t[-1] if len(t) else 0.0
-        gait = self._gait(events, y_start, t_cut, y0 is None and not from_standing)
+        gait = self._gait(events, y_start, t_cut, from_heel_strike)
         if not fell and duration_s is None and len(gait.steps) >= steps:
             t_cut = gait.steps[steps - 1][0]
         keep = t <= t_cut + 1e-12
