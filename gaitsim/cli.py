@@ -8,7 +8,7 @@ import importlib
 import sys
 
 # In the order `gaitsim --help` lists them: the main job first, the engine last.
-CAPABILITIES = ("gaitsim.walking.cli", "gaitsim.foot.cli", "gaitsim.diagnose.cli", "gaitsim.studies.cli",
+CAPABILITIES = ("gaitsim.walking.cli", "gaitsim.search.cli", "gaitsim.foot.cli", "gaitsim.diagnose.cli", "gaitsim.studies.cli",
                 "gaitsim.core.cli")
 
 

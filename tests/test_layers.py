@@ -22,8 +22,9 @@ ALLOWED = {
     "walking": {"walking", "core", "plots", "compiled"},
     "foot": {"foot", "core", "plots", "compiled"},
     "diagnose": {"diagnose", "foot", "core", "plots", "compiled"},
+    "search": {"search", "walking", "core", "plots", "compiled"},
     "studies": {"studies", "walking", "foot", "diagnose", "core", "plots", "compiled"},
-    "top": {"top", "core", "walking", "foot", "diagnose", "studies", "plots", "compiled"},
+    "top": {"top", "core", "walking", "search", "foot", "diagnose", "studies", "plots", "compiled"},
 }
 
 
@@ -110,7 +111,7 @@ def test_readme_layout_table_matches_the_folders():
     listed = set(re.findall(r"^\| `gaitsim/(\w+)/` \|", readme, flags=re.M))
     folders = {p.parent.name for p in PACKAGE.glob("*/__init__.py")}
     assert folders <= listed, f"subpackages missing from the README's layout table: {folders - listed}"
-    assert listed - {"data", "include", "src", "search", "diagnose"} <= folders, \
+    assert listed - {"data", "include", "src", "diagnose"} <= folders, \
         f"the README lists folders that do not exist: {listed - folders}"
 
 

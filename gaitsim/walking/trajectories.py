@@ -195,7 +195,8 @@ class Trajectories:
         shift = 0.0 if side == "right" else 0.5
         return {j: self.series[j](np.asarray(phase) + shift, derivative) for j in JOINTS}
 
-    def write(self, path: str | Path, command: str) -> Path:
+    def write(self, path: str | Path, command: str, digits: int = 9) -> Path:
+        """The file `load_trajectories` reads; digits=17 keeps every float exactly (a search's result)."""
         path = Path(path)
         lines = [
             "# Joint trajectories for walking: five-term Fourier series in radians over the gait phase s",
@@ -212,9 +213,9 @@ class Trajectories:
         ]
         for j in JOINTS:
             s = self.series[j]
-            lines += [f"[{j}]", f"C0 = {s.c0:.9g}",
-                      "A = [" + ", ".join(f"{v:.9g}" for v in s.a) + "]",
-                      "B = [" + ", ".join(f"{v:.9g}" for v in s.b) + "]", ""]
+            lines += [f"[{j}]", f"C0 = {s.c0:.{digits}g}",
+                      "A = [" + ", ".join(f"{v:.{digits}g}" for v in s.a) + "]",
+                      "B = [" + ", ".join(f"{v:.{digits}g}" for v in s.b) + "]", ""]
         from ..core.outputs import write_file_atomically
 
         return write_file_atomically(path, "\n".join(lines))

@@ -1,0 +1,148 @@
+"""The objective of the gait search: the cost of transport of a ten-step walk, held to its purpose.
+
+An evaluation walks the point's gait and records its outcome. It is **feasible** when the walk is
+clean (steps.py: the steps asked for, no fall, no scuff, bounce, stutter, flight or shuffle) and its
+mean speed lies in the band (default 1.2-1.45 m/s); then the objective is the cost of transport
+(cost.py; Margaria + basal by default) in J/(kg m), plus a soft realism term: `peak_weight` per
+BW of peak vertical ground reaction above 1.3 BW and `angle_weight` per degree of joint-angle RMS
+from Winter's above 8 deg (issue 10's targets; a cheap gait that slaps the floor or walks unlike a
+human is worth less, not infeasible). Otherwise the objective is a graded penalty,
+always above any feasible gait's cost, so that the search can climb out of what fails:
+
+- a fall (or an integrator failure, or a walk the walker refuses): FELL + (1 - d / d_asked) FELL,
+  with d the distance walked before it and d_asked the distance of the steps asked for at the
+  target speed: a walk that falls later is better than one that falls at once;
+- a walk that stays up but is not clean or leaves the band: UNFIT + min(cost, UNFIT) + FAULT per
+  fault (at most 10) + SPEED per m/s outside the band.
+
+Nothing here raises for a gait that fails: every outcome is a record with its reason.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..walking.steps import FAULTS
+
+FELL = 100.0    # J/(kg m): the penalty floor of a fall (a good gait costs 3-8)
+UNFIT = 20.0    # and of a walk that stands but is not clean or outside the speed band
+FAULT = 2.0     # per fault
+SPEED = 40.0    # per m/s outside the band
+SPEED_BAND_M_S = (1.2, 1.45)
+
+
+@dataclass
+class Problem:
+    """What an evaluation needs, all of it picklable (it travels to worker processes and Dask)."""
+    space: object                       # SearchSpace
+    trajectories: object                # the base Trajectories
+    settings: dict                      # the base walk settings
+    cost: str = "margaria"
+    speed_band_m_s: tuple = SPEED_BAND_M_S
+    steps: int = 10
+    cost_options: dict = field(default_factory=dict)
+    # Realism, held softly (issue 10's targets): J/(kg m) per BW of peak vertical ground reaction
+    # above peak_limit_bw, and per degree of joint-angle RMS from Winter's above angle_limit_deg.
+    peak_limit_bw: float = 1.3
+    peak_weight: float = 2.0
+    angle_limit_deg: float = 8.0
+    angle_weight: float = 0.2
+    reference_angles: object = None     # Winter's (3, 101) right-leg angles in rad (None: not held)
+
+    def walker(self, x):
+        from ..walking.walker import Walker
+
+        traj, settings = self.space.apply(x, self.trajectories, self.settings)
+        return Walker(settings, traj)
+
+
+def evaluate(problem: Problem, x) -> dict:
+    """One walk of the point x (a record: the objective, its reason and the gait's figures)."""
+    from ..walking.cost import cost_of_walk
+
+    x = [float(v) for v in x]
+    t0 = time.perf_counter()
+    record = {"params": x, "objective": math.nan, "feasible": False, "fell": True, "clean": False, "reason": "",
+              "cost_J_kg_m": math.nan, "speed_m_s": math.nan, "distance_m": 0.0, "steps": 0, "faults": 0,
+              "peak_grf_y_bw": math.nan, "stance_pct": math.nan,
+              "angle_rms_deg": math.nan, "realism_penalty": 0.0}
+    try:
+        walker = problem.walker(x)
+        result = walker.simulate(steps=problem.steps)
+    except (ValueError, ArithmeticError) as exc:  # a gait the walker refuses is an outcome, not the end of the search
+        record.update(objective=2 * FELL, reason=f"refused: {exc}", wall_s=time.perf_counter() - t0)
+        return record
+    record.update(outcome(problem, walker, result, cost_of_walk))
+    record["wall_s"] = time.perf_counter() - t0
+    return record
+
+
+def outcome(problem: Problem, walker, result, cost_of_walk) -> dict:
+    lo, hi = problem.speed_band_m_s
+    faults = int(sum(len(getattr(result.gait, k)) for k in FAULTS))
+    distance = float(result.distance_m())
+    speed = float(result.speed_m_s())
+    weight = result.body_mass_kg * 9.81
+    peak = max((float(np.max(g["fy"], initial=0.0)) for g in result.grf.values()), default=0.0) / weight
+    cost = cost_of_walk(result, problem.cost, **problem.cost_options)["cost_of_transport_J_kg_m"] if distance > 0 else math.nan
+    rec = {"fell": bool(result.fell), "clean": bool(result.clean), "steps": int(result.steps), "faults": faults,
+           "distance_m": distance, "speed_m_s": speed, "cost_J_kg_m": float(cost), "peak_grf_y_bw": peak,
+           "stance_pct": stance_pct(result)}
+    target = walker.settings["velocity"]["speed_target"]
+    asked = problem.steps * target * walker.traj.period_s / 2
+    if result.fell or not math.isfinite(cost):
+        rec["objective"] = FELL + FELL * (1.0 - min(distance / asked, 1.0))
+        rec["reason"] = f"fell: {result.fall_reason}" if result.fell else "walked no distance"
+        return rec
+    excess = max(lo - speed, speed - hi, 0.0) if math.isfinite(speed) else 1.0
+    rec["feasible"] = bool(result.clean and excess == 0.0)
+    rec["angle_rms_deg"] = angle_rms(result, problem.reference_angles)
+    angle_excess = rec["angle_rms_deg"] - problem.angle_limit_deg if math.isfinite(rec["angle_rms_deg"]) else 0.0
+    realism = (problem.peak_weight * max(0.0, peak - problem.peak_limit_bw)
+               + problem.angle_weight * max(0.0, angle_excess))
+    rec["realism_penalty"] = float(realism)
+    if rec["feasible"]:
+        rec["objective"], rec["reason"] = float(cost) + realism, "feasible"
+        return rec
+    rec["objective"] = UNFIT + min(cost, UNFIT) + FAULT * min(faults, 10) + SPEED * excess
+    why = list(result.not_clean_because())
+    if excess > 0:
+        why.append(f"speed {speed:.3f} m/s outside {lo:g}-{hi:g} m/s")
+    rec["reason"] = "; ".join(why)
+    return rec
+
+
+def reference_angles():
+    """Winter's right hip, knee and ankle over one cycle on 101 points (rad), for angle_rms."""
+    from ..walking.trajectories import JOINTS, load_reference
+
+    ref = load_reference("winter-normative-gait")
+    grid = np.linspace(0, 1, 101)
+    return np.array([np.interp(grid, np.asarray(ref.phase), np.asarray(ref.angles[j])) for j in JOINTS])
+
+
+def angle_rms(result, reference) -> float:
+    """RMS (deg) of the right leg's stride-averaged hip, knee and ankle from `reference` (nan without it)."""
+    from ..walking.job import _normalized, _strides
+
+    if reference is None:
+        return math.nan
+    names = list(result.state_names)
+    strides = [(a, b) for a, b in _strides(result, "r") if b - a > 10]
+    if not strides:
+        return math.nan
+    d = [np.mean([_normalized(result.states[:, names.index(f"{j}_r")], a, b) for a, b in strides], axis=0) - ref
+         for j, ref in zip(("hip", "knee", "ankle"), reference)]
+    return float(np.degrees(np.sqrt(np.mean(np.square(d)))))
+
+
+def stance_pct(result) -> float:
+    """The right foot's stance as a percentage of its strides (heel strike to heel strike)."""
+    from ..walking.job import _strides
+
+    on = result.grf["r"]["fy"] > 1.0
+    values = [100.0 * float(np.mean(on[a:b])) for a, b in _strides(result, "r") if b - a > 2]
+    return float(np.mean(values)) if values else math.nan
