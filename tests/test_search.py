@@ -207,6 +207,36 @@ def test_a_gait_outside_the_speed_band_is_recorded_with_its_reason(problem_small
     assert rec["objective"] > UNFIT + rec["cost_J_kg_m"]
 
 
+def test_robustness_walks_make_a_gait_that_fails_them_infeasible_and_name_the_walk(problem_small):
+    import dataclasses
+
+    from gaitsim.search.objective import ROBUST_WALKS, UNFIT, evaluate
+
+    robust = dataclasses.replace(problem_small, robust_walks=ROBUST_WALKS)
+    start = evaluate(robust, robust.space.start)  # the committed gait walks them all (issue 9's studies)
+    assert start["feasible"] and start["robust_failed"] == []
+    shoved = dataclasses.replace(problem_small, robust_walks=(("shoved 150 N s", None, 150.0, 2.1),))
+    rec = evaluate(shoved, shoved.space.start)
+    assert not rec["feasible"] and rec["reason"].startswith("not robust: shoved 150 N s: fell")
+    assert rec["objective"] > UNFIT + rec["cost_J_kg_m"]
+
+
+def test_the_committed_least_cost_gait_walks_cheaper_than_winter_and_lands_softer():
+    from gaitsim.search.objective import Problem, evaluate
+    from gaitsim.search.space import DEFAULT_FILE, base_value
+    from gaitsim.walking.trajectories import DEFAULT_FILE as COMMITTED, load_trajectories
+    from gaitsim.walking.walker import load_walk_settings
+
+    found = load_trajectories(DEFAULT_FILE.parent / "trajectories_least_cost.toml")
+    base = load_trajectories(COMMITTED)
+    problem = Problem(load_space(None, base, load_walk_settings()), base, load_walk_settings())
+    x = [base_value(n, found, problem.settings, "") for n in problem.space.names]
+    rec = evaluate(problem, x)
+    assert rec["feasible"] and rec["clean"]
+    assert rec["cost_J_kg_m"] < 4.48 and rec["peak_grf_y_bw"] <= 1.3  # Winter's own gait: 4.48 (report.winter_cost)
+    assert evaluate(problem, problem.space.start)["cost_J_kg_m"] > 7.0  # the committed gait's
+
+
 def test_winters_own_gait_costs_about_4_5_J_per_kg_m_under_margaria_and_basal():
     from gaitsim.core.datafolder import data_dir
     from gaitsim.search.report import winter_cost
@@ -263,6 +293,25 @@ def test_a_lost_worker_process_is_retried_not_lost(problem_small, tmp_path, monk
         ex.close()
     assert sorted(got) == [0, 1, 2] and all(r["feasible"] for r in got.values())
     assert "worker process was lost" in capsys.readouterr().err
+
+
+def test_a_lost_dask_worker_is_replaced_and_its_walks_run_again(problem_small, tmp_path, monkeypatch):
+    import cloudpickle
+
+    from gaitsim.search.executors import DaskExecutor
+
+    monkeypatch.setenv("GAITSIM_TEST_MARKER", str(tmp_path / "marker"))  # before the workers start: they inherit it
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])  # the workers need not import the tests
+    try:
+        ex = DaskExecutor(workers=2)
+        try:
+            got = dict(ex.completed(_dies_once, problem_small, [problem_small.space.start] * 3))
+        finally:
+            ex.close()
+    finally:
+        cloudpickle.unregister_pickle_by_value(sys.modules[__name__])
+    assert (tmp_path / "marker").is_file()  # a worker did die
+    assert sorted(got) == [0, 1, 2] and all(r["feasible"] for r in got.values())
 
 
 def test_a_run_folder_is_not_overwritten_and_a_resume_must_match(problem_small, tmp_path):

@@ -15,7 +15,7 @@ def problem_from(args):
     from ..core.datafolder import data_dir
     from ..walking.trajectories import load_trajectories
     from ..walking.walker import load_walk_settings
-    from .objective import Problem, reference_angles
+    from .objective import ROBUST_WALKS, Problem, reference_angles
     from .space import load_space
 
     trajectories = load_trajectories(args.trajectories)
@@ -29,7 +29,7 @@ def problem_from(args):
         print("note: winter-normative-gait not found (set GAITSIM_DATA): the joint-angle term of the objective "
               "is off", file=sys.stderr)
     return Problem(space, trajectories, settings, cost=args.cost, speed_band_m_s=(lo, hi), steps=args.steps,
-                   reference_angles=reference)
+                   reference_angles=reference, robust_walks=ROBUST_WALKS if args.robust else ())
 
 
 def _band(text: str):
@@ -132,18 +132,24 @@ def _common(p, out_default: str) -> None:
     p.add_argument("--speed-band", type=_band, default=(1.2, 1.45), metavar="LOW-HIGH",
                    help="the mean speed a feasible gait keeps, m/s (default 1.2-1.45)")
     p.add_argument("--steps", type=integer(2, 100), default=10, help="steps of each walk (default 10)")
+    p.add_argument("--robust", action="store_true",
+                   help="a feasible gait must also walk cleanly at 0.95 and 1.45 m/s and through two 12 N s pushes "
+                        "(five walks a candidate)")
     p.add_argument("--json", action="store_true", help="print the result as JSON (no progress bar)")
 
 
 def add_commands(sub) -> None:
+    from .optimizers import DELTA, SIGMA
+
     p = sub.add_parser("optimize", help="search the gait of least cost of transport (pattern, greedy or CMA-ES)")
     p.add_argument("--method", choices=["pattern", "greedy", "cma"], default="greedy",
                    help="the seed's pattern search, its greedy variant, or CMA-ES (default greedy)")
     _common(p, "out/optimize")
-    p.add_argument("--delta", type=number(1e-6, 100.0), default=1.0, help="pattern/greedy: first step, in scales (1)")
+    p.add_argument("--delta", type=number(1e-6, 100.0), default=DELTA,
+                   help=f"pattern/greedy: first step, in scales ({DELTA:g})")
     p.add_argument("--tolerance", type=number(1e-9, 100.0), default=1 / 16,
                    help="pattern/greedy: stop when the step is below this, in scales (1/16)")
-    p.add_argument("--sigma", type=number(1e-6, 100.0), default=1.0, help="cma: first step size, in scales (1)")
+    p.add_argument("--sigma", type=number(1e-6, 100.0), default=SIGMA, help=f"cma: first step size, in scales ({SIGMA:g})")
     p.add_argument("--popsize", type=integer(2, 10_000), help="cma: population (default: cma's 4 + 3 ln n)")
     p.add_argument("--write-space", type=path_arg, metavar="FILE",
                    help="write the default search space (every Fourier coefficient) to FILE and stop")

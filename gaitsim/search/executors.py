@@ -105,19 +105,18 @@ class DaskExecutor:
         except (OSError, TimeoutError) as exc:
             raise ExecutorError(f"cannot reach the Dask scheduler {address or '(local cluster)'}: {exc}") from None
         self.workers = max(1, len(self.client.scheduler_info().get("workers", {})))
-        self._problem = None
 
     def completed(self, fn, problem, points):
         from distributed import as_completed
 
-        if self._problem is None or self._problem[0] is not problem:
-            self._problem = (problem, self.client.scatter(problem, broadcast=True, hash=False))
-        shared = self._problem[1]
         # A task per few walks, not per walk: the scheduler's round trip per task is milliseconds,
         # as much as a tenth of a walk; four tasks a worker still balance the load.
         size = max(1, -(-len(points) // (4 * self.workers)))
         chunks = [list(range(k, min(k + size, len(points)))) for k in range(0, len(points), size)]
-        futures = {self.client.submit(_evaluate_chunk, fn, shared, [points[i] for i in chunk], pure=False,
+        # The problem travels inside each task (a few kB): scattered once, it would live on workers,
+        # and a worker lost before its copy was replicated would take it with it (measured: the
+        # tasks then fail as "already forgotten" instead of running again).
+        futures = {self.client.submit(_evaluate_chunk, fn, problem, [points[i] for i in chunk], pure=False,
                                       retries=self.retries): chunk for chunk in chunks}
         for fut in as_completed(list(futures)):
             yield from zip(futures[fut], fut.result())

@@ -4,7 +4,7 @@ An evaluation walks the point's gait and records its outcome. It is **feasible**
 clean (steps.py: the steps asked for, no fall, no scuff, bounce, stutter, flight or shuffle) and its
 mean speed lies in the band (default 1.2-1.45 m/s); then the objective is the cost of transport
 (cost.py; Margaria + basal by default) in J/(kg m), plus a soft realism term: `peak_weight` per
-BW of peak vertical ground reaction above 1.3 BW and `angle_weight` per degree of joint-angle RMS
+BW of peak vertical ground reaction above 1.25 BW (a margin below the 1.3 BW target) and `angle_weight` per degree of joint-angle RMS
 from Winter's above 8 deg (issue 10's targets; a cheap gait that slaps the floor or walks unlike a
 human is worth less, not infeasible). Otherwise the objective is a graded penalty,
 always above any feasible gait's cost, so that the search can climb out of what fails:
@@ -14,6 +14,10 @@ always above any feasible gait's cost, so that the search can climb out of what 
   target speed: a walk that falls later is better than one that falls at once;
 - a walk that stays up but is not clean or leaves the band: UNFIT + min(cost, UNFIT) + FAULT per
   fault (at most 10) + SPEED per m/s outside the band.
+
+With robustness walks (`robust_walks`, `gaitsim optimize --robust`), a gait is feasible only when
+those walks (other speeds, pushes) are clean too; one that fails k of them scores UNFIT + cost +
+5 FAULT k, and its reason names them.
 
 Nothing here raises for a gait that fails: every outcome is a record with its reason.
 """
@@ -46,17 +50,33 @@ class Problem:
     cost_options: dict = field(default_factory=dict)
     # Realism, held softly (issue 10's targets): J/(kg m) per BW of peak vertical ground reaction
     # above peak_limit_bw, and per degree of joint-angle RMS from Winter's above angle_limit_deg.
-    peak_limit_bw: float = 1.3
-    peak_weight: float = 2.0
+    # The peak's limit lies a margin below the 1.3 BW target: a soft term's optimum sits on its
+    # limit (a search of 4000 walks held at 1.3 BW ended at 1.303).
+    peak_limit_bw: float = 1.25
+    peak_weight: float = 4.0
     angle_limit_deg: float = 8.0
     angle_weight: float = 0.2
     reference_angles: object = None     # Winter's (3, 101) right-leg angles in rad (None: not held)
+    # Inside the band, near its edges: J/(kg m) per m/s closer than speed_margin_m_s to an edge, so
+    # that the optimum sits inside the band and the search's probes around it rarely leave it.
+    speed_margin_m_s: float = 0.05
+    speed_margin_weight: float = 40.0
+    # Robustness walks (`gaitsim optimize --robust`): each (name, target speed m/s or None, push
+    # impulse N s or None, push onset s) must also be clean for the gait to be feasible.
+    robust_walks: tuple = ()
 
-    def walker(self, x):
+    def walker(self, x, speed_m_s: float | None = None):
         from ..walking.walker import Walker
 
         traj, settings = self.space.apply(x, self.trajectories, self.settings)
-        return Walker(settings, traj)
+        return Walker(settings, traj, speed_m_s=speed_m_s)
+
+
+# Robustness walks that no study walks (tune.py's training kind: speeds off the studies' 0.8-1.6
+# grid, pushes of 12 N s at times the push study does not use), so the studies still measure how a
+# gait found with them generalizes.
+ROBUST_WALKS = (("slower, 0.95 m/s", 0.95, None, None), ("faster, 1.45 m/s", 1.45, None, None),
+                ("pushed forward 12 N s at 2.1 s", None, 12.0, 2.1), ("pushed backward 12 N s at 2.4 s", None, -12.0, 2.4))
 
 
 def evaluate(problem: Problem, x) -> dict:
@@ -76,8 +96,32 @@ def evaluate(problem: Problem, x) -> dict:
         record.update(objective=2 * FELL, reason=f"refused: {exc}", wall_s=time.perf_counter() - t0)
         return record
     record.update(outcome(problem, walker, result, cost_of_walk))
+    if problem.robust_walks and record["feasible"]:
+        failed = robustness_failures(problem, x)
+        record["robust_failed"] = failed
+        if failed:
+            record["feasible"] = False
+            record["objective"] = UNFIT + min(record["cost_J_kg_m"], UNFIT) + FAULT * 5 * len(failed)
+            record["reason"] = "not robust: " + "; ".join(failed)
     record["wall_s"] = time.perf_counter() - t0
     return record
+
+
+def robustness_failures(problem: Problem, x) -> list[str]:
+    """The robustness walks of the point x that are not clean, each with its first reason."""
+    from ..walking.walker import Push
+
+    failed = []
+    for name, speed, impulse, onset in problem.robust_walks:
+        try:
+            r = problem.walker(x, speed).simulate(steps=problem.steps,
+                                                  push=None if impulse is None else Push(impulse, onset))
+        except (ValueError, ArithmeticError) as exc:
+            failed.append(f"{name}: refused ({exc})")
+            continue
+        if not r.clean:
+            failed.append(f"{name}: {', '.join(r.not_clean_because())}")
+    return failed
 
 
 def outcome(problem: Problem, walker, result, cost_of_walk) -> dict:
@@ -101,8 +145,9 @@ def outcome(problem: Problem, walker, result, cost_of_walk) -> dict:
     rec["feasible"] = bool(result.clean and excess == 0.0)
     rec["angle_rms_deg"] = angle_rms(result, problem.reference_angles)
     angle_excess = rec["angle_rms_deg"] - problem.angle_limit_deg if math.isfinite(rec["angle_rms_deg"]) else 0.0
+    near_edge = max(0.0, problem.speed_margin_m_s - min(speed - lo, hi - speed))
     realism = (problem.peak_weight * max(0.0, peak - problem.peak_limit_bw)
-               + problem.angle_weight * max(0.0, angle_excess))
+               + problem.angle_weight * max(0.0, angle_excess) + problem.speed_margin_weight * near_edge)
     rec["realism_penalty"] = float(realism)
     if rec["feasible"]:
         rec["objective"], rec["reason"] = float(cost) + realism, "feasible"

@@ -29,6 +29,13 @@ from __future__ import annotations
 
 import numpy as np
 
+# The first steps, in scales (0.02 rad for a coefficient of the default space), measured on the
+# default space from the committed gait: the greedy search at 1 scale failed 15 % of 700 walks
+# (most too slow), at 0.5 scale 1 %; CMA-ES at sigma 0.5 failed 21 % of 1500, at 0.3 4 %. The
+# smaller steps move more slowly but explore gaits that walk, which is what the search is for.
+DELTA = 0.5
+SIGMA = 0.3
+
 
 class Optimizer:
     name = ""
@@ -48,7 +55,7 @@ class Optimizer:
 
 
 class _Pattern(Optimizer):
-    def __init__(self, z0, lower, upper, delta: float = 1.0, tolerance: float = 1 / 16):
+    def __init__(self, z0, lower, upper, delta: float = DELTA, tolerance: float = 1 / 16):
         self.z = np.clip(np.asarray(z0, float), lower, upper)
         self.lower, self.upper = np.asarray(lower, float), np.asarray(upper, float)
         self.delta, self.tolerance = float(delta), float(tolerance)
@@ -177,7 +184,7 @@ class GreedyPattern(_Pattern):
 class CMAES(Optimizer):
     name = "cma"
 
-    def __init__(self, z0, lower, upper, sigma: float = 1.0, seed: int = 1, popsize: int | None = None):
+    def __init__(self, z0, lower, upper, sigma: float = SIGMA, seed: int = 1, popsize: int | None = None):
         import cma
 
         opts = {"bounds": [list(lower), list(upper)], "seed": int(seed) + 1,  # cma's seed 0 means "random"

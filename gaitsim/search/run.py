@@ -65,6 +65,7 @@ def _config(problem: Problem, method: str, seed: int, budget: int, options: dict
     s = problem.space
     return {"method": method, "seed": int(seed), "budget": int(budget), "options": options,
             "cost": problem.cost, "speed_band_m_s": list(problem.speed_band_m_s), "steps": problem.steps,
+            "robust_walks": [list(w) for w in problem.robust_walks],
             "space": {"names": list(s.names), "lower": s.lower.tolist(), "upper": s.upper.tolist(),
                       "scale": s.scale.tolist(), "start": s.start.tolist()}}
 
