@@ -67,6 +67,10 @@ def _optimize(args) -> int:
     try:
         result = optimize(problem, args.method, args.budget, args.out, executor, seed=args.seed, resume=args.resume,
                           progress=not args.json, options=_options(args))
+    except KeyboardInterrupt:
+        print(f"gaitsim optimize: interrupted; every walk so far is in {args.out}/evaluations.jsonl and the last "
+              f"iteration in its checkpoint: add --resume to go on", file=sys.stderr)
+        return 130
     finally:
         executor.close()
     summary = summarize(result)

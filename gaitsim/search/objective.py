@@ -3,15 +3,16 @@
 An evaluation walks the point's gait and records its outcome. It is **feasible** when the walk is
 clean (steps.py: the steps asked for, no fall, no scuff, bounce, stutter, flight or shuffle) and its
 mean speed lies in the band (default 1.2-1.45 m/s); then the objective is the cost of transport
-(cost.py; Margaria + basal by default) in J/(kg m), plus a soft realism term: `peak_weight` per
-BW of peak vertical ground reaction above 1.25 BW (a margin below the 1.3 BW target) and `angle_weight` per degree of joint-angle RMS
-from Winter's above 8 deg (issue 10's targets; a cheap gait that slaps the floor or walks unlike a
-human is worth less, not infeasible). Otherwise the objective is a graded penalty,
+(cost.py; Margaria + basal by default) in J/(kg m), plus soft terms (a cheap gait that slaps the
+floor or walks unlike a human is worth less, not infeasible): `peak_weight` per BW of peak
+vertical ground reaction above 1.25 BW (a margin below issue 10's 1.3 BW target), `angle_weight`
+per degree of joint-angle RMS from Winter's above 8 deg, and `speed_margin_weight` per m/s closer
+than `speed_margin_m_s` to an edge of the band. Otherwise the objective is a graded penalty,
 always above any feasible gait's cost, so that the search can climb out of what fails:
 
-- a fall (or an integrator failure, or a walk the walker refuses): FELL + (1 - d / d_asked) FELL,
+- a fall (or an integrator failure): FELL + (1 - d / d_asked) FELL,
   with d the distance walked before it and d_asked the distance of the steps asked for at the
-  target speed: a walk that falls later is better than one that falls at once;
+  target speed: a walk that falls later is better than one that falls at once (a refused gait: 2 FELL);
 - a walk that stays up but is not clean or leaves the band: UNFIT + min(cost, UNFIT) + FAULT per
   fault (at most 10) + SPEED per m/s outside the band.
 

@@ -63,8 +63,9 @@ class _Pattern(Optimizer):
         self.pending = None    # what the asked points are for
         self.accepted = 0      # moves accepted
 
-    def _move(self, i: int, step: float) -> np.ndarray:
-        z = self.z.copy()
+    def _move(self, i: int, step: float, z=None) -> np.ndarray:
+        """The point z (default: the current one) moved by step along parameter i, kept in bounds."""
+        z = (self.z if z is None else z).copy()
         z[i] = np.clip(z[i] + step, self.lower[i], self.upper[i])
         return z
 
@@ -130,10 +131,7 @@ class GreedyPattern(_Pattern):
             return [self.z.copy()]
         if self.push:
             first = self._move(self.i, self.push)
-            z1 = self.z
-            self.z = first
-            second = self._move(self.i, self.push)
-            self.z = z1
+            second = self._move(self.i, self.push, first)
             self.pending = ("push", first, second)
             return [first, second]
         self.pending = ("trial", self._move(self.i, self.delta), self._move(self.i, -self.delta))

@@ -116,7 +116,7 @@ def _prepare(out: Path, config: dict, resume: bool):
             checkpoint = pickle.load(f)
     done = checkpoint["evaluations"] if checkpoint else 0
     logged = _read_log(out / LOG_FILE)
-    kept = [r for r in logged if r["index"] < done]
+    kept = sorted((r for r in logged if r["index"] < done), key=lambda r: r["index"])  # the log is in finishing order
     if len(kept) != done:
         raise SearchRunError(f"{out / LOG_FILE}: holds {len(kept)} evaluations before the checkpoint's {done}; "
                              "the log and the checkpoint do not belong together")
