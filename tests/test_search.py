@@ -210,31 +210,49 @@ def test_a_gait_outside_the_speed_band_is_recorded_with_its_reason(problem_small
 def test_robustness_walks_make_a_gait_that_fails_them_infeasible_and_name_the_walk(problem_small):
     import dataclasses
 
-    from gaitsim.search.objective import ROBUST_WALKS, UNFIT, evaluate
+    from gaitsim.search.objective import ROBUST_SETS, UNFIT, RobustWalk, evaluate
 
-    robust = dataclasses.replace(problem_small, robust_walks=ROBUST_WALKS)
+    robust = dataclasses.replace(problem_small, robust_walks=ROBUST_SETS["all"])
     start = evaluate(robust, robust.space.start)  # the committed gait walks them all (issue 9's studies)
     assert start["feasible"] and start["robust_failed"] == []
-    shoved = dataclasses.replace(problem_small, robust_walks=(("shoved 150 N s", None, 150.0, 2.1),))
+    shoved = dataclasses.replace(problem_small, robust_walks=(RobustWalk("shoved 150 N s", push_Ns=150.0, push_onset_s=2.1),))
     rec = evaluate(shoved, shoved.space.start)
     assert not rec["feasible"] and rec["reason"].startswith("not robust: shoved 150 N s: fell")
     assert rec["objective"] > UNFIT + rec["cost_J_kg_m"]
 
 
-def test_the_committed_least_cost_gait_walks_cheaper_than_winter_and_lands_softer():
-    from gaitsim.search.objective import Problem, evaluate
+def _found(name):
+    """The problem of the default space and the point of a committed search result in it."""
+    from gaitsim.search.objective import Problem
     from gaitsim.search.space import DEFAULT_FILE, base_value
     from gaitsim.walking.trajectories import DEFAULT_FILE as COMMITTED, load_trajectories
     from gaitsim.walking.walker import load_walk_settings
 
-    found = load_trajectories(DEFAULT_FILE.parent / "trajectories_least_cost.toml")
+    found = load_trajectories(DEFAULT_FILE.parent / name)
     base = load_trajectories(COMMITTED)
     problem = Problem(load_space(None, base, load_walk_settings()), base, load_walk_settings())
-    x = [base_value(n, found, problem.settings, "") for n in problem.space.names]
+    return problem, [base_value(n, found, problem.settings, "") for n in problem.space.names]
+
+
+def test_the_committed_least_cost_gait_walks_cheaper_than_winter_and_lands_softer():
+    from gaitsim.search.objective import evaluate
+
+    problem, x = _found("trajectories_least_cost.toml")
     rec = evaluate(problem, x)
     assert rec["feasible"] and rec["clean"]
     assert rec["cost_J_kg_m"] < 4.48 and rec["peak_grf_y_bw"] <= 1.3  # Winter's own gait: 4.48 (report.winter_cost)
     assert evaluate(problem, problem.space.start)["cost_J_kg_m"] > 7.0  # the committed gait's
+
+
+def test_the_committed_robust_search_gait_is_cheaper_softer_and_walks_its_robustness_walks():
+    import dataclasses
+
+    from gaitsim.search.objective import ROBUST_SETS, evaluate
+
+    problem, x = _found("trajectories_robust_search.toml")
+    rec = evaluate(dataclasses.replace(problem, robust_walks=ROBUST_SETS["all"]), x)
+    assert rec["feasible"] and rec["robust_failed"] == []
+    assert rec["cost_J_kg_m"] < 6.5 and rec["peak_grf_y_bw"] <= 1.3  # the committed gait: 7.66 and 2.27 BW
 
 
 def test_winters_own_gait_costs_about_4_5_J_per_kg_m_under_margaria_and_basal():

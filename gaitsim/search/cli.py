@@ -15,7 +15,7 @@ def problem_from(args):
     from ..core.datafolder import data_dir
     from ..walking.trajectories import load_trajectories
     from ..walking.walker import load_walk_settings
-    from .objective import ROBUST_WALKS, Problem, reference_angles
+    from .objective import ROBUST_SETS, Problem, reference_angles
     from .space import load_space
 
     trajectories = load_trajectories(args.trajectories)
@@ -29,7 +29,7 @@ def problem_from(args):
         print("note: winter-normative-gait not found (set GAITSIM_DATA): the joint-angle term of the objective "
               "is off", file=sys.stderr)
     return Problem(space, trajectories, settings, cost=args.cost, speed_band_m_s=(lo, hi), steps=args.steps,
-                   reference_angles=reference, robust_walks=ROBUST_WALKS if args.robust else ())
+                   reference_angles=reference, robust_walks=ROBUST_SETS[args.robust] if args.robust else ())
 
 
 def _band(text: str):
@@ -136,9 +136,9 @@ def _common(p, out_default: str) -> None:
     p.add_argument("--speed-band", type=_band, default=(1.2, 1.45), metavar="LOW-HIGH",
                    help="the mean speed a feasible gait keeps, m/s (default 1.2-1.45)")
     p.add_argument("--steps", type=integer(2, 100), default=10, help="steps of each walk (default 10)")
-    p.add_argument("--robust", action="store_true",
+    p.add_argument("--robust", nargs="?", const="speeds-pushes", choices=["speeds-pushes", "all"],
                    help="a feasible gait must also walk cleanly at 0.95 and 1.45 m/s and through two 12 N s pushes "
-                        "(five walks a candidate)")
+                        "(five walks a candidate); 'all': also with two perturbed trajectories and from standing")
     p.add_argument("--json", action="store_true", help="print the result as JSON (no progress bar)")
 
 

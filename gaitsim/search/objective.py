@@ -17,8 +17,8 @@ always above any feasible gait's cost, so that the search can climb out of what 
   fault (at most 10) + SPEED per m/s outside the band.
 
 With robustness walks (`robust_walks`, `gaitsim optimize --robust`), a gait is feasible only when
-those walks (other speeds, pushes) are clean too; one that fails k of them scores UNFIT + cost +
-5 FAULT k, and its reason names them.
+those walks (other speeds, pushes, perturbed trajectories, a start from standing) are clean too;
+one that fails k of them scores UNFIT + cost + 5 FAULT k, and its reason names them.
 
 Nothing here raises for a gait that fails: every outcome is a record with its reason.
 """
@@ -62,8 +62,8 @@ class Problem:
     # that the optimum sits inside the band and the search's probes around it rarely leave it.
     speed_margin_m_s: float = 0.05
     speed_margin_weight: float = 40.0
-    # Robustness walks (`gaitsim optimize --robust`): each (name, target speed m/s or None, push
-    # impulse N s or None, push onset s) must also be clean for the gait to be feasible.
+    # Robustness walks (`gaitsim optimize --robust`): RobustWalks that must also be clean for the
+    # gait to be feasible.
     robust_walks: tuple = ()
 
     def walker(self, x, speed_m_s: float | None = None):
@@ -73,11 +73,31 @@ class Problem:
         return Walker(settings, traj, speed_m_s=speed_m_s)
 
 
+@dataclass(frozen=True)
+class RobustWalk:
+    """A walk a robust gait must also make cleanly: at another speed, pushed on the trunk, with its
+    trajectories perturbed (studies.perturbed: every coefficient times 1 + U(-f, f)), or started
+    from quiet standing."""
+    name: str
+    speed_m_s: float | None = None
+    push_Ns: float | None = None
+    push_onset_s: float | None = None
+    perturbation_seed: int | None = None
+    perturbation_fraction: float = 0.10
+    from_standing: bool = False
+
+
 # Robustness walks that no study walks (tune.py's training kind: speeds off the studies' 0.8-1.6
-# grid, pushes of 12 N s at times the push study does not use), so the studies still measure how a
-# gait found with them generalizes.
-ROBUST_WALKS = (("slower, 0.95 m/s", 0.95, None, None), ("faster, 1.45 m/s", 1.45, None, None),
-                ("pushed forward 12 N s at 2.1 s", None, 12.0, 2.1), ("pushed backward 12 N s at 2.4 s", None, -12.0, 2.4))
+# grid, pushes of 12 N s at times the push study does not use, perturbation draws from tune.py's
+# seeds, not the perturb study's), so the studies still measure how a gait found with them
+# generalizes. `--robust` takes the first four, `--robust all` all seven.
+SPEEDS_AND_PUSHES = (RobustWalk("slower, 0.95 m/s", speed_m_s=0.95), RobustWalk("faster, 1.45 m/s", speed_m_s=1.45),
+                     RobustWalk("pushed forward 12 N s at 2.1 s", push_Ns=12.0, push_onset_s=2.1),
+                     RobustWalk("pushed backward 12 N s at 2.4 s", push_Ns=-12.0, push_onset_s=2.4))
+ROBUST_SETS = {"speeds-pushes": SPEEDS_AND_PUSHES,
+               "all": SPEEDS_AND_PUSHES + (RobustWalk("perturbed 10 % (draw 1000)", perturbation_seed=1000),
+                                           RobustWalk("perturbed 10 % (draw 1001)", perturbation_seed=1001),
+                                           RobustWalk("from quiet standing", from_standing=True))}
 
 
 def evaluate(problem: Problem, x) -> dict:
@@ -109,19 +129,23 @@ def evaluate(problem: Problem, x) -> dict:
 
 
 def robustness_failures(problem: Problem, x) -> list[str]:
-    """The robustness walks of the point x that are not clean, each with its first reason."""
-    from ..walking.walker import Push
+    """The robustness walks of the point x that are not clean, each with its reasons."""
+    from ..walking.studies import perturbed
+    from ..walking.walker import Push, Walker
 
     failed = []
-    for name, speed, impulse, onset in problem.robust_walks:
+    traj, settings = problem.space.apply(x, problem.trajectories, problem.settings)
+    for w in problem.robust_walks:
         try:
-            r = problem.walker(x, speed).simulate(steps=problem.steps,
-                                                  push=None if impulse is None else Push(impulse, onset))
+            walk_traj = traj if w.perturbation_seed is None else perturbed(traj, w.perturbation_seed, w.perturbation_fraction)
+            push = None if w.push_Ns is None else Push(w.push_Ns, w.push_onset_s)
+            r = Walker(settings, walk_traj, speed_m_s=w.speed_m_s).simulate(steps=problem.steps, push=push,
+                                                                            from_standing=w.from_standing)
         except (ValueError, ArithmeticError) as exc:
-            failed.append(f"{name}: refused ({exc})")
+            failed.append(f"{w.name}: refused ({exc})")
             continue
         if not r.clean:
-            failed.append(f"{name}: {', '.join(r.not_clean_because())}")
+            failed.append(f"{w.name}: {', '.join(r.not_clean_because())}")
     return failed
 
 

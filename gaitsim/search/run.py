@@ -22,7 +22,7 @@ import os
 import pickle
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -65,7 +65,7 @@ def _config(problem: Problem, method: str, seed: int, budget: int, options: dict
     s = problem.space
     return {"method": method, "seed": int(seed), "budget": int(budget), "options": options,
             "cost": problem.cost, "speed_band_m_s": list(problem.speed_band_m_s), "steps": problem.steps,
-            "robust_walks": [list(w) for w in problem.robust_walks],
+            "robust_walks": [asdict(w) for w in problem.robust_walks],
             "space": {"names": list(s.names), "lower": s.lower.tolist(), "upper": s.upper.tolist(),
                       "scale": s.scale.tolist(), "start": s.start.tolist()}}
 
