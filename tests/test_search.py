@@ -207,6 +207,21 @@ def test_a_gait_outside_the_speed_band_is_recorded_with_its_reason(problem_small
     assert rec["objective"] > UNFIT + rec["cost_J_kg_m"]
 
 
+def test_the_loading_rate_is_recorded_and_held_only_when_asked(problem_small):
+    import dataclasses
+
+    from gaitsim.search.objective import evaluate
+
+    free = evaluate(problem_small, problem_small.space.start)
+    rate = free["peak_loading_rate_bw_s"]
+    assert free["feasible"] and 5.0 < rate < 500.0 and free["loading_rate_bw_s"] > 0
+    below = evaluate(dataclasses.replace(problem_small, loading_limit_bw_s=rate + 1.0), problem_small.space.start)
+    assert below["objective"] == pytest.approx(free["objective"])  # under its limit: no term
+    held = dataclasses.replace(problem_small, loading_limit_bw_s=rate - 10.0)
+    rec = evaluate(held, held.space.start)
+    assert rec["feasible"] and rec["objective"] == pytest.approx(free["objective"] + 10.0 * held.loading_weight)
+
+
 def test_robustness_walks_make_a_gait_that_fails_them_infeasible_and_name_the_walk(problem_small):
     import dataclasses
 
@@ -221,8 +236,8 @@ def test_robustness_walks_make_a_gait_that_fails_them_infeasible_and_name_the_wa
     assert rec["objective"] > UNFIT + rec["cost_J_kg_m"]
 
 
-def _found(name):
-    """The problem of the default space and the point of a committed search result in it."""
+def _found(name, **problem):
+    """The problem of the default space (options `problem`) and the point of a committed search result in it."""
     from gaitsim.search.objective import Problem
     from gaitsim.search.space import DEFAULT_FILE, base_value
     from gaitsim.walking.trajectories import DEFAULT_FILE as COMMITTED, load_trajectories
@@ -230,7 +245,7 @@ def _found(name):
 
     found = load_trajectories(DEFAULT_FILE.parent / name)
     base = load_trajectories(COMMITTED)
-    problem = Problem(load_space(None, base, load_walk_settings()), base, load_walk_settings())
+    problem = Problem(load_space(None, base, load_walk_settings()), base, load_walk_settings(), **problem)
     return problem, [base_value(n, found, problem.settings, "") for n in problem.space.names]
 
 
@@ -245,14 +260,25 @@ def test_the_committed_least_cost_gait_walks_cheaper_than_winter_and_lands_softe
 
 
 def test_the_committed_robust_search_gait_is_cheaper_softer_and_walks_its_robustness_walks():
-    import dataclasses
-
     from gaitsim.search.objective import ROBUST_SETS, evaluate
 
-    problem, x = _found("trajectories_robust_search.toml")
-    rec = evaluate(dataclasses.replace(problem, robust_walks=ROBUST_SETS["all"]), x)
+    problem, x = _found("trajectories_robust_search.toml", robust_walks=ROBUST_SETS["all"])
+    rec = evaluate(problem, x)
     assert rec["feasible"] and rec["robust_failed"] == []
     assert rec["cost_J_kg_m"] < 6.5 and rec["peak_grf_y_bw"] <= 1.3  # the committed gait: 7.66 and 2.27 BW
+
+
+def test_the_committed_soft_landing_gait_lands_as_winter_at_its_target_speed():
+    from gaitsim.search.objective import ROBUST_SETS, evaluate
+
+    problem, x = _found("trajectories_soft_landing.toml", robust_walks=ROBUST_SETS["all"],
+                        speed_band_m_s=(1.275, 1.375), loading_limit_bw_s=30.0, peak_weight=20.0)
+    rec = evaluate(problem, x)
+    assert rec["feasible"] and rec["robust_failed"] == []
+    assert abs(rec["speed_m_s"] - 1.325) < 0.05 and rec["peak_grf_y_bw"] <= 1.3
+    start = evaluate(problem, problem.space.start)  # the committed gait
+    assert rec["peak_loading_rate_bw_s"] < 0.5 * start["peak_loading_rate_bw_s"]
+    assert rec["loading_rate_bw_s"] < start["loading_rate_bw_s"] and rec["cost_J_kg_m"] < start["cost_J_kg_m"] - 0.5
 
 
 def test_winters_own_gait_costs_about_4_5_J_per_kg_m_under_margaria_and_basal():
@@ -401,7 +427,8 @@ def test_compare_search_reports_every_method_from_the_same_start(tmp_path):
     assert [m["name"] for m in report["methods"]] == ["pattern", "greedy", "cma"]
     for m in report["methods"]:
         assert set(m) >= {"name", "cost_reduction_pct", "evaluations_to_best", "fall_fraction", "best_cost_J_kg_m",
-                          "speed_m_s", "peak_grf_y_bw", "stance_fraction", "angle_rms_deg"}
+                          "speed_m_s", "peak_grf_y_bw", "stance_fraction", "angle_rms_deg", "loading_rate_bw_s",
+                          "peak_loading_rate_bw_s"}
         assert m["evaluations"] == 8
     assert 4.0 < report["winter_cost_J_kg_m"] < 5.0
     assert (tmp_path / "cmp" / "compare.png").is_file()

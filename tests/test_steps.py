@@ -115,6 +115,21 @@ def test_the_default_walk_is_clean_and_its_summary_says_so(walker, walk):
     for r in complete:  # a walk: each stance longer than half the stride, so both feet share the floor
         assert 50 < r["stance_pct"] < 75 and 0 < r["double_support_pct"] < 30
         assert 0.3 < r["step_length_m"] < 1.0 and r["first_peak_bw"] > 0.8 and r["loading_rate_bw_s"] > 0
+        assert r["peak_loading_rate_bw_s"] >= r["loading_rate_bw_s"] * (1 - 1e-9)  # the steepest 10 ms: at least the mean
+
+
+def test_the_peak_loading_rate_sees_a_heel_transient_that_the_average_rate_does_not():
+    from gaitsim.walking.job import _crossing, steepest_rise
+
+    # SYNTHETIC vertical force (BW) on a 5 ms grid: a transient to 0.95 BW in 15 ms (63 BW/s), a dip to
+    # 0.7, and the first peak of 1.25 BW 150 ms after the strike.
+    t = np.arange(0.0, 0.3, 0.005)
+    f = np.interp(t, [0.0, 0.015, 0.05, 0.15, 0.3], [0.0, 0.95, 0.7, 1.25, 0.9])
+    j = int(np.argmax(f))
+    t20, t80 = _crossing(t, f, 0.2 * f[j], 0, j + 1), _crossing(t, f, 0.8 * f[j], 0, j + 1)
+    assert 0.6 * f[j] / (t80 - t20) < 10.0  # the 20-80 % average: as slow as the rise to the first peak
+    assert steepest_rise(t, f, 0, j + 1) == pytest.approx(0.95 / 0.015, rel=1e-9)
+    assert steepest_rise(t, f, 0, 2) != steepest_rise(t, f, 0, 2)  # shorter than the window: nan
 
 
 def test_settings_scale_by_dynamic_similarity():

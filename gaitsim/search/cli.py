@@ -29,7 +29,8 @@ def problem_from(args):
         print("note: winter-normative-gait not found (set GAITSIM_DATA): the joint-angle term of the objective "
               "is off", file=sys.stderr)
     return Problem(space, trajectories, settings, cost=args.cost, speed_band_m_s=(lo, hi), steps=args.steps,
-                   reference_angles=reference, robust_walks=ROBUST_SETS[args.robust] if args.robust else ())
+                   reference_angles=reference, robust_walks=ROBUST_SETS[args.robust] if args.robust else (),
+                   loading_limit_bw_s=args.loading_limit, peak_weight=args.peak_weight)
 
 
 def _band(text: str):
@@ -59,7 +60,8 @@ def _optimize(args) -> int:
         from .space import coefficient_space
 
         path = coefficient_space(load_trajectories(args.trajectories)).write(
-            args.write_space, "gaitsim optimize --write-space " + str(args.write_space), starts=False)
+            args.write_space, "gaitsim optimize --write-space " + str(args.write_space)
+            + (f" --trajectories {args.trajectories}" if args.trajectories else ""), starts=False)
         print(f"wrote {path}")
         return 0
     problem = problem_from(args)
@@ -139,6 +141,14 @@ def _common(p, out_default: str) -> None:
     p.add_argument("--robust", nargs="?", const="speeds-pushes", choices=["speeds-pushes", "all"],
                    help="a feasible gait must also walk cleanly at 0.95 and 1.45 m/s and through two 12 N s pushes "
                         "(five walks a candidate); 'all': also with two perturbed trajectories and from standing")
+    p.add_argument("--loading-limit", type=number(1.0, 10_000.0), metavar="BW_PER_S",
+                   help="also hold the heel strikes' peak loading rate (steepest 10 ms rise) below this "
+                        "(0.05 J/(kg m) per BW/s above; default: not held)")
+    from .objective import Problem
+
+    peak = Problem.__dataclass_fields__["peak_weight"].default
+    p.add_argument("--peak-weight", type=number(0.0, 10_000.0), default=peak, metavar="J_PER_KG_M_PER_BW",
+                   help=f"the soft term of peak vertical ground reaction above 1.25 BW, J/(kg m) per BW (default {peak:g})")
     p.add_argument("--json", action="store_true", help="print the result as JSON (no progress bar)")
 
 

@@ -46,6 +46,8 @@ def compare(problem, budget: int = 700, out="out/compare_search", seed: int = 1,
                      "best_cost_J_kg_m": s["best_cost_J_kg_m"], "speed_m_s": gait.get("speed_m_s", math.nan),
                      "peak_grf_y_bw": gait.get("peak_grf_y_bw", math.nan),
                      "stance_fraction": gait.get("stance_fraction", math.nan),
+                     "loading_rate_bw_s": gait.get("loading_rate_bw_s", math.nan),
+                     "peak_loading_rate_bw_s": gait.get("peak_loading_rate_bw_s", math.nan),
                      "angle_rms_deg": gait.get("angle_rms_deg", {}).get("all", math.nan),
                      "clean": gait.get("clean"), "wall_s": s["wall_s"]})
     by = {r["name"]: r for r in rows}
@@ -96,13 +98,13 @@ def format_table(report: dict) -> str:
         return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, fmt)
 
     head = (f"{'method':<10}{'cost J/(kg m)':>14}{'reduction %':>13}{'evals to best':>14}{'failed %':>10}"
-            f"{'fell %':>8}{'speed m/s':>11}{'peak BW':>9}{'stance':>8}{'angles RMS deg':>16}")
+            f"{'fell %':>8}{'speed m/s':>11}{'peak BW':>9}{'load max BW/s':>15}{'stance':>8}{'angles RMS deg':>16}")
     lines = [head]
     for r in report["methods"]:
         lines.append(f"{r['name']:<10}{f(r['best_cost_J_kg_m'], '.3f'):>14}{f(r['cost_reduction_pct'], '.1f'):>13}"
                      f"{r['evaluations_to_best']:>14}{f(100 * (r['fail_fraction'] or 0), '.1f'):>10}"
                      f"{f(100 * (r['fall_fraction'] or 0), '.1f'):>8}{f(r['speed_m_s'], '.3f'):>11}"
-                     f"{f(r['peak_grf_y_bw'], '.2f'):>9}{f(r['stance_fraction'], '.3f'):>8}{f(r['angle_rms_deg'], '.1f'):>16}")
+                     f"{f(r['peak_grf_y_bw'], '.2f'):>9}{f(r['peak_loading_rate_bw_s'], '.0f'):>15}{f(r['stance_fraction'], '.3f'):>8}{f(r['angle_rms_deg'], '.1f'):>16}")
     sp = report["seed_paper"]
     lines.append(f"start {f(report['start_cost_J_kg_m'], '.3f')} J/(kg m); Winter's recorded gait under the same cost model "
                  f"{f(report['winter_cost_J_kg_m'], '.3f')} J/(kg m); greedy's best {f(report['greedy_vs_original_pct'], '.1f')} % "

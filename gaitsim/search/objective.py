@@ -7,8 +7,11 @@ mean speed lies in the band (default 1.2-1.45 m/s); then the objective is the co
 floor or walks unlike a human is worth less, not infeasible): `peak_weight` per BW of peak
 vertical ground reaction above 1.25 BW (a margin below issue 10's 1.3 BW target), `angle_weight`
 per degree of joint-angle RMS from Winter's above 8 deg, and `speed_margin_weight` per m/s closer
-than `speed_margin_m_s` to an edge of the band. Otherwise the objective is a graded penalty,
-always above any feasible gait's cost, so that the search can climb out of what fails:
+than `speed_margin_m_s` to an edge of the band; when asked (`loading_limit_bw_s`, `gaitsim
+optimize --loading-limit`), `loading_weight` per BW/s of the heel strikes' mean peak loading rate
+above it (job.stride_table: the steepest 10 ms rise; issue 9's heel strike: at most 30 BW/s).
+Otherwise the objective is a graded penalty, always above any feasible gait's cost, so that the
+search can climb out of what fails:
 
 - a fall (or an integrator failure): FELL + (1 - d / d_asked) FELL,
   with d the distance walked before it and d_asked the distance of the steps asked for at the
@@ -62,6 +65,13 @@ class Problem:
     # that the optimum sits inside the band and the search's probes around it rarely leave it.
     speed_margin_m_s: float = 0.05
     speed_margin_weight: float = 40.0
+    # The heel strikes' mean peak loading rate (the steepest 10 ms rise of the vertical ground
+    # reaction to its first peak, job.stride_table), held only when asked: the committed search
+    # results from the fit were found without it, and their reproduce commands must still give them.
+    # Not the 20-80 % average rate: a search held to it kept the heel transient just under 80 % of
+    # the first peak, where the average does not see it (6 BW/s on paper, 60 in the transient).
+    loading_limit_bw_s: float | None = None
+    loading_weight: float = 0.05
     # Robustness walks (`gaitsim optimize --robust`): RobustWalks that must also be clean for the
     # gait to be feasible.
     robust_walks: tuple = ()
@@ -108,7 +118,8 @@ def evaluate(problem: Problem, x) -> dict:
     t0 = time.perf_counter()
     record = {"params": x, "objective": math.nan, "feasible": False, "fell": True, "clean": False, "reason": "",
               "cost_J_kg_m": math.nan, "speed_m_s": math.nan, "distance_m": 0.0, "steps": 0, "faults": 0,
-              "peak_grf_y_bw": math.nan, "stance_pct": math.nan,
+              "peak_grf_y_bw": math.nan, "stance_pct": math.nan, "loading_rate_bw_s": math.nan,
+              "peak_loading_rate_bw_s": math.nan,
               "angle_rms_deg": math.nan, "realism_penalty": 0.0}
     try:
         walker = problem.walker(x)
@@ -159,7 +170,7 @@ def outcome(problem: Problem, walker, result, cost_of_walk) -> dict:
     cost = cost_of_walk(result, problem.cost, **problem.cost_options)["cost_of_transport_J_kg_m"] if distance > 0 else math.nan
     rec = {"fell": bool(result.fell), "clean": bool(result.clean), "steps": int(result.steps), "faults": faults,
            "distance_m": distance, "speed_m_s": speed, "cost_J_kg_m": float(cost), "peak_grf_y_bw": peak,
-           "stance_pct": stance_pct(result)}
+           "stance_pct": stance_pct(result), **loading_rates(walker, result)}
     target = walker.settings["velocity"]["speed_target"]
     asked = problem.steps * target * walker.traj.period_s / 2
     if result.fell or not math.isfinite(cost):
@@ -171,8 +182,12 @@ def outcome(problem: Problem, walker, result, cost_of_walk) -> dict:
     rec["angle_rms_deg"] = angle_rms(result, problem.reference_angles)
     angle_excess = rec["angle_rms_deg"] - problem.angle_limit_deg if math.isfinite(rec["angle_rms_deg"]) else 0.0
     near_edge = max(0.0, problem.speed_margin_m_s - min(speed - lo, hi - speed))
+    loading_excess = 0.0
+    if problem.loading_limit_bw_s is not None and math.isfinite(rec["peak_loading_rate_bw_s"]):
+        loading_excess = max(0.0, rec["peak_loading_rate_bw_s"] - problem.loading_limit_bw_s)
     realism = (problem.peak_weight * max(0.0, peak - problem.peak_limit_bw)
-               + problem.angle_weight * max(0.0, angle_excess) + problem.speed_margin_weight * near_edge)
+               + problem.angle_weight * max(0.0, angle_excess) + problem.speed_margin_weight * near_edge
+               + problem.loading_weight * loading_excess)
     rec["realism_penalty"] = float(realism)
     if rec["feasible"]:
         rec["objective"], rec["reason"] = float(cost) + realism, "feasible"
@@ -207,6 +222,14 @@ def angle_rms(result, reference) -> float:
     d = [np.mean([_normalized(result.states[:, names.index(f"{j}_r")], a, b) for a, b in strides], axis=0) - ref
          for j, ref in zip(("hip", "knee", "ankle"), reference)]
     return float(np.degrees(np.sqrt(np.mean(np.square(d)))))
+
+
+def loading_rates(walker, result) -> dict:
+    """The heel strikes' mean average and peak loading rates, BW/s (job.stride_table; nan without one)."""
+    from ..walking.job import _mean_of, stride_table
+
+    rows = stride_table(walker, result)
+    return {k: _mean_of(rows, k) for k in ("loading_rate_bw_s", "peak_loading_rate_bw_s")}
 
 
 def stance_pct(result) -> float:

@@ -31,10 +31,12 @@ import numpy as np
 
 # The first steps, in scales (0.02 rad for a coefficient of the default space), measured on the
 # default space from the committed gait: the greedy search at 1 scale failed 15 % of 700 walks
-# (most too slow), at 0.5 scale 1 %; CMA-ES at sigma 0.5 failed 21 % of 1500, at 0.3 4 %. The
-# smaller steps move more slowly but explore gaits that walk, which is what the search is for.
+# (most too slow), at 0.5 scale 1 %. CMA-ES at sigma 0.5 failed 21 % of 1500; over seeds 1-3 of
+# 700 walks, at sigma 0.3 10-14 % failed (best 5.92-6.55 J/(kg m)), at 0.25 5-10 % (5.96-6.28),
+# at 0.15 6-8 % (5.83-6.46). The smaller steps explore gaits that walk, which is what the search
+# is for. (The committed search results were found at sigma 0.3: their commands say so.)
 DELTA = 0.5
-SIGMA = 0.3
+SIGMA = 0.25
 
 
 class Optimizer:

@@ -86,5 +86,7 @@ def gait_report(settings_path, trajectories_path, out_dir, steps: int = 10) -> d
             "speed_m_s": summary["speed_m_s"], "cost_J_kg_m": summary["cost_of_transport_J_kg_m"],
             "peak_grf_y_bw": summary["peak_grf_y_bw"], "first_peak_bw": summary.get("first_peak_bw"),
             "stance_fraction": stance / 100.0 if stance is not None and math.isfinite(stance) else math.nan,
-            "double_support_pct": summary.get("double_support_pct"), "angle_rms_deg": angle_rms_deg(result),
+            "double_support_pct": summary.get("double_support_pct"),
+            "loading_rate_bw_s": summary.get("loading_rate_bw_s"),
+            "peak_loading_rate_bw_s": summary.get("peak_loading_rate_bw_s"), "angle_rms_deg": angle_rms_deg(result),
             "folder": str(out_dir)}

@@ -84,11 +84,26 @@ def _crossing(t, f, level, a, b):
     return float(t[i - 1] + (level - f[i - 1]) / (f[i] - f[i - 1]) * (t[i] - t[i - 1]))
 
 
+# The window of the peak loading rate: short enough to see a heel-strike transient (a rise of 15-20
+# ms), long enough that the 5 ms output grid resolves it.
+PEAK_RATE_WINDOW_S = 0.010
+
+
+def steepest_rise(t, f, a, b, window_s: float = PEAK_RATE_WINDOW_S) -> float:
+    """The steepest rise of f over `window_s` in rows a..b (f per s; f linear between rows)."""
+    if t[b - 1] - t[a] < window_s:
+        return float("nan")
+    grid = np.arange(t[a], t[b - 1] - window_s + 1e-12, window_s / 10)
+    return float(np.max((np.interp(grid + window_s, t[a:b], f[a:b]) - np.interp(grid, t[a:b], f[a:b])) / window_s))
+
+
 def stride_table(walker: Walker, result: WalkResult) -> list[dict]:
     """One row per step: its foot, time since the previous step, step length (heel to the other
     heel at the strike), speed over the step, peak swing clearance; and of the stance it begins:
     duration, its first peak of vertical ground reaction and the loading rate up to it (20 to 80 % of
-    the peak, the usual average loading rate), the stance and double support as % of the stride
+    the peak, the usual average loading rate), the peak loading rate (the steepest 10 ms rise up to
+    that peak: a heel-strike transient that stays below 80 % of the first peak rises inside the
+    average's window unseen, not inside this one), the stance and double support as % of the stride
     (to the same foot's next step; null for the last two steps, whose strides are not complete)."""
     m, t, Y = walker.model, result.time_s, result.states
     w = result.body_mass_kg * G
@@ -106,7 +121,8 @@ def stride_table(walker: Walker, result: WalkResult) -> list[dict]:
                "step_length_m": float(pts[f"heel_{side}"][0] - pts[f"heel_{other}"][0]),
                "speed_m_s": float((x[i] - x[i_prev]) / (t[i] - t[i_prev])) if t[i] > t[i_prev] else float("nan"),
                "swing_clearance_mm": 1e3 * clearance, "stance_s": None, "first_peak_bw": None,
-               "loading_rate_bw_s": None, "stance_pct": None, "double_support_pct": None}
+               "loading_rate_bw_s": None, "peak_loading_rate_bw_s": None, "stance_pct": None,
+               "double_support_pct": None}
         off = next((to for to, s in result.toe_offs if s == side and to > ts), None)
         nxt = next((tn for tn, s in steps[k + 1:] if s == side), None)
         if off is not None:
@@ -119,6 +135,7 @@ def stride_table(walker: Walker, result: WalkResult) -> list[dict]:
             row["first_peak_bw"] = peak
             t20, t80 = _crossing(t, fy, 0.2 * peak, a, j + 1), _crossing(t, fy, 0.8 * peak, a, j + 1)
             row["loading_rate_bw_s"] = 0.6 * peak / (t80 - t20) if t80 > t20 else float("nan")
+            row["peak_loading_rate_bw_s"] = steepest_rise(t, fy, max(a - 1, 0), j + 1)
             if nxt is not None:
                 stride = nxt - ts
                 c = int(np.searchsorted(t, nxt))
@@ -191,6 +208,7 @@ def summarize(walker: Walker, result: WalkResult) -> dict:
         "torque_squared_per_kg_m": effort["cost_of_transport_J_kg_m"],
         "stance_pct": _mean_of(strides, "stance_pct"), "double_support_pct": _mean_of(strides, "double_support_pct"),
         "first_peak_bw": _mean_of(strides, "first_peak_bw"), "loading_rate_bw_s": _mean_of(strides, "loading_rate_bw_s"),
+        "peak_loading_rate_bw_s": _mean_of(strides, "peak_loading_rate_bw_s"),
         "heel_strikes": [[round(t, 4), s] for t, s in result.heel_strikes],
         "faults": {"scuffs": [[round(t, 4), s] for t, s in result.gait.scuffs],
                    "bounces": [[round(t, 4), s] for t, s in result.gait.bounces],
@@ -377,7 +395,9 @@ def format_summary(summary: dict, winter: dict) -> str:
             ("cost of transport", f"{summary['cost_of_transport_J_kg_m']:.2f} J/(kg m) "
                                   f"({summary['cost_of_transport']:.3f})", ""),
             ("peak vertical GRF", f"{summary['peak_grf_y_bw']:.2f} BW", _ref(winter, "peak_grf_y_bw", "{:.2f} BW")),
-            ("loading rate", _defined(summary["loading_rate_bw_s"], "{:.0f} BW/s"), "about 10 BW/s (issue 9)"),
+            ("loading rate", _defined(summary["loading_rate_bw_s"], "{:.0f} BW/s") + " (20-80 % of the first peak)",
+             "about 10 BW/s (issue 9)"),
+            ("peak loading rate", _defined(summary["peak_loading_rate_bw_s"], "{:.0f} BW/s") + " (steepest 10 ms)", ""),
             ("stance", _defined(summary["stance_pct"], "{:.1f} % of the stride"), "60-62 %"),
             ("double support", _defined(summary["double_support_pct"], "{:.1f} % of the stride"), "about 20-24 %"),
             ("peak heel compression", f"{summary['peak_heel_compression_mm']:.1f} mm", "7-10 mm (DESIGN.md)"),
@@ -403,7 +423,7 @@ def format_strides(strides: list[dict]) -> str:
             ("length m", "step_length_m", "{:.3f}"), ("speed m/s", "speed_m_s", "{:.3f}"),
             ("clear mm", "swing_clearance_mm", "{:.0f}"), ("stance %", "stance_pct", "{:.1f}"),
             ("double %", "double_support_pct", "{:.1f}"), ("peak BW", "first_peak_bw", "{:.2f}"),
-            ("load BW/s", "loading_rate_bw_s", "{:.0f}")]
+            ("load BW/s", "loading_rate_bw_s", "{:.0f}"), ("max BW/s", "peak_loading_rate_bw_s", "{:.0f}")]
     lines = ["  ".join(f"{c[0]:>9}" for c in cols)]
     for k, r in enumerate(strides, start=1):
         cells = []
