@@ -371,6 +371,9 @@ def test_a_run_folder_is_not_overwritten_and_a_resume_must_match(problem_small, 
     other = dataclasses.replace(problem_small, speed_band_m_s=(1.0, 1.5))
     with pytest.raises(SearchRunError, match="field 'speed_band_m_s'"):
         optimize(other, "greedy", 3, out, SerialExecutor(), seed=2, resume=True, progress=False)
+    softer = dataclasses.replace(problem_small, loading_limit_bw_s=30.0)  # another objective, another search
+    with pytest.raises(SearchRunError, match="field 'soft_terms'"):
+        optimize(softer, "greedy", 3, out, SerialExecutor(), seed=2, resume=True, progress=False)
     foreign = tmp_path / "foreign"
     foreign.mkdir()
     (foreign / "notes.txt").write_text("mine")

@@ -31,6 +31,8 @@ from . import optimizers
 from .objective import Problem, evaluate
 
 SEARCH_FILE, LOG_FILE, CHECKPOINT_FILE = "search.json", "evaluations.jsonl", "checkpoint.pkl"
+SOFT_TERMS = ("peak_limit_bw", "peak_weight", "angle_limit_deg", "angle_weight", "speed_margin_m_s",
+              "speed_margin_weight", "loading_limit_bw_s", "loading_weight")
 
 
 class SearchRunError(ValueError):
@@ -66,6 +68,8 @@ def _config(problem: Problem, method: str, seed: int, budget: int, options: dict
     return {"method": method, "seed": int(seed), "budget": int(budget), "options": options,
             "cost": problem.cost, "speed_band_m_s": list(problem.speed_band_m_s), "steps": problem.steps,
             "robust_walks": [asdict(w) for w in problem.robust_walks],
+            # the soft terms too: a resume with another --peak-weight or --loading-limit is another search
+            "soft_terms": {k: getattr(problem, k) for k in SOFT_TERMS},
             "space": {"names": list(s.names), "lower": s.lower.tolist(), "upper": s.upper.tolist(),
                       "scale": s.scale.tolist(), "start": s.start.tolist()}}
 
