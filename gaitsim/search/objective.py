@@ -226,10 +226,9 @@ def angle_rms(result, reference) -> float:
 
 def loading_rates(walker, result) -> dict:
     """The heel strikes' mean average and peak loading rates, BW/s (job.stride_table; nan without one)."""
-    from ..walking.job import _mean_of, stride_table
+    from ..walking.job import stride_means, stride_table
 
-    rows = stride_table(walker, result)
-    return {k: _mean_of(rows, k) for k in ("loading_rate_bw_s", "peak_loading_rate_bw_s")}
+    return stride_means(stride_table(walker, result), ("loading_rate_bw_s", "peak_loading_rate_bw_s"))
 
 
 def stance_pct(result) -> float:

@@ -150,6 +150,15 @@ def _mean_of(rows, key):
     return float(np.mean(v)) if v else float("nan")
 
 
+# The stride table's columns that a walk's summary and a study's row report as means over the steps.
+STRIDE_MEANS = ("stance_pct", "double_support_pct", "first_peak_bw", "loading_rate_bw_s", "peak_loading_rate_bw_s")
+
+
+def stride_means(strides: list[dict], keys=STRIDE_MEANS) -> dict:
+    """The mean of each column over the steps that have it (nan where none has)."""
+    return {k: _mean_of(strides, k) for k in keys}
+
+
 def start_summary(walker: Walker, result: WalkResult, strides: list[dict]) -> dict:
     """How a walk from standing started: the anticipatory shift of the centre of pressure (both feet
     together) backwards from where it stood, before the first toe-off (the human pattern: Breniere,
@@ -206,9 +215,7 @@ def summarize(walker: Walker, result: WalkResult) -> dict:
         "cost_of_transport": margaria["cost_of_transport"], "cost_model": "margaria (DESIGN.md section 4)",
         "positive_work_J": margaria["positive_work_J"], "negative_work_J": margaria["negative_work_J"],
         "torque_squared_per_kg_m": effort["cost_of_transport_J_kg_m"],
-        "stance_pct": _mean_of(strides, "stance_pct"), "double_support_pct": _mean_of(strides, "double_support_pct"),
-        "first_peak_bw": _mean_of(strides, "first_peak_bw"), "loading_rate_bw_s": _mean_of(strides, "loading_rate_bw_s"),
-        "peak_loading_rate_bw_s": _mean_of(strides, "peak_loading_rate_bw_s"),
+        **stride_means(strides),
         "heel_strikes": [[round(t, 4), s] for t, s in result.heel_strikes],
         "faults": {"scuffs": [[round(t, 4), s] for t, s in result.gait.scuffs],
                    "bounces": [[round(t, 4), s] for t, s in result.gait.bounces],

@@ -102,13 +102,12 @@ def run_case(case: Case, settings=None, trajectories=None, steps: int = 10, keep
     r = walker.simulate(steps=steps, push=push, from_standing=bool(case.from_standing))
     case_inputs = {**case.inputs(), "target_speed_m_s": walker.settings["velocity"]["speed_target"]}
     faults = r.gait.faults()
-    from .job import _mean_of, start_summary, stride_table
+    from .job import start_summary, stride_means, stride_table
 
     strides = stride_table(walker, r)
     row = {**case_inputs, "clean": bool(r.clean),
            "fell": bool(r.fell), "steps": r.steps, **faults, "speed_m_s": r.speed_m_s(),
-           **{k: _mean_of(strides, k) for k in ("first_peak_bw", "loading_rate_bw_s", "peak_loading_rate_bw_s",
-                                                 "stance_pct", "double_support_pct")},
+           **stride_means(strides),
            "not_clean_because": r.not_clean_because(), "fall_reason": r.fall_reason}
     if case.from_standing:
         st = start_summary(walker, r, strides)
@@ -125,11 +124,11 @@ def _run(args):
     try:
         return run_case(case, settings, trajectories, steps)
     except (ValueError, ArithmeticError) as e:  # a case the walker refuses is a row, not the end of the study
+        from .job import STRIDE_MEANS
+
         return {**case.inputs(), "clean": False, "fell": True, "steps": 0, **dict.fromkeys(FAULTS, 0),
-                "speed_m_s": float("nan"), "first_peak_bw": float("nan"),
-                "loading_rate_bw_s": float("nan"), "peak_loading_rate_bw_s": float("nan"),
-                "stance_pct": float("nan"), "double_support_pct": float("nan"), "not_clean_because": [f"error: {e}"],
-                "fall_reason": str(e), "target_speed_m_s": case.target_speed_m_s}
+                "speed_m_s": float("nan"), **dict.fromkeys(STRIDE_MEANS, float("nan")),
+                "not_clean_because": [f"error: {e}"], "fall_reason": str(e), "target_speed_m_s": case.target_speed_m_s}
 
 
 def run_cases(cases, settings=None, trajectories=None, steps: int = 10, processes: int | None = None,
