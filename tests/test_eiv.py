@@ -5,6 +5,7 @@ import json
 
 import numpy as np
 import pytest
+from scipy.stats import chi2
 
 from gaitsim.core.datafolder import RecordingError, data_dir
 from gaitsim.foot import eiv
@@ -32,12 +33,24 @@ def test_the_fit_finds_the_truth_of_a_null_case(null_case):
     assert 100 * np.sqrt(np.mean((fy - rec.grf_y_N) ** 2)) / m.d.weight_n > 5.0
     res = eiv.fit_stances([rec])
     row, ph = res.stances[0], res.physics
+    assert res.converged
     assert row["normal_rmse_pct_bw"] <= 1.5 * truth["normal_noise_rms_pct_bw"]
     assert row["friction_rmse_pct_bw"] <= 1.5 * truth["friction_noise_rms_pct_bw"]
     for fitted, real in ((ph.heel, true.heel), (ph.meta, true.meta)):
         assert np.hypot(fitted[0] - real[0], fitted[1] - real[1]) <= 5e-3
+    # The fit against the truth itself, its corrections refitted with the true physics held: the
+    # fit is no worse, and the truth lies inside the fit's 99.9 % likelihood-ratio region (both
+    # within half the chi-square quantile of the free physics, 12.2). A fit left in a valley fails
+    # the first (measured: unpolished, the fit stopped at cost 134; the truth's is 110).
+    at_truth = eiv.staged_fit([m], true, eiv.EIVOptions(), hold_physics=True)
+    allowance = 0.5 * chi2.ppf(0.999, len(res.physics.names) - len(eiv.EIVOptions().fixed))
+    assert res.cost <= at_truth.cost + allowance
+    assert at_truth.cost - res.cost <= allowance
+    # The heel's peak compression is well determined; the metatarsal's not always. synth makes one
+    # of two truths of csu1, by the machine's BLAS (synth.make_truth); on one, the converged fit
+    # started from the truth itself ends 1.55 mm from its 5.26 mm (log k_meta 0.48 below) at a
+    # cost 5.4 below the truth's. So no millimetre claim is made for it here.
     assert abs(row["peak_heel_compression_mm"] - truth["peak_heel_compression_mm"]) <= 1.0
-    assert abs(row["peak_meta_compression_mm"] - truth["peak_meta_compression_mm"]) <= 1.0
     assert row["correction_rms_mm"] < 2.0 and not res.at_bounds
     # This stance sticks: mu is only bounded, and the fit must say so rather than claim a value.
     assert not res.mu_identified and res.mu_lower_bound <= true.mu
@@ -113,8 +126,8 @@ def test_validate_foot_holds_out_stances_of_a_subject_from_a_folder(null_case, t
     from gaitsim.cli import main
     from gaitsim.foot import synth
 
-    first, _ = null_case
-    second, _ = synth.null_case("csu1", 1)
+    first, first_truth = null_case
+    second, second_truth = synth.null_case("csu1", 1)
     for rec in (first, second):
         rec.subject = "synthetic-subject"
         rec.write(tmp_path / f"{rec.name}.csv")
@@ -128,7 +141,11 @@ def test_validate_foot_holds_out_stances_of_a_subject_from_a_folder(null_case, t
         assert key in row, key
     # the same truth seen by two labs: held out at the noise level, with sub-millimetre corrections
     assert row["heldout_normal_rmse_pct_bw"] < 0.5 and row["heldout_cop_rmse_cm"] < 0.5
-    assert row["correction_rms_mm"] < 1.5 and row["params_at_bounds"] == []
+    # and no parameter at a bound but where the truth itself lies on one (on some machines the
+    # truth's own fit pins its heel x to the bound: synth.make_truth)
+    assert row["correction_rms_mm"] < 1.5
+    truth_at_bounds = {n for t in (first_truth, second_truth) for n in eiv.near_bounds(t["physics"], eiv.PHYSICS_NAMES)}
+    assert set(row["params_at_bounds"]) <= truth_at_bounds
 
 
 @needs_data

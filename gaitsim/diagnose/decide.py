@@ -287,7 +287,7 @@ def diagnose(recordings: list[FootRecording], base: str = "foot_rigid2", catalog
     say = progress or (lambda message: None)
     t0 = time.perf_counter()
     say("fitting the base (foot_rigid2, kinematics estimated) ...")
-    fit = eiv.fit_stances(recordings, opt)
+    fit = eiv.fit_stances(recordings, opt, polish=False)
     models = fit.models
     # The base runs on to convergence first: an entry refitted from a base stopped at its evaluation
     # limit gains what more evaluations would have given the base (measured: three entries passing

@@ -749,9 +749,16 @@ def local_fit(models: list[StanceModel], opt: EIVOptions, start: Physics, locals
         sol = least_squares(finite(fun), z0, jac=finite(jac), bounds=(lower, upper), method="trf", x_scale="jac",
                             max_nfev=opt.max_nfev, ftol=opt.ftol, tr_solver="lsmr")
     ph, v, locs = split(sol.x)
-    at = [names[k] for k in free if min(v[k] - lo[k], hi[k] - v[k]) < 1e-3 * (hi[k] - lo[k])]
+    at = near_bounds(ph, [names[k] for k in free])
     return LocalFit(ph, locs, models, float(sol.cost), int(sol.nfev), at, str(sol.message), bool(sol.status > 0),
                     sol.jac if isinstance(sol.jac, np.ndarray) else None, tuple(names[k] for k in free))
+
+
+def near_bounds(ph: Physics, names) -> list[str]:
+    """Those of `names` whose value lies within a thousandth of its range of a bound: what a fit
+    reports as at a bound (a SYNTHETIC truth can sit there too)."""
+    (lo, hi), v = ph.bounds(), ph.vector()
+    return [n for k, n in enumerate(ph.names) if n in names and min(v[k] - lo[k], hi[k] - v[k]) < 1e-3 * (hi[k] - lo[k])]
 
 
 def slip_init(m: StanceModel, ph: Physics, local: np.ndarray, ridge: float = 1e-3) -> np.ndarray:
@@ -1026,9 +1033,14 @@ def phase_errors(d: StanceData, fx, fy, cop, recorded_cop, loaded) -> dict:
 
 
 def fit_stances(recordings: list[FootRecording], opt: EIVOptions | None = None, start: Physics | None = None,
-                progress=None) -> EIVResult:
+                progress=None, polish: bool = True) -> EIVResult:
     """The errors-in-variables fit of one subject's stances (physics shared, corrections per stance):
-    data_guess, global_stage, staged_fit. `start` skips the first two."""
+    data_guess, global_stage, staged_fit, then (polish) polished. `start` skips the first two.
+
+    Without the polish the staged fit mostly stops on its evaluation limit (measured on a
+    SYNTHETIC null stance, csu1 seed 0: at cost 134, above the 110 of the true physics with its
+    corrections refitted; polished, converged at 107, and 106 when started from the truth itself).
+    polish=False leaves it to the caller (the diagnosis polishes its base itself)."""
     opt = opt or EIVOptions()
     say = progress or (lambda message: None)
     t0 = time.perf_counter()
@@ -1038,7 +1050,8 @@ def fit_stances(recordings: list[FootRecording], opt: EIVOptions | None = None, 
         if start is not None and not start.toes:
             raise ValueError("a foot_toe fit starts from foot_toe physics (or from none: the rigid foot's fit)")
         if start is None:
-            rigid = fit_stances(recordings, replace(opt, model="foot_rigid2"), progress=progress)
+            # the toe stage starts from the rigid foot's staged fit and runs to convergence itself
+            rigid = fit_stances(recordings, replace(opt, model="foot_rigid2"), progress=progress, polish=False)
             guess = rigid.guess
         models = [StanceModel(d, opt) for d in stances]
         res = toe_stage(models, rigid, opt, say) if start is None else staged_fit(models, start, opt)
@@ -1051,6 +1064,12 @@ def fit_stances(recordings: list[FootRecording], opt: EIVOptions | None = None, 
         models = [StanceModel(d, opt) for d in stances]
         say("staged local fit ...")
         res = staged_fit(models, start, opt)
+        if polish:
+            say("polishing to convergence ...")
+            done = polished(models, res, opt)
+            if done.cost < res.cost:  # else the staged fit itself won, with its own record
+                done.nfev += res.nfev
+                res = done
     sliding = max(sliding_time(m, res.physics, loc) for m, loc in zip(models, res.locals))
     # mu is claimed only where the stance slides, the profile rises on both sides, and the lab's
     # filters are stated: with a white prior the filter's distortion of the x path poses as slip

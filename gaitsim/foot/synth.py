@@ -159,6 +159,10 @@ def make_truth(path: RealPath, k_heel: float = 2.5e8, k_meta: float = 6e8, dampi
                          cop_sigma_m=0.01, fixed=held, force_sigma_n=(0.01 * path.weight_n,) * 2,
                          stage_nfev=(100, 150), ftol=1e-8, model=start.model)  # a truth converges as far as it can go
     m = eiv.StanceModel(d, opt)
+    # Not converged at these budgets, and which valley it stops in hangs on the machine's BLAS
+    # (kernel and thread count). Measured on csu1: the heel 2 mm behind the ankle, 1.48 % BW of
+    # normal force from the real stance, or pinned at its bound 20 mm ahead, 2.32 % BW. Starts moved
+    # along the foot did not settle it (every start also unconverged, each machine its own ranking).
     res = eiv.staged_fit([m], start, opt)
     states = m.states(res.locals[0])
     if res.physics.toes:
@@ -400,7 +404,7 @@ def left_after_refit(model: eiv.StanceModel, fit: eiv.LocalFit, clean: dict) -> 
 def refit_base(recs: list[FootRecording]) -> tuple[list, eiv.LocalFit]:
     """The diagnosis's base refitted to these recordings, as it fits them (polished)."""
     opt = eiv.EIVOptions()
-    fit = eiv.fit_stances(recs, opt)
+    fit = eiv.fit_stances(recs, opt, polish=False)
     return fit.models, eiv.polished(fit.models, fit, opt)
 
 
