@@ -157,7 +157,7 @@ def make_truth(path: RealPath, k_heel: float = 2.5e8, k_meta: float = 6e8, dampi
     held = tuple(n for n in start.names if n not in ("heel_x", "heel_y", "meta_x", "meta_y"))
     opt = eiv.EIVOptions(knot_spacing_s=0.020, knot_phase_s=0.005, sigma_correction_m=5e-3, sigma_correction_rad=0.05,
                          cop_sigma_m=0.01, fixed=held, force_sigma_n=(0.01 * path.weight_n,) * 2,
-                         stage_nfev=(100, 150), ftol=1e-8, model=start.model)  # a truth converges as far as it can go
+                         stage_nfev=(100, 150), ftol=1e-8, model=start.model)  # ftol: a truth runs on as far as these budgets go
     m = eiv.StanceModel(d, opt)
     # Not converged at these budgets, and which valley it stops in hangs on the machine's BLAS
     # (kernel and thread count). Measured on csu1: the heel 2 mm behind the ankle, 1.48 % BW of
