@@ -141,6 +141,29 @@ cdef class Kernel:
         """(ncontact, nkin): centre x, y, vx, vy and the carrying segment's angle and angular rate."""
         return self._of_state(0, x, params, (self.ncontact, self.nkin))
 
+    def contact_kinematics_along(self, X, params):
+        """contact_kinematics at every row of the states X (n, nx): (n, ncontact, nkin), in one C loop."""
+        if np.iscomplexobj(X):
+            raise ValueError(f"{self.name}: the states are complex: they must hold real numbers")
+        try:
+            xa = np.ascontiguousarray(X, dtype=np.float64)
+        except (TypeError, ValueError, OverflowError) as exc:
+            raise ValueError(f"{self.name}: the states must be numeric ({exc})") from None
+        if xa.ndim != 2 or xa.shape[1] != self.nx:
+            raise ValueError(f"{self.name}: the states must be rows of {self.nx} floats; got shape {xa.shape}")
+        pa = self._vector(PARAMS, params)
+        out = np.empty((xa.shape[0], self.ncontact, self.nkin))
+        cdef const double[:, ::1] xv_ = xa
+        cdef const double[::1] pv_ = pa
+        cdef double[:, :, ::1] ov_ = out
+        cdef Py_ssize_t i
+        if xa.shape[0] == 0 or self.ncontact == 0:
+            return out
+        with nogil:
+            for i in range(xv_.shape[0]):
+                self.m.contact_kinematics(&xv_[i, 0], &pv_[0], &ov_[i, 0, 0])
+        return out
+
     def contact_jacobian(self, x, params):
         """(ncontact, 3, nq): rows x, y, rotation; [vx, vy, omega] = J @ u."""
         return self._of_state(1, x, params, (self.ncontact, 3, self.nq))

@@ -129,6 +129,7 @@ cdef extern from "gaitsim_integrator.h" nogil:
         double max_wall_s
         int jacobian_max_age, restart_on_events
         const int *terminal
+        int second_order
     ctypedef struct gs_stats:
         long steps, rejected, rhs_evals, jacobians, factorizations, events
         int status
@@ -628,9 +629,11 @@ cdef class System:
 
     def integrate(self, t0, y0, t_out, method="ros34pw2", rtol=1e-6, atol=1e-6, h_init=0.0, h_max=0.0,
                   h_event=0.0, max_steps=0, max_wall_s=0.0, jacobian_max_age=20, bint events=True,
-                  max_events=4096):
+                  max_events=4096, bint reduced_newton=True):
         """Integrate in C; returns (y_out (nout, ny), stats dict, events (times, contact, direction)).
-        max_steps / max_wall_s 0: DEFAULT_MAX_STEPS / DEFAULT_MAX_WALL_S (see the module)."""
+        max_steps / max_wall_s 0: DEFAULT_MAX_STEPS / DEFAULT_MAX_WALL_S (see the module).
+        reduced_newton: solve the stages' Newton matrix in the rates and bristles only (q' = u
+        gives the positions' part; the same solution, less work), else the full matrix."""
         cdef double t_start = real_number("t0", t0)
         if not math.isfinite(t_start):
             raise ValueError(f"t0 is {t_start!r}: the start time must be finite")
@@ -641,6 +644,7 @@ cdef class System:
         cdef gs_options opt
         _options(&opt, METHODS[method], rtol, atol, h_init, h_max, h_event, max_steps, max_wall_s,
                  jacobian_max_age, t_start, ta[ta.shape[0] - 1])
+        opt.second_order = self.s.model.nq if reduced_newton else 0
         y_out = np.empty((ta.shape[0], self.ny))
         ev_t, ev_i, ev_d = _event_buffers(max_events)
         cdef int nmax = max_events
@@ -929,6 +933,22 @@ cdef class Walk:
             raise ArithmeticError(f"mass matrix not positive definite (pivot {status})")
         return out
 
+    def time_rhs(self, y, long repeats=20000):
+        """Mean wall time (s) of one walk right-hand side (contacts, controller, model) in a C loop."""
+        import time
+        ya = np.array(self._y(y))
+        out = np.zeros(self.ny)
+        cdef double[::1] yv = ya  # a copy: the loop perturbs it so that no call is the same
+        cdef double[::1] ov = out
+        cdef long i
+        cdef int nq = self.w.system.model.nq
+        start = time.perf_counter()
+        with nogil:
+            for i in range(repeats):
+                yv[nq] += 1e-12 * ov[nq]
+                gs_walk_rhs(&self.w, 0.0, &yv[0], &ov[0])
+        return (time.perf_counter() - start) / repeats
+
     def events(self, y):
         ya = self._y(y)
         out = np.empty(self.nevents)
@@ -956,12 +976,13 @@ cdef class Walk:
 
     def integrate(self, t0, y0, t_out, rtol=1e-5, atol=1e-6, h_max=0.0, max_steps=0, max_wall_s=0.0,
                   terminal=None, max_events=4096, jacobian_max_age=20, h_event=0.0, phase_stop=1e300,
-                  push=None, ramp_goal=1.0):
+                  push=None, ramp_goal=1.0, bint reduced_newton=True):
         """Integrate in C until t_out[-1] or a terminal event (status 8; the last event is the phase
         reaching phase_stop); returns (y_out, stats, events (times, index, direction)). Rows past
         the stop are NaN. max_steps / max_wall_s 0: DEFAULT_MAX_STEPS / DEFAULT_MAX_WALL_S.
         push: None or (t0 s, duration s, peak fx N, peak fy N), a half-sine pulse on the push input.
-        ramp_goal: the walk ramp's goal in this run (1: walk, 0: stand)."""
+        ramp_goal: the walk ramp's goal in this run (1: walk, 0: stand). reduced_newton: as in
+        System.integrate."""
         cdef double t_start = real_number("t0", t0)
         if not math.isfinite(t_start):
             raise ValueError(f"t0 is {t_start!r}: the start time must be finite")
@@ -974,6 +995,7 @@ cdef class Walk:
         cdef gs_options opt
         _options(&opt, METHODS["ros34pw2"], rtol, atol, 0.0, h_max, h_event, max_steps, max_wall_s,
                  jacobian_max_age, t_start, ta[ta.shape[0] - 1])
+        opt.second_order = self.w.system.model.nq if reduced_newton else 0
         term = (np.zeros(self.nevents, dtype=np.intc) if terminal is None
                 else np.ascontiguousarray(real_array("terminal", terminal) != 0, dtype=np.intc))
         if term.shape != (self.nevents,):

@@ -161,9 +161,7 @@ class ContactSystem:
         m = self.model
         idx = [m.contact_names.index(c) for c in (contacts or m.contact_names)]
         Y = np.atleast_2d(Y)
-        centres = np.zeros((len(Y), len(m.contact_names), 2))
-        for i, y in enumerate(Y):
-            centres[i] = m.contact_kinematics(y[:m.nx], self.params)[:, :2]
+        centres = m.kernel.contact_kinematics_along(Y[:, :m.nx], self.params)[:, :, :2]
         fx, fy, mz = (outputs[k][:, idx] for k in ("fx", "fy", "mz"))
         moment = (centres[:, idx, 0] * fy - centres[:, idx, 1] * fx + mz).sum(axis=1)
         total_y = fy.sum(axis=1)

@@ -4,7 +4,8 @@
  * functions, output times. Linearly implicit Rosenbrock-W methods need no Newton iteration: each
  * stage is one solve with (I/(h gamma) - J), J a finite-difference Jacobian, LU-factored densely.
  * The W-method (Rang & Angermann 2005, ROS34PW2) keeps its order with an approximate Jacobian, so
- * J is reused across steps and only refactored when h changes. Dense output is cubic Hermite;
+ * J is reused across steps and only refactored when h changes. Dense output is cubic Hermite (in
+ * the positions, with second_order; see gs_options);
  * memory grows with the number of output times, never with the number of steps.
  */
 #ifndef GAITSIM_INTEGRATOR_H
@@ -43,6 +44,11 @@ typedef struct gs_options {
     int jacobian_max_age;   /* W-method: accepted steps a Jacobian is reused (1: every step) */
     int restart_on_events;  /* locate each event and restart the step there (1) or only record (0) */
     const int *terminal;    /* per event: stop where it falls through zero (nonzero); NULL: none stops */
+    int second_order;       /* k > 0: y[i]' = y[k + i] exactly for i < k (positions, then their rates), so
+                               the Newton matrix is solved as a system in the other n - k states
+                               (Hairer & Wanner II, IV.8 "second order problems"), and the dense
+                               output's rates are its positions' cubic differentiated; 0: the
+                               full matrix and cubic Hermite output everywhere */
 } gs_options;
 
 typedef struct gs_stats {

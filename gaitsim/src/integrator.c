@@ -145,15 +145,80 @@ static void lu_solve(int n, const double *LU, const int *piv, double *b)
     }
 }
 
-/* Cubic Hermite on [t0, t0 + h] through (y0, f0) and (y1, f1) at theta in [0, 1]. */
-static void hermite(int n, double theta, double h, const double *y0, const double *f0, const double *y1,
-                    const double *f1, double *out)
+/* The Newton matrix c I - J of every stage (c = 1 / (h gamma)), factored and solved. With k
+ * positions whose rates are the next k states (J's first k rows are [0 I 0]), the positions'
+ * unknowns follow from their rates', x_q = (b_q + x_u) / c, which leaves a system in the other
+ * m = n - k states:
+ *   (c I - J_rr - J_rq / c on the rate columns) x_r = b_r + J_rq b_q / c,
+ * with J_rq the position columns of rows k..n-1: for the 22-state walk, a 13 x 13 factorization in
+ * place of 22 x 22 (a fifth of the work) and solves of about half the work. k = 0: the full matrix. */
+typedef struct newton {
+    int n, k;
+    double c;
+    double *LU, *work;  /* LU: m x m (or n x n); work: m */
+    int *piv;
+} newton;
+
+static int newton_factor(newton *nw, const double *J, double c)
 {
-    double t = theta, a = t * (t - 1.0);
-    for (int i = 0; i < n; ++i) {
-        double dy = y1[i] - y0[i];
-        out[i] = (1.0 - t) * y0[i] + t * y1[i] + a * ((1.0 - 2.0 * t) * dy + (t - 1.0) * h * f0[i] + t * h * f1[i]);
+    const int n = nw->n, k = nw->k, m = n - k;
+    nw->c = c;
+    for (int i = 0; i < m; ++i) {
+        const double *jrow = J + (size_t)(k + i) * n;
+        double *row = nw->LU + (size_t)i * m;
+        for (int j = 0; j < m; ++j)
+            row[j] = -jrow[k + j];
+        for (int j = 0; j < k; ++j)
+            row[j] -= jrow[j] / c;
+        row[i] += c;
     }
+    return lu_factor(m, nw->LU, nw->piv);
+}
+
+static void newton_solve(const newton *nw, const double *J, double *b)
+{
+    const int n = nw->n, k = nw->k, m = n - k;
+    if (k == 0) {
+        lu_solve(n, nw->LU, nw->piv, b);
+        return;
+    }
+    const double inv_c = 1.0 / nw->c;
+    double *r = nw->work;
+    for (int i = 0; i < m; ++i) {
+        const double *jrow = J + (size_t)(k + i) * n;
+        double v = 0.0;
+        for (int j = 0; j < k; ++j)
+            v += jrow[j] * b[j];
+        r[i] = b[k + i] + inv_c * v;
+    }
+    lu_solve(m, nw->LU, nw->piv, r);
+    for (int j = 0; j < k; ++j)
+        b[j] = (b[j] + r[j]) * inv_c;
+    memcpy(b + k, r, sizeof(double) * m);
+}
+
+/* The state at t0 + theta h, theta in [0, 1], between the accepted (y0, f0) and (y1, f1).
+ * k = 0: cubic Hermite in every component. k > 0 (second-order structure: the first k are positions,
+ * the next k their rates): cubic Hermite in the positions, whose derivatives are the rates, the
+ * rates as that cubic's time derivative (a quadratic through u0 and u1 whose mean is the
+ * positions' change), and the rest linear. A rate's own derivative is stiff where a foot sticks
+ * (the friction law's steep slope at small slip): an L-stable step lands near the slow manifold,
+ * but f there is a large multiple of the small distance from it, and a cubic through it swings far
+ * off between the steps. The walk's horizontal ground reaction chattered at about 115 Hz between
+ * -1.3 and +0.9 BW in the output that way, while the steps themselves were smooth. */
+static void dense(int n, int k, double theta, double h, const double *y0, const double *f0, const double *y1,
+                  const double *f1, double *out)
+{
+    const double t = theta, a = t * (t - 1.0), da = 2.0 * t - 1.0;
+    const int cubic = k > 0 ? k : n;
+    for (int i = 0; i < cubic; ++i) {
+        const double dy = y1[i] - y0[i], shape = (1.0 - 2.0 * t) * dy + (t - 1.0) * h * f0[i] + t * h * f1[i];
+        out[i] = (1.0 - t) * y0[i] + t * y1[i] + a * shape;
+        if (k > 0)
+            out[k + i] = (dy + da * shape + a * (h * (f0[i] + f1[i]) - 2.0 * dy)) / h;
+    }
+    for (int i = k > 0 ? 2 * k : n; i < n; ++i)
+        out[i] = (1.0 - t) * y0[i] + t * y1[i];
 }
 
 static double wall_seconds(void)
@@ -267,6 +332,9 @@ int gs_integrate(int n, gs_rhs_fn f, void *ctx, gs_event_fn events, int nevents,
     if (!finite_non_negative(opt->h_init) || !finite_non_negative(opt->h_max) || !finite_non_negative(opt->h_event))
         return refuse(st, t0, "h_init = %g, h_max = %g, h_event = %g s: step sizes must be finite and not negative "
                       "(0: the default)", opt->h_init, opt->h_max, opt->h_event);
+    if (opt->second_order < 0 || 2 * opt->second_order > n)
+        return refuse(st, t0, "second_order = %d with n = %d states: it counts positions whose rates follow them, "
+                      "0 to n / 2", opt->second_order, n);
     if (opt->max_steps < 0 || !finite_non_negative(opt->max_wall_s) || opt->jacobian_max_age < 0)
         return refuse(st, t0, "max_steps = %ld, max_wall_s = %g s, jacobian_max_age = %d: caps must be finite and "
                       "not negative (0: the default)", opt->max_steps, opt->max_wall_s, opt->jacobian_max_age);
@@ -282,7 +350,7 @@ int gs_integrate(int n, gs_rhs_fn f, void *ctx, gs_event_fn events, int nevents,
     const int s = tr.s;
     workspace w;
     size_t nn = (size_t)n * n;
-    double *block = calloc(2 * nn + (size_t)n * (MAX_STAGES + 8) + 4 * (size_t)(nevents + 1), sizeof(double));
+    double *block = calloc(2 * nn + (size_t)n * (MAX_STAGES + 9) + 4 * (size_t)(nevents + 1), sizeof(double));
     int *iblock = calloc((size_t)n + nevents + 1, sizeof(int));
     if (!block || !iblock) {
         free(block);
@@ -306,6 +374,8 @@ int gs_integrate(int n, gs_rhs_fn f, void *ctx, gs_event_fn events, int nevents,
     w.theta = w.gtry + nevents + 1;
     w.piv = iblock;
     w.sign = iblock + n;
+    newton nw = {n, opt->second_order, 0.0, w.LU, w.theta + nevents + 1, w.piv};
+    const int k2 = opt->second_order;  /* dense output: see dense() */
 
     const double rtol = opt->rtol, atol = opt->atol;
     const double t_end = t_out[nout - 1];
@@ -410,13 +480,8 @@ int gs_integrate(int n, gs_rhs_fn f, void *ctx, gs_event_fn events, int nevents,
             h_factored = 0.0;
         }
         if (h != h_factored) {
-            double diag = 1.0 / (h * tr.gamma);
-            for (size_t k = 0; k < nn; ++k)
-                w.LU[k] = -w.J[k];
-            for (int i = 0; i < n; ++i)
-                w.LU[(size_t)i * n + i] += diag;
             st->factorizations++;
-            if (lu_factor(n, w.LU, w.piv)) {
+            if (newton_factor(&nw, w.J, 1.0 / (h * tr.gamma))) {
                 h_factored = 0.0;
                 h *= 0.25;
                 need_jac = 1;
@@ -454,7 +519,7 @@ int gs_integrate(int n, gs_rhs_fn f, void *ctx, gs_event_fn events, int nevents,
                     for (int k = 0; k < n; ++k)
                         ui[k] += cj * uj[k];
                 }
-            lu_solve(n, w.LU, w.piv, ui);
+            newton_solve(&nw, w.J, ui);
         }
         double err = INFINITY;
         if (!stage_failed) {
@@ -471,7 +536,7 @@ int gs_integrate(int n, gs_rhs_fn f, void *ctx, gs_event_fn events, int nevents,
                it leaves non-stiff components as they are to O(h) and damps the stiff ones, whose
                raw estimate (the embedded method is not L-stable) would force h into the explicit
                stability region of the fastest mode, e.g. the near-rigid friction of a foot at rest. */
-            lu_solve(n, w.LU, w.piv, w.err);
+            newton_solve(&nw, w.J, w.err);
             for (int k = 0; k < n; ++k)
                 w.err[k] /= h * tr.gamma;
             double acc = 0.0;
@@ -523,7 +588,7 @@ int gs_integrate(int n, gs_rhs_fn f, void *ctx, gs_event_fn events, int nevents,
                     double mid = (glo != ghi) ? (glo * hi - ghi * lo) / (glo - ghi) : 0.5 * (lo + hi);
                     if (!(mid > lo && mid < hi))
                         mid = 0.5 * (lo + hi);
-                    hermite(n, mid, h, y, w.fcur, w.ynew, w.fnew, w.ydense);
+                    dense(n, k2, mid, h, y, w.fcur, w.ynew, w.fnew, w.ydense);
                     events(ctx, t + mid * h, w.ydense, w.gtry);
                     double gm = w.gtry[k];
                     if (side_of(gm, w.sign[k]) == w.sign[k]) {
@@ -550,13 +615,13 @@ int gs_integrate(int n, gs_rhs_fn f, void *ctx, gs_event_fn events, int nevents,
         double t_stop = restart ? t + theta_first * h : t_new;
         while (out_i < nout && t_out[out_i] <= t_stop) {
             double theta = (t_out[out_i] - t) / h;
-            hermite(n, theta, h, y, w.fcur, w.ynew, w.fnew, y_out + (size_t)out_i * n);
+            dense(n, k2, theta, h, y, w.fcur, w.ynew, w.fnew, y_out + (size_t)out_i * n);
             out_i++;
         }
         if (restart) {
             /* Every crossing up to the restart time is an event now (several spheres may touch
                at once); a later crossing is found again from the restart. */
-            hermite(n, theta_first, h, y, w.fcur, w.ynew, w.fnew, w.ytry);
+            dense(n, k2, theta_first, h, y, w.fcur, w.ynew, w.fnew, w.ytry);
             events(ctx, t_stop, w.ytry, w.gtry);
             for (int k = 0; k < nevents; ++k)
                 if (w.theta[k] <= theta_first || side_of(w.gtry[k], w.sign[k]) != w.sign[k])

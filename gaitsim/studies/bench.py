@@ -241,22 +241,110 @@ def _walk_once(speed_offset: float) -> tuple[bool, int]:
     return r.fell, r.steps
 
 
-def bench_walk(repeats: int = 5, walks: int = 1000, with_peer: bool = True) -> dict:
-    """Median wall time of one ten-step walk, the wall time of `walks` of them on all cores, and one
-    walk of the same system integrated by scipy's LSODA through the Python right-hand side (the
-    peer: the controller stays in C there too, so this measures the integrator and its callbacks)."""
+WALK_OURS_RTOLS = (3e-4, 1e-4, 5e-5, 2e-5, 1e-5, 5e-6, 2e-6, 1e-6, 1e-7)
+WALK_PEER_RTOLS = (1e-3, 1e-4, 3e-5, 1e-5, 3e-6, 1e-6, 1e-7, 1e-8)
+WALK_REFERENCE_RTOL = 1e-9
+WALK_ERROR_LEVELS_MM = (3.0, 1.0, 0.3, 0.1, 0.03, 0.01)  # hip path errors at which the race compares costs
+
+
+def _walk_signals(walker, Y) -> dict:
+    """The race's measures along states Y: the hip's path (m) and the summed ground reaction (N)."""
+    out = walker.system.contact_outputs(Y[:, :walker.system.ny])
+    return {"hip": Y[:, :2], "grf": np.column_stack([out["fx"].sum(axis=1), out["fy"].sum(axis=1)])}
+
+
+def _walk_errors(walker, Y, ref: dict) -> tuple[float, float]:
+    """(hip path error, mm: the largest distance from the reference's hip; ground reactions' RMS
+    error, % body weight, the worse of horizontal and vertical)."""
+    if Y.shape[0] != ref["hip"].shape[0] or not np.all(np.isfinite(Y)):
+        return float("inf"), float("inf")
+    sig = _walk_signals(walker, Y)
+    hip = 1e3 * float(np.max(np.hypot(*(sig["hip"] - ref["hip"]).T)))
+    weight = walker.model.body_mass(walker.params) * 9.81
+    grf = 100.0 * float(np.max(np.sqrt(np.mean((sig["grf"] - ref["grf"]) ** 2, axis=0)))) / weight
+    return hip, grf
+
+
+def _walk_peer(walker, y0, t_out, backend: str, rtol: float, max_wall_s: float = 60.0) -> tuple[np.ndarray, float, dict]:
+    """One peer run on the walk's own C right-hand side (controller included) without event
+    restarts: (states at t_out, NaN where it failed; wall s; counts)."""
+    import time
+
+    rhs = walker.kernel.rhs
+    Y = np.full((len(t_out), walker.kernel.ny), np.nan)
+    if backend == "lsoda":
+        from scipy.integrate import solve_ivp
+
+        start = time.perf_counter()
+        sol = solve_ivp(lambda t, y: rhs(t, y), (float(t_out[0]), float(t_out[-1])), y0, method="LSODA",
+                        rtol=rtol, atol=rtol / 10, t_eval=t_out)
+        wall = time.perf_counter() - start
+        Y[:sol.y.shape[1]] = sol.y.T
+        return Y, wall, {"rhs_evals": int(sol.nfev), "jacobians": int(sol.njev), "ok": sol.status == 0}
+    from sksundae.cvode import CVODE
+
+    def f(t, y, yp):
+        yp[:] = rhs(t, y)
+
+    solver = CVODE(f, method="BDF", rtol=rtol, atol=rtol / 10, max_num_steps=10_000_000)
+    start = time.perf_counter()
+    sol = solver.solve(t_out, y0)
+    wall = time.perf_counter() - start
+    n = min(len(sol.t), len(t_out))
+    Y[:n] = np.asarray(sol.y)[:n]
+    return Y, wall, {"ok": bool(sol.success) and n == len(t_out), "steps": int(getattr(sol, "nsteps", -1) or -1)}
+
+
+def walk_time_split(walker, repeats: int = 20) -> dict:
+    """Where one default walk's integration spends its time, from the integrator's counts and the
+    C timings of its parts: right-hand sides (stages, and finite-difference Jacobian columns), LU
+    factorizations and solves of the Newton matrix (size ny - nq with the reduction), and what
+    simulate() adds in Python."""
+    import time
+
+    result = walker.simulate(steps=10)
+    st = result.stats
+    y = result.states[len(result.states) // 2]
+    rhs_s = walker.kernel.time_rhs(y, repeats=20000)
+    walls = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        walker.simulate(steps=10)
+        walls.append(time.perf_counter() - t0)
+    simulate_s = float(np.median(walls))
+    ny = walker.kernel.ny
+    jac_rhs = st["jacobians"] * ny
+    return {"simulate_s": simulate_s, "integrate_s": float(result.wall_s), "rhs_us": 1e6 * rhs_s,
+            "rhs_evals": st["rhs_evals"], "rhs_evals_jacobian": jac_rhs, "steps": st["steps"], "rejected": st["rejected"],
+            "jacobians": st["jacobians"], "factorizations": st["factorizations"],
+            "rhs_share_of_simulate": st["rhs_evals"] * rhs_s / simulate_s,
+            "jacobian_share_of_rhs": jac_rhs / max(st["rhs_evals"], 1)}
+
+
+def bench_walk(repeats: int = 5, walks: int = 1000, with_peers: bool = True, progress: bool = True) -> dict:
+    """The default walk: its median wall time, its error against a tight reference, 1000 walks on
+    all cores; and a work-precision race on the walk's own C right-hand side over the same
+    simulated time, ours at several tolerances against scipy's LSODA and SUNDIALS' CVODE (BDF,
+    scikit-sundae) at theirs, every error against our integrator at rtol 1e-9 (checked against
+    CVODE at 1e-10 in the same run)."""
     import time
     from multiprocessing import Pool
 
     from ..walking.walker import Walker, load_walk_settings
 
+    def say(msg):
+        if progress:
+            print(f"  {msg}", file=sys.stderr, flush=True)
+
     walker = Walker()
+    ig = walker.settings["integration"]
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
         result = walker.simulate(steps=10)
         times.append(time.perf_counter() - t0)
     cores = os.cpu_count() or 1
+    say(f"{walks} walks on {cores} cores")
     offsets = np.linspace(-0.05, 0.05, walks)
     t0 = time.perf_counter()
     with Pool(cores, initializer=_walk_worker_init) as pool:
@@ -266,46 +354,139 @@ def bench_walk(repeats: int = 5, walks: int = 1000, with_peer: bool = True) -> d
            "thousand_s": thousand * 1000.0 / walks, "walks": walks, "walks_wall_s": thousand, "cores": cores,
            "walks_fell": int(sum(f for f, _ in outcomes)), "simulated_s": float(result.time_s[-1]),
            "steps": result.steps, "integrator_steps": result.stats["steps"], "rhs_evals": result.stats["rhs_evals"],
+           "default_rtol": ig["rtol"], "default_jacobian_max_age": ig["jacobian_max_age"],
            "machine": f"{platform.machine()}, {cores} cores", "seed_dynaflexpro_thousand_s": 8 * 3600.0}
-    # Accuracy of the timed walk: the same walk at tight tolerances, compared over the same time.
-    tight = Walker(load_walk_settings(overrides={"integration": {"rtol": 1e-8, "atol": 1e-9}}))
-    ref = tight.simulate(duration_s=float(result.time_s[-1]))
-    n = min(len(ref.time_s), len(result.time_s))
-    out["hip_x_error_m"] = float(np.max(np.abs(ref.states[:n, 0] - result.states[:n, 0])))
-    out["reference_tolerance"] = "rtol 1e-8, atol 1e-9"
-    if with_peer:
-        from scipy.integrate import solve_ivp
+    # The default walk itself against the same walk at the reference tolerance, row by row.
+    say(f"the default walk at rtol {WALK_REFERENCE_RTOL:g} (the reference)")
+    tight = Walker(load_walk_settings(overrides={"integration": {
+        "rtol": WALK_REFERENCE_RTOL, "atol": WALK_REFERENCE_RTOL / 10, "jacobian_max_age": 1, "max_wall_s": 600.0}}))
+    ref_walk = tight.simulate(duration_s=float(result.time_s[-1]))
+    n = min(len(ref_walk.time_s), len(result.time_s))
+    ref_sig = _walk_signals(walker, ref_walk.states[:n])
+    out["walk_error_mm"], out["walk_grf_error_pct_bw"] = _walk_errors(walker, result.states[:n], ref_sig)
+    out["reference_tolerance"] = f"rtol {WALK_REFERENCE_RTOL:g}, atol {WALK_REFERENCE_RTOL / 10:g}, a fresh Jacobian every step"
+    out["time_split"] = walk_time_split(walker)
+    if not with_peers:
+        return out
+    # The race: one integration over the walk's simulated time, no phase stops, same start.
+    y0 = walker.initial_state()
+    t_out = np.arange(0.0, float(result.time_s[-1]) + 1e-9, 0.005)
 
-        y0 = walker.initial_state()
-        t_eval = result.time_s[:n]
-        runs = []
-        for rtol in (3e-4, 1e-5, 1e-6, 1e-7):
+    def ours(rtol, age):
+        Y, stats, _ = walker.kernel.integrate(0.0, y0, t_out, rtol=rtol, atol=rtol / 10, h_max=ig["h_max"],
+                                              jacobian_max_age=age, max_wall_s=600.0)
+        return Y, stats
+
+    t0 = time.perf_counter()
+    ref_Y, _ = ours(WALK_REFERENCE_RTOL, 1)
+    out["reference_wall_s"] = time.perf_counter() - t0
+    ref = _walk_signals(walker, ref_Y)
+    runs = []
+    say("reference check: CVODE at rtol 1e-10")
+    check_Y, _, _ = _walk_peer(walker, y0, t_out, "cvode", 1e-10, max_wall_s=600.0)
+    out["reference_vs_cvode_1e-10_mm"], out["reference_vs_cvode_1e-10_grf_pct_bw"] = _walk_errors(walker, check_Y, ref)
+    for rtol in WALK_OURS_RTOLS:
+        say(f"gaitsim rtol {rtol:g}")
+        walls = []
+        for _ in range(repeats):
             t0 = time.perf_counter()
-            sol = solve_ivp(walker.kernel.rhs, (0.0, float(t_eval[-1])), y0, method="LSODA", rtol=rtol,
-                            atol=rtol / 10, t_eval=t_eval)
-            wall = time.perf_counter() - t0
-            err = float(np.max(np.abs(sol.y[0] - ref.states[:len(sol.t), 0]))) if sol.status == 0 else float("inf")
-            runs.append({"rtol": rtol, "wall_s": wall, "hip_x_error_m": err})
-        good = [r for r in runs if r["hip_x_error_m"] <= out["hip_x_error_m"]]
-        out.update({"peer": "scipy LSODA on the same C right-hand side (no event restarts)", "peer_runs": runs,
-                    "ratio_vs_peer": (min(r["wall_s"] for r in good) / out["walk_s_median"]) if good else None})
+            Y, stats = ours(rtol, ig["jacobian_max_age"])
+            walls.append(time.perf_counter() - t0)
+        hip, grf = _walk_errors(walker, Y, ref)
+        runs.append({"backend": "gaitsim", "rtol": rtol, "wall_s": float(np.median(walls)), "hip_error_mm": hip,
+                     "grf_error_pct_bw": grf, "rhs_evals": stats["rhs_evals"], "steps": stats["steps"],
+                     "ok": stats["status"] == 0})
+    for backend in ("lsoda", "cvode"):
+        for rtol in WALK_PEER_RTOLS:
+            say(f"{backend} rtol {rtol:g}")
+            walls = []
+            for _ in range(max(1, min(repeats, 3))):
+                Y, wall, stats = _walk_peer(walker, y0, t_out, backend, rtol)
+                walls.append(wall)
+            hip, grf = _walk_errors(walker, Y, ref)
+            runs.append({"backend": backend, "rtol": rtol, "wall_s": float(np.median(walls)), "hip_error_mm": hip,
+                         "grf_error_pct_bw": grf, **stats})
+    out["runs"] = runs
+    def cost_at(backend, level):  # the least wall time of a run at least this accurate
+        walls = [r["wall_s"] for r in runs if r["backend"] == backend and r["hip_error_mm"] <= level]
+        return min(walls) if walls else None
+
+    for backend, key in (("lsoda", "ratio_vs_lsoda_walk"), ("cvode", "ratio_vs_cvode_walk")):
+        levels = []
+        for level in WALK_ERROR_LEVELS_MM:
+            mine, theirs = cost_at("gaitsim", level), cost_at(backend, level)
+            levels.append({"error_mm": level, "gaitsim_s": mine, "peer_s": theirs,
+                           "ratio": theirs / mine if mine and theirs else None})
+        out[key + "_levels"] = levels
+        ratios = [lv["ratio"] for lv in levels if lv["ratio"] is not None]
+        out[key] = float(min(ratios)) if ratios else None
+    out["peers"] = ("scipy LSODA and CVODE (BDF, scikit-sundae 'cvode'), each on the walk's C right-hand side "
+                    "through Python, with its own finite-difference Jacobian (as ours), atol = rtol / 10, "
+                    "no event restarts (ours restarts at every contact event)")
     return out
 
 
 def format_walk(r: dict) -> str:
-    lines = [f"one ten-step walk ({r['simulated_s']:.2f} s simulated, {r['steps']} steps): median "
-             f"{1e3 * r['walk_s_median']:.1f} ms (least {1e3 * r['walk_s_min']:.1f} ms), "
-             f"{r['integrator_steps']} integrator steps, {r['rhs_evals']} right-hand sides; hip x within "
-             f"{1e3 * r['hip_x_error_m']:.2f} mm of a {r['reference_tolerance']} reference",
+    sp = r["time_split"]
+    lines = [f"one ten-step walk ({r['simulated_s']:.2f} s simulated, {r['steps']} steps) at the default "
+             f"(rtol {r['default_rtol']:g}, Jacobian kept {r['default_jacobian_max_age']} steps): median "
+             f"{1e3 * r['walk_s_median']:.1f} ms (least {1e3 * r['walk_s_min']:.1f} ms, "
+             f"{r['simulated_s'] / r['walk_s_median']:.0f}x real time), {r['integrator_steps']} integrator steps, "
+             f"{r['rhs_evals']} right-hand sides",
+             f"  against the same walk at the reference ({r['reference_tolerance']}): hip path within "
+             f"{r['walk_error_mm']:.3f} mm, ground reactions within {r['walk_grf_error_pct_bw']:.2f} % BW RMS",
+             f"  time split: right-hand sides {100 * sp['rhs_share_of_simulate']:.0f} % of simulate() "
+             f"({sp['rhs_us']:.2f} us each; {100 * sp['jacobian_share_of_rhs']:.0f} % of them Jacobian columns, "
+             f"{sp['jacobians']} Jacobians), {sp['factorizations']} factorizations, {sp['rejected']} rejected steps",
              f"{r['walks']} walks on {r['cores']} cores: {r['walks_wall_s']:.1f} s "
              f"(per 1000: {r['thousand_s']:.1f} s; {r['walks_fell']} fell); the seed: about 8 hours with DynaFlexPro"]
-    if "peer_runs" in r:
-        lines.append(f"peer, {r['peer']}:")
-        for p in r["peer_runs"]:
-            lines.append(f"  rtol {p['rtol']:.0e}: {1e3 * p['wall_s']:.0f} ms, hip x error {1e3 * p['hip_x_error_m']:.2f} mm")
-        ratio = r["ratio_vs_peer"]
-        lines.append(f"  ratio at equal or better error: {ratio:.1f}x" if ratio else "  the peer never reached our error")
+    if "runs" in r:
+        lines += ["", f"work-precision over {r['simulated_s']:.2f} s of the walk; error against gaitsim at rtol "
+                  f"{WALK_REFERENCE_RTOL:g}, which CVODE at 1e-10 meets within {r['reference_vs_cvode_1e-10_mm']:.4f} mm "
+                  f"and {r['reference_vs_cvode_1e-10_grf_pct_bw']:.3f} % BW", "",
+                  "| backend | rtol | wall (ms) | hip path error (mm) | GRF error (% BW RMS) |", "|---|---|---|---|---|"]
+        for run in r["runs"]:
+            lines.append(f"| {run['backend']} | {run['rtol']:.0e} | {1e3 * run['wall_s']:.1f} | "
+                         f"{run['hip_error_mm']:.4f} | {run['grf_error_pct_bw']:.3f} |")
+        lines.append("")
+        for key, label in (("ratio_vs_lsoda_walk", "LSODA"), ("ratio_vs_cvode_walk", "CVODE")):
+            lv = ", ".join(f"{x['error_mm']:g} mm " + (f"{x['ratio']:.1f}x" if x["ratio"] else "-") for x in r[key + "_levels"])
+            least = f"{r[key]:.1f}x" if r[key] is not None else "none"
+            lines.append(f"against {label}, its cost over ours for a hip path error at most: {lv}; least {least}")
+        lines.append(f"peers: {r['peers']}")
     return "\n".join(lines)
+
+
+def walk_work_precision_figure(r: dict, path: Path) -> None:
+    from ..plots import use_agg
+
+    plt = use_agg()
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.5))
+    for backend in dict.fromkeys(run["backend"] for run in r["runs"]):
+        pts = [(run["wall_s"], run["hip_error_mm"], run["grf_error_pct_bw"]) for run in r["runs"]
+               if run["backend"] == backend and np.isfinite(run["hip_error_mm"]) and run["hip_error_mm"] > 0]
+        if pts:
+            w, e, g = zip(*pts)
+            axes[0].loglog(w, e, "o-", label=backend)
+            axes[1].loglog(w, g, "o-", label=backend)
+    from matplotlib.ticker import NullFormatter
+
+    default = [run for run in r["runs"] if run["backend"] == "gaitsim" and run["rtol"] == r["default_rtol"]]
+    for run in default:
+        axes[0].plot(run["wall_s"], run["hip_error_mm"], "k*", ms=12, zorder=5, label="gaitsim, the default")
+        axes[1].plot(run["wall_s"], run["grf_error_pct_bw"], "k*", ms=12, zorder=5, label="gaitsim, the default")
+    axes[0].axhspan(min(WALK_ERROR_LEVELS_MM), max(WALK_ERROR_LEVELS_MM), color="0.9", zorder=0)
+    axes[0].set(xlabel=f"wall time for {r['simulated_s']:.1f} s of walking (s)", ylabel="hip path error (mm)",
+                title="work-precision, the default walk")
+    axes[1].set(xlabel=f"wall time for {r['simulated_s']:.1f} s of walking (s)", ylabel="ground reaction error (% BW RMS)",
+                title="the same runs: ground reactions")
+    for ax in axes:
+        ax.grid(True, which="both", alpha=0.3)
+        ax.xaxis.set_minor_formatter(NullFormatter())  # the minor labels of a short log axis overlap
+        ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 # --- foot recovery: the errors-in-variables fit on synthetic stances whose truth is known --------

@@ -51,11 +51,19 @@ def _bench(args) -> int:
     if args.what == "walk":
         from .bench import bench_walk, format_walk
 
+        from ..core.outputs import check_target, output_folder
+        from .bench import walk_work_precision_figure
+
         if not args.json:
-            print(f"gaitsim bench walk: one ten-step walk {args.repeats} times, then {args.walks} on all cores ...",
-                  file=sys.stderr)
-        result = bench_walk(repeats=args.repeats, walks=args.walks)
-        print(json.dumps(plain(result), indent=2) if args.json else format_walk(result))
+            print(f"gaitsim bench walk: one ten-step walk {args.repeats} times, {args.walks} on all cores, then the "
+                  "work-precision race against LSODA and CVODE (about a minute) ...", file=sys.stderr)
+        target = check_target(args.out)
+        result = bench_walk(repeats=args.repeats, walks=args.walks, progress=not args.json)
+        with output_folder(target, job="gaitsim bench walk") as out:
+            walk_work_precision_figure(result, out / "walk_work_precision.png")
+            (out / "bench_walk.json").write_text(json.dumps(plain(result), indent=2))
+        print(json.dumps(plain(result), indent=2) if args.json else format_walk(result)
+              + f"\nwrote {target / 'bench_walk.json'}, {target / 'walk_work_precision.png'} and {target / 'run.json'}")
         return 0
     if args.what == "foot-recovery":
         from .bench import bench_foot_recovery, format_foot_recovery
@@ -115,9 +123,9 @@ def add_commands(sub) -> None:
     p.add_argument("--hide-chain", action="store_true",
                    help="foot-recovery: drop the lab's filters from the headers, as an unseen lab's files come")
     p.add_argument("--walks", type=integer(1, 1_000_000), default=1000, help="walk: how many ten-step walks to run on all cores")
-    p.add_argument("--repeats", type=integer(1, 1000), default=5, help="drop: runs per point, the median is reported")
+    p.add_argument("--repeats", type=integer(1, 1000), default=5, help="drop, walk: runs per point, the median is reported")
     p.add_argument("--no-pydy", action="store_true", help="drop: skip the PyDy + LSODA peer")
-    p.add_argument("--out", type=path_arg, default="out/bench", help="drop: folder for the JSON and the work-precision figure")
+    p.add_argument("--out", type=path_arg, default="out/bench", help="drop, walk: folder for the JSON and the work-precision figure")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     p.add_argument("--no-generation", action="store_true", help="kernel timings only (no sympy or PyDy needed)")
     p.add_argument("--symbolic-solve", type=number(0.0, 86400.0), default=0.0, metavar="SECONDS",

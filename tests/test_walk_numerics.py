@@ -1,0 +1,85 @@
+"""The walk's numerics: converged by default, the reduced Newton matrix, the dense output, the
+vectorized post-processing (issue: walking at 500x real time, converged)."""
+import numpy as np
+import pytest
+
+from gaitsim.studies.bench import _walk_errors, _walk_signals
+from gaitsim.studies.drop import drop_system, output_times
+from gaitsim.walking.walker import Walker, load_walk_settings
+
+
+@pytest.fixture(scope="module")
+def walker():
+    return Walker()
+
+
+def test_the_default_walk_agrees_with_a_tight_reference(walker):
+    """The default walk, row by row against the same walk at rtol 1e-9 with a fresh Jacobian every
+    step (about 2 s): the hip's path within 1 mm, the ground reactions within 2 % BW RMS (the
+    plotting accuracy the issue asks for). At the earlier default (rtol 1e-4, a Jacobian kept 20
+    steps, cubic Hermite output) the horizontal reaction was 24 % BW off, chattering between the steps."""
+    walk = walker.simulate(steps=10)
+    tight = Walker(load_walk_settings(overrides={"integration": {"rtol": 1e-9, "atol": 1e-10, "jacobian_max_age": 1,
+                                                                 "max_wall_s": 300.0}}))
+    ref = tight.simulate(duration_s=float(walk.time_s[-1]))
+    n = min(len(ref.time_s), len(walk.time_s))
+    np.testing.assert_allclose(ref.time_s[:n], walk.time_s[:n])
+    hip_mm, grf_pct = _walk_errors(walker, walk.states[:n], _walk_signals(walker, ref.states[:n]))
+    assert hip_mm < 1.0, hip_mm
+    assert grf_pct < 2.0, grf_pct
+    assert walk.clean
+    # The reference stops at the default's last heel strike, so it may count that one or not.
+    strikes = [t for t, _ in walk.gait.steps][:ref.steps]
+    assert ref.steps >= 9 and np.max(np.abs(np.array(strikes) - [t for t, _ in ref.gait.steps])) < 2e-3
+
+
+def test_the_reduced_newton_matrix_gives_the_full_matrix_solution(walker):
+    """Solving the stages for the rates alone (q' = u gives the positions' part) is the same method:
+    at a tight tolerance both end where the other does, on a walk (1.5 s) and on the drop test."""
+    y0 = walker.initial_state()
+    t = np.arange(0.0, 1.5, 0.005)
+    runs = [walker.kernel.integrate(0.0, y0, t, rtol=1e-8, atol=1e-9, jacobian_max_age=1, reduced_newton=r)[0]
+            for r in (True, False)]
+    assert np.all(np.isfinite(runs[0])) and np.all(np.isfinite(runs[1]))
+    assert np.max(np.abs(runs[0][:, :2] - runs[1][:, :2])) < 2e-6  # m, the hip
+    system, y = drop_system(normal="impact")
+    t = output_times(1.0)
+    drops = [system.kernel.integrate(0.0, y, t, rtol=1e-9, atol=1e-9, reduced_newton=r)[0] for r in (True, False)]
+    assert np.max(np.abs(drops[0] - drops[1])) < 1e-5
+
+
+def test_the_reduced_matrix_saves_factorization_work(walker):
+    """The same walk at the default tolerance: as many steps within a few per cent either way (the
+    step sizes follow the same error estimate), so the saving is the smaller matrix, not fewer steps."""
+    y0 = walker.initial_state()
+    t = np.arange(0.0, 2.0, 0.005)
+    stats = [walker.kernel.integrate(0.0, y0, t, rtol=5e-5, atol=5e-6, jacobian_max_age=5, reduced_newton=r)[1]
+             for r in (True, False)]
+    assert abs(stats[0]["steps"] - stats[1]["steps"]) <= 0.05 * stats[1]["steps"]
+
+
+def test_rates_in_the_output_follow_the_positions(walker):
+    """The dense output's rates are the time derivative of its positions' cubic, so between the
+    steps the rates integrate to the positions: over the walk's output the trapezoid of the
+    rates matches the change of the positions to the output step's second order."""
+    walk = walker.simulate(steps=4)
+    nq = walker.model.nq
+    q, u, t = walk.states[:, :nq], walk.states[:, nq:2 * nq], walk.time_s
+    dq = np.diff(q, axis=0)
+    trapezoid = 0.5 * (u[1:] + u[:-1]) * np.diff(t)[:, None]
+    # At 5 ms the trapezoid's own error, h^3 u'' / 12, allows a few tenths of a mm per row in a swing.
+    assert np.percentile(np.abs(dq - trapezoid)[:, :2], 99) < 5e-4
+
+
+def test_contact_kinematics_along_rows_is_the_row_by_row_kernel(walker):
+    model, params = walker.model, walker.params
+    walk = walker.simulate(steps=2)
+    X = walk.states[::7, :model.nx]
+    batch = model.kernel.contact_kinematics_along(X, params)
+    for i in range(len(X)):
+        np.testing.assert_array_equal(batch[i], model.contact_kinematics(X[i], params))
+    with pytest.raises(ValueError, match="rows of 18 floats"):
+        model.kernel.contact_kinematics_along(X[:, :5], params)
+    with pytest.raises(ValueError, match="complex"):
+        model.kernel.contact_kinematics_along(X + 0j, params)
+    assert model.kernel.contact_kinematics_along(X[:0], params).shape == (0, model.kernel.ncontact, model.kernel.nkin)
