@@ -1,6 +1,8 @@
 """The sympy-side peers of `gaitsim bench` (run as a subprocess: they need sympy and PyDy).
 
-Mode "drop" (`gaitsim bench drop`): PyDy's Cython right-hand side fed to scipy LSODA, see drop_peer.
+Mode "drop" (`gaitsim bench drop`): PyDy's Cython right-hand side fed to scipy LSODA, see drop_peer;
+mode "drop-symbolic": the same with the contact forces inside the symbolic equations, see
+drop_peer_symbolic.
 Default mode (`gaitsim bench kernels`):
 
 `python -m modelgen.bench` reads {"x", "inputs", "params"} as JSON on stdin and prints JSON:
@@ -101,7 +103,6 @@ def drop_peer(request: dict) -> dict:
     """
     import sympy as sm
     from pydy.codegen.ode_function_generators import generate_ode_function
-    from scipy.integrate import solve_ivp
 
     from .derive import derive
     from .spec import SPECS_DIR, load_spec
@@ -154,6 +155,73 @@ def drop_peer(request: dict) -> dict:
             r[k] = -pj["stiffness"] * (x[i] - rest[i]) - pj["damping"] * x[nq + i]
         return pydy_rhs(x, t, r, p)
 
+    return _race_lsoda(rhs, request)
+
+
+def _sym_step(x, x0, h0, x1, h1):
+    """The cubic STEP of gaitsim_contact.h as a sympy expression."""
+    import sympy as sm
+
+    s = sm.Min(sm.Max((x - x0) / (x1 - x0), 0), 1)
+    return h0 + (h1 - h0) * s**2 * (3 - 2 * s)
+
+
+def drop_peer_symbolic(request: dict) -> dict:
+    """The peer as its best users build it (pygait2d's way): the contact forces (the same IMPACT and
+    Coulomb laws) and the passive joints written into the symbolic equations, so that PyDy's Cython
+    generator emits one right-hand side of the state alone, fed to scipy's LSODA. The request's
+    numbers (laws, rest pose) enter as constants of the expressions, the parameters as PyDy's."""
+    import sympy as sm
+    from pydy.codegen.ode_function_generators import generate_ode_function
+
+    from .derive import derive
+    from .spec import SPECS_DIR, load_spec
+
+    t0 = time.perf_counter()
+    d = derive(load_spec(SPECS_DIR / "gait2d.toml"))
+    constants = [sm.Symbol(q.name, real=True) for q in d.parameters]
+    by_name = {c.name: c for c in constants}
+    imp, cou, pj = request["impact"], request["coulomb"], request["passive_joints"]
+    rest = request["joint_rest"]
+    inputs = {q.name: sm.Symbol(q.name, real=True) for q in d.inputs}
+    replace = {q: sm.Integer(0) for q in inputs.values()}  # no torque, no push: only what the drop has
+    for i, c in enumerate(d.contact_names):
+        radius = by_name[f"{c}_radius"]
+        pen = radius - d.contact_position[i, 1]
+        rate = -d.contact_velocity[i, 1]
+        normal = sm.Max(0, sm.Piecewise((imp["k"] * sm.Max(pen, 0) ** sm.Float(imp["e"])
+                                         + _sym_step(pen, 0, 0, imp["d_max"], imp["c_max"]) * rate, pen > 0),
+                                        (0, True)))
+        slip = d.contact_velocity[i, 0] + d.contact_rate[i] * radius
+        speed = sm.Abs(slip)
+        mu = sm.Piecewise((_sym_step(slip, -cou["v_s"], cou["mu_s"], cou["v_s"], -cou["mu_s"]), speed <= cou["v_s"]),
+                          (-sm.sign(slip) * _sym_step(speed, cou["v_s"], cou["mu_s"], cou["v_d"], cou["mu_d"]),
+                           speed < cou["v_d"]),
+                          (-sm.sign(slip) * cou["mu_d"], True))
+        tangential = mu * normal
+        replace[inputs[f"{c}_fx"]] = tangential
+        replace[inputs[f"{c}_fy"]] = normal
+        replace[inputs[f"{c}_mz"]] = radius * tangential
+    for i, q in enumerate(d.coordinates):
+        if f"tau_{q.name}" in inputs:
+            replace[inputs[f"tau_{q.name}"]] = -pj["stiffness"] * (q - rest[i]) - pj["damping"] * d.speeds[i]
+    forcing = d.forcing.xreplace(replace)
+    with tempfile.TemporaryDirectory() as tmp:
+        pydy_rhs = generate_ode_function(forcing, d.coordinates, d.speeds, constants, mass_matrix=d.mass_matrix,
+                                         coordinate_derivatives=sm.Matrix(d.speeds), generator="cython",
+                                         constants_arg_type="array", tmp_dir=tmp)
+    build_s = time.perf_counter() - t0
+    p = np.array(request["params"])
+    out = _race_lsoda(lambda t, x: pydy_rhs(x, t, p), request)
+    out["derive_generate_compile_s"] = build_s
+    return out
+
+
+def _race_lsoda(rhs, request: dict) -> dict:
+    """rhs(t, x) integrated by scipy's LSODA at each of the request's tolerances (atol = rtol), the
+    median wall of its repeats; the trajectories go to the request's .npz file."""
+    from scipy.integrate import solve_ivp
+
     t_out = np.array(request["t_out"])
     y0 = np.array(request["y0"])
     out = {"runs": []}
@@ -178,6 +246,9 @@ def main() -> int:
     request = json.load(sys.stdin)
     if request.get("mode") == "drop":
         print(json.dumps(drop_peer(request)))
+        return 0
+    if request.get("mode") == "drop-symbolic":
+        print(json.dumps(drop_peer_symbolic(request)))
         return 0
     symbolic_solve_s = float(request.get("symbolic_solve_s", 0))
     from .build import compile_model

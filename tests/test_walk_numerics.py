@@ -83,3 +83,34 @@ def test_contact_kinematics_along_rows_is_the_row_by_row_kernel(walker):
     with pytest.raises(ValueError, match="complex"):
         model.kernel.contact_kinematics_along(X + 0j, params)
     assert model.kernel.contact_kinematics_along(X[:0], params).shape == (0, model.kernel.ncontact, model.kernel.nkin)
+
+
+def test_the_strongest_pydy_peer_integrates_the_same_drop(tmp_path):
+    """The drop race's PyDy peer with the contact laws inside the symbolic equations (modelgen.bench,
+    mode drop-symbolic: derive, PyDy's Cython generator, LSODA; about 15 s) follows the same drop as
+    our integrator at a tight tolerance: the race compares equal systems."""
+    import json
+    import subprocess
+    import sys
+
+    pytest.importorskip("pydy")
+    from gaitsim.studies.bench import ROOT
+    from gaitsim.studies.drop import reference_run, relative_error, signals
+
+    system, y0 = drop_system(normal="impact", friction="coulomb")
+    t = np.linspace(0.0, 0.6, 301)  # the first touchdowns are within it
+    npz = tmp_path / "peer.npz"
+    request = {"mode": "drop-symbolic", "params": system.params.tolist(), "impact": system.settings["impact"],
+               "coulomb": system.settings["coulomb"], "passive_joints": system.settings["passive_joints"],
+               "joint_rest": y0[:system.model.nq].tolist(), "y0": y0.tolist(), "t_out": t.tolist(),
+               "tolerances": [1e-9], "repeats": 1, "npz": str(npz)}
+    proc = subprocess.run([sys.executable, "-m", "modelgen.bench"], input=json.dumps(request), capture_output=True,
+                          text=True, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    peer = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert peer["runs"][0]["ok"]
+    theirs = signals(system, np.load(npz)["1e-09"])
+    ours = signals(system, reference_run(system, y0, t).y)
+    assert ours["heel_r_force"].max() > 100.0  # the heel did land in the window
+    for key in ours:
+        assert relative_error(theirs[key], ours[key]) < 1e-5, key

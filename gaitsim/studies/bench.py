@@ -149,29 +149,37 @@ def bench_drop(repeats: int = 5, with_pydy: bool = True, tolerances=RACE_TOLERAN
     result = {"problem": "drop test, impact contact + Coulomb friction, 10 s at 1 kHz output",
               "reference": {"backend": "gaitsim", "rtol": ref.rtol, "wall_s": ref.wall_s}, "runs": runs}
     if with_pydy:
-        if progress:
-            print("  pydy-lsoda (PyDy's Cython right-hand side + scipy LSODA; subprocess) ...", file=sys.stderr, flush=True)
-        with tempfile.TemporaryDirectory() as tmp:
-            npz = Path(tmp) / "pydy.npz"
-            request = {"mode": "drop", "params": system.params.tolist(), "impact": system.settings["impact"],
-                       "coulomb": system.settings["coulomb"], "passive_joints": system.settings["passive_joints"],
-                       "joint_rest": y0[: system.model.nq].tolist(), "y0": y0.tolist(), "t_out": t.tolist(),
-                       "tolerances": list(tolerances), "repeats": max(1, min(repeats, 3)), "npz": str(npz)}
-            proc = subprocess.run([sys.executable, "-m", "modelgen.bench"], input=json.dumps(request),
-                                  capture_output=True, text=True, cwd=ROOT)
-            if proc.returncode != 0:
-                raise RuntimeError("gaitsim bench drop: the PyDy peer failed (it needs the [bench] extra):\n"
-                                   + proc.stderr[-3000:])
-            peer = json.loads(proc.stdout.strip().splitlines()[-1])
-            data = np.load(npz)
-            for run in peer["runs"]:
-                y = data[f"{run['rtol']:g}"]
-                runs.append({"backend": "pydy-lsoda", "rtol": run["rtol"], "wall_s": run["wall_s"],
-                             "error": _race_error(system, y, ref_signals), "ok": run["ok"],
-                             "rhs_evals": run["rhs_evals"]})
-            result["pydy_rhs_us"] = peer["rhs_us"]
+        # Two PyDy peers: contact forces in numpy around PyDy's right-hand side (how most users start),
+        # and inside the symbolic equations, one generated function of the state (pygait2d's way).
+        for mode, backend, label in (("drop", "pydy-lsoda", "contact forces in numpy"),
+                                     ("drop-symbolic", "pydy-symbolic-lsoda", "contact forces in the symbolic equations")):
+            if progress:
+                print(f"  {backend} (PyDy's Cython right-hand side, {label}, + scipy LSODA; subprocess) ...",
+                      file=sys.stderr, flush=True)
+            with tempfile.TemporaryDirectory() as tmp:
+                npz = Path(tmp) / "pydy.npz"
+                request = {"mode": mode, "params": system.params.tolist(), "impact": system.settings["impact"],
+                           "coulomb": system.settings["coulomb"], "passive_joints": system.settings["passive_joints"],
+                           "joint_rest": y0[: system.model.nq].tolist(), "y0": y0.tolist(), "t_out": t.tolist(),
+                           "tolerances": list(tolerances), "repeats": max(1, min(repeats, 3)), "npz": str(npz)}
+                proc = subprocess.run([sys.executable, "-m", "modelgen.bench"], input=json.dumps(request),
+                                      capture_output=True, text=True, cwd=ROOT)
+                if proc.returncode != 0:
+                    raise RuntimeError(f"gaitsim bench drop: the PyDy peer ({label}) failed (it needs the [bench] "
+                                       "extra):\n" + proc.stderr[-3000:])
+                peer = json.loads(proc.stdout.strip().splitlines()[-1])
+                data = np.load(npz)
+                for run in peer["runs"]:
+                    y = data[f"{run['rtol']:g}"]
+                    runs.append({"backend": backend, "rtol": run["rtol"], "wall_s": run["wall_s"],
+                                 "error": _race_error(system, y, ref_signals), "ok": run["ok"],
+                                 "rhs_evals": run["rhs_evals"]})
+                result[f"{backend.replace('-lsoda', '').replace('-', '_')}_rhs_us"] = peer["rhs_us"]
+                if "derive_generate_compile_s" in peer:
+                    result["pydy_symbolic_build_s"] = peer["derive_generate_compile_s"]
     ours = [r for r in runs if r["backend"] == "gaitsim"]
-    for peer_name, key in (("pydy-lsoda", "ratio_vs_pydy_lsoda"), ("cvode", "ratio_vs_cvode"),
+    for peer_name, key in (("pydy-lsoda", "ratio_vs_pydy_lsoda"), ("pydy-symbolic-lsoda", "ratio_vs_pydy_symbolic_lsoda"),
+                           ("cvode", "ratio_vs_cvode"),
                            ("scipy-bdf", "ratio_vs_scipy_bdf"), ("scipy-lsoda", "ratio_vs_scipy_lsoda")):
         ratios = _ratio_at_equal_or_better_error([r for r in runs if r["backend"] == peer_name], ours)
         if ratios:
@@ -196,11 +204,18 @@ def format_drop(r: dict) -> str:
         lines.append(f"| {run['backend']} | {run['rtol']:.0e} | {run['wall_s']:.4f} | {run['error']:.2e} | "
                      f"{run['rhs_evals']} |")
     lines.append("")
-    for key, label in (("ratio_vs_pydy_lsoda", "PyDy + LSODA"), ("ratio_vs_cvode", "CVODE (our kernels)"),
+    for key, label in (("ratio_vs_pydy_lsoda", "PyDy + LSODA, contact forces in numpy"),
+                       ("ratio_vs_pydy_symbolic_lsoda", "PyDy + LSODA, contact forces in the symbolic equations"),
+                       ("ratio_vs_cvode", "CVODE (our kernels)"),
                        ("ratio_vs_scipy_bdf", "scipy BDF"), ("ratio_vs_scipy_lsoda", "scipy LSODA")):
         if key in r:
             lines.append(f"gaitsim is {r[key]:.1f}x faster than {label} at equal or better error "
                          f"(median over the peer's runs; least {r[key + '_min']:.1f}x)")
+    for key, label in (("pydy_rhs_us", "contact forces in numpy"), ("pydy_symbolic_rhs_us", "forces in the equations")):
+        if key in r:
+            lines.append(f"PyDy right-hand side ({label}), one call from Python: {r[key]:.1f} us")
+    if "pydy_symbolic_build_s" in r:
+        lines.append(f"PyDy with the forces in the equations: derive + generate + compile {r['pydy_symbolic_build_s']:.1f} s")
     for k, m in r["peak_memory"].items():
         lines.append(f"peak Python memory, 10 s, {k.replace('_', ' ')}: {m['peak_bytes'] / 1024:.0f} KiB ({m['steps']} steps)")
     return "\n".join(lines)
