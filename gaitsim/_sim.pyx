@@ -130,6 +130,7 @@ cdef extern from "gaitsim_integrator.h" nogil:
         int jacobian_max_age, restart_on_events
         const int *terminal
         int second_order
+        int filter_fresh_only
     ctypedef struct gs_stats:
         long steps, rejected, rhs_evals, jacobians, factorizations, events
         int status
@@ -629,11 +630,13 @@ cdef class System:
 
     def integrate(self, t0, y0, t_out, method="ros34pw2", rtol=1e-6, atol=1e-6, h_init=0.0, h_max=0.0,
                   h_event=0.0, max_steps=0, max_wall_s=0.0, jacobian_max_age=20, bint events=True,
-                  max_events=4096, bint reduced_newton=True):
+                  max_events=4096, bint reduced_newton=True, bint fresh_filter=True):
         """Integrate in C; returns (y_out (nout, ny), stats dict, events (times, contact, direction)).
         max_steps / max_wall_s 0: DEFAULT_MAX_STEPS / DEFAULT_MAX_WALL_S (see the module).
         reduced_newton: solve the stages' Newton matrix in the rates and bristles only (q' = u
-        gives the positions' part; the same solution, less work), else the full matrix."""
+        gives the positions' part; the same solution, less work), else the full matrix.
+        fresh_filter: filter the error estimate through the Newton matrix only when its Jacobian
+        is this step's (a reused one hides error), else always."""
         cdef double t_start = real_number("t0", t0)
         if not math.isfinite(t_start):
             raise ValueError(f"t0 is {t_start!r}: the start time must be finite")
@@ -645,6 +648,7 @@ cdef class System:
         _options(&opt, METHODS[method], rtol, atol, h_init, h_max, h_event, max_steps, max_wall_s,
                  jacobian_max_age, t_start, ta[ta.shape[0] - 1])
         opt.second_order = self.s.model.nq if reduced_newton else 0
+        opt.filter_fresh_only = 1 if fresh_filter else 0
         y_out = np.empty((ta.shape[0], self.ny))
         ev_t, ev_i, ev_d = _event_buffers(max_events)
         cdef int nmax = max_events
@@ -976,13 +980,13 @@ cdef class Walk:
 
     def integrate(self, t0, y0, t_out, rtol=1e-5, atol=1e-6, h_max=0.0, max_steps=0, max_wall_s=0.0,
                   terminal=None, max_events=4096, jacobian_max_age=20, h_event=0.0, phase_stop=1e300,
-                  push=None, ramp_goal=1.0, bint reduced_newton=True):
+                  push=None, ramp_goal=1.0, bint reduced_newton=True, bint fresh_filter=True):
         """Integrate in C until t_out[-1] or a terminal event (status 8; the last event is the phase
         reaching phase_stop); returns (y_out, stats, events (times, index, direction)). Rows past
         the stop are NaN. max_steps / max_wall_s 0: DEFAULT_MAX_STEPS / DEFAULT_MAX_WALL_S.
         push: None or (t0 s, duration s, peak fx N, peak fy N), a half-sine pulse on the push input.
-        ramp_goal: the walk ramp's goal in this run (1: walk, 0: stand). reduced_newton: as in
-        System.integrate."""
+        ramp_goal: the walk ramp's goal in this run (1: walk, 0: stand). reduced_newton,
+        fresh_filter: as in System.integrate."""
         cdef double t_start = real_number("t0", t0)
         if not math.isfinite(t_start):
             raise ValueError(f"t0 is {t_start!r}: the start time must be finite")
@@ -996,6 +1000,7 @@ cdef class Walk:
         _options(&opt, METHODS["ros34pw2"], rtol, atol, 0.0, h_max, h_event, max_steps, max_wall_s,
                  jacobian_max_age, t_start, ta[ta.shape[0] - 1])
         opt.second_order = self.w.system.model.nq if reduced_newton else 0
+        opt.filter_fresh_only = 1 if fresh_filter else 0
         term = (np.zeros(self.nevents, dtype=np.intc) if terminal is None
                 else np.ascontiguousarray(real_array("terminal", terminal) != 0, dtype=np.intc))
         if term.shape != (self.nevents,):

@@ -16,8 +16,9 @@ def walker():
 def test_the_default_walk_agrees_with_a_tight_reference(walker):
     """The default walk, row by row against the same walk at rtol 1e-9 with a fresh Jacobian every
     step (about 2 s): the hip's path within 1 mm, the ground reactions within 2 % BW RMS (the
-    plotting accuracy the issue asks for). At the earlier default (rtol 1e-4, a Jacobian kept 20
-    steps, cubic Hermite output) the horizontal reaction was 24 % BW off, chattering between the steps."""
+    plotting accuracy the issue asks for; measured 0.03 mm and 0.13 % BW). At the earlier default
+    (rtol 1e-4, a Jacobian kept 20 steps, cubic Hermite output) the hip was 1.3-2.6 mm off and the
+    horizontal reaction 24 % BW, chattering between the steps."""
     walk = walker.simulate(steps=10)
     tight = Walker(load_walk_settings(overrides={"integration": {"rtol": 1e-9, "atol": 1e-10, "jacobian_max_age": 1,
                                                                  "max_wall_s": 300.0}}))
@@ -31,6 +32,20 @@ def test_the_default_walk_agrees_with_a_tight_reference(walker):
     # The reference stops at the default's last heel strike, so it may count that one or not.
     strikes = [t for t, _ in walk.gait.steps][:ref.steps]
     assert ref.steps >= 9 and np.max(np.abs(np.array(strikes) - [t for t, _ in ref.gait.steps])) < 2e-3
+
+
+def test_the_error_estimate_sees_a_reused_jacobian(walker):
+    """A Jacobian kept 20 steps: the error estimate, filtered only through a Jacobian of the step's
+    own state, still holds the walk's hip within 1 mm of the reference at rtol 5e-5 (0.4 mm
+    measured). Filtered through the reused Jacobian as well, the estimate was met at every step
+    while the hip ended 2.6 mm off."""
+    y0 = walker.initial_state()
+    t = np.arange(0.0, 5.3, 0.005)
+    ref = walker.kernel.integrate(0.0, y0, t, rtol=1e-9, atol=1e-10, h_max=0.01, jacobian_max_age=1,
+                                  max_wall_s=300.0)[0]
+    Y = walker.kernel.integrate(0.0, y0, t, rtol=5e-5, atol=5e-6, h_max=0.01, jacobian_max_age=20)[0]
+    hip_mm, grf_pct = _walk_errors(walker, Y, _walk_signals(walker, ref))
+    assert hip_mm < 1.0 and grf_pct < 2.0, (hip_mm, grf_pct)
 
 
 def test_the_reduced_newton_matrix_gives_the_full_matrix_solution(walker):

@@ -49,6 +49,8 @@ typedef struct gs_options {
                                (Hairer & Wanner II, IV.8 "second order problems"), and the dense
                                output's rates are its positions' cubic differentiated; 0: the
                                full matrix and cubic Hermite output everywhere */
+    int filter_fresh_only;  /* filter the error estimate through the Newton matrix only with a
+                               Jacobian taken at this step's start (integrator.c says why); 0: always */
 } gs_options;
 
 typedef struct gs_stats {

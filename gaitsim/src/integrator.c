@@ -535,10 +535,17 @@ int gs_integrate(int n, gs_rhs_fn f, void *ctx, gs_event_fn events, int nevents,
             /* Filter the estimate through (I - h gamma J)^-1 (as Radau5's improved estimate does):
                it leaves non-stiff components as they are to O(h) and damps the stiff ones, whose
                raw estimate (the embedded method is not L-stable) would force h into the explicit
-               stability region of the fastest mode, e.g. the near-rigid friction of a foot at rest. */
-            newton_solve(&nw, w.J, w.err);
-            for (int k = 0; k < n; ++k)
-                w.err[k] /= h * tr.gamma;
+               stability region of the fastest mode, e.g. the near-rigid friction of a foot at rest.
+               With filter_fresh_only, only through a Jacobian of this step's state: a reused one
+               damps the modes that were stiff where it was taken (a contact since loaded, lifted
+               or sliding) and hides the error of the rest. On the walk, a Jacobian kept 20 steps
+               left the hip 2.6 mm off at rtol 5e-5 with every step's estimate met; with the raw
+               estimate on reused Jacobians, 0.4 mm at about the same cost. */
+            if (!opt->filter_fresh_only || jac_age == 0) {
+                newton_solve(&nw, w.J, w.err);
+                for (int k = 0; k < n; ++k)
+                    w.err[k] /= h * tr.gamma;
+            }
             double acc = 0.0;
             for (int k = 0; k < n; ++k) {
                 double sc = atol + rtol * fmax(fabs(y[k]), fabs(w.ynew[k]));

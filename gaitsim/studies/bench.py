@@ -256,7 +256,7 @@ def _walk_once(speed_offset: float) -> tuple[bool, int]:
     return r.fell, r.steps
 
 
-WALK_OURS_RTOLS = (3e-4, 1e-4, 5e-5, 2e-5, 1e-5, 5e-6, 2e-6, 1e-6, 1e-7)
+WALK_OURS_RTOLS = (3e-4, 2e-4, 1e-4, 5e-5, 2e-5, 1e-5, 5e-6, 2e-6, 1e-6, 1e-7)
 WALK_PEER_RTOLS = (1e-3, 1e-4, 3e-5, 1e-5, 3e-6, 1e-6, 1e-7, 1e-8)
 WALK_REFERENCE_RTOL = 1e-9
 WALK_ERROR_LEVELS_MM = (3.0, 1.0, 0.3, 0.1, 0.03, 0.01)  # hip path errors at which the race compares costs
@@ -296,7 +296,11 @@ def _walk_peer(walker, y0, t_out, backend: str, rtol: float, max_wall_s: float =
         wall = time.perf_counter() - start
         Y[:sol.y.shape[1]] = sol.y.T
         return Y, wall, {"rhs_evals": int(sol.nfev), "jacobians": int(sol.njev), "ok": sol.status == 0}
-    from sksundae.cvode import CVODE
+    try:
+        from sksundae.cvode import CVODE
+    except ImportError as exc:  # a ValueError, so the command line says it in one line
+        raise ValueError("gaitsim bench walk: the CVODE peer needs scikit-sundae (the [test] extra: make setup; "
+                         "or pip install scikit-sundae)") from exc
 
     def f(t, y, yp):
         yp[:] = rhs(t, y)
