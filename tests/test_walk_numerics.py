@@ -109,16 +109,13 @@ def test_the_strongest_pydy_peer_integrates_the_same_drop(tmp_path):
     import sys
 
     pytest.importorskip("pydy")
-    from gaitsim.studies.bench import ROOT
+    from gaitsim.studies.bench import ROOT, drop_peer_request
     from gaitsim.studies.drop import reference_run, relative_error, signals
 
     system, y0 = drop_system(normal="impact", friction="coulomb")
     t = np.linspace(0.0, 0.6, 301)  # the first touchdowns are within it
     npz = tmp_path / "peer.npz"
-    request = {"mode": "drop-symbolic", "params": system.params.tolist(), "impact": system.settings["impact"],
-               "coulomb": system.settings["coulomb"], "passive_joints": system.settings["passive_joints"],
-               "joint_rest": y0[:system.model.nq].tolist(), "y0": y0.tolist(), "t_out": t.tolist(),
-               "tolerances": [1e-9], "repeats": 1, "npz": str(npz)}
+    request = drop_peer_request(system, y0, t, "drop-symbolic", [1e-9], 1, npz)
     proc = subprocess.run([sys.executable, "-m", "modelgen.bench"], input=json.dumps(request), capture_output=True,
                           text=True, cwd=ROOT)
     assert proc.returncode == 0, proc.stderr[-2000:]

@@ -265,7 +265,7 @@ static void log_events(int nevents, double *theta, double t, double h, int *sign
 }
 
 typedef struct workspace {
-    double *J, *LU, *u, *ynew, *fnew, *tmp, *err, *ytry, *fcur, *gprev, *gnew, *gtry, *theta, *ydense;
+    double *J, *LU, *u, *ynew, *fnew, *tmp, *err, *ytry, *fcur, *gprev, *gnew, *gtry, *theta, *ydense, *reduced;
     int *piv, *sign;
 } workspace;
 
@@ -372,10 +372,10 @@ int gs_integrate(int n, gs_rhs_fn f, void *ctx, gs_event_fn events, int nevents,
     w.gnew = w.gprev + nevents + 1;
     w.gtry = w.gnew + nevents + 1;
     w.theta = w.gtry + nevents + 1;
+    w.reduced = w.theta + nevents + 1;
     w.piv = iblock;
     w.sign = iblock + n;
-    newton nw = {n, opt->second_order, 0.0, w.LU, w.theta + nevents + 1, w.piv};
-    const int k2 = opt->second_order;  /* dense output: see dense() */
+    newton nw = {n, opt->second_order, 0.0, w.LU, w.reduced, w.piv};
 
     const double rtol = opt->rtol, atol = opt->atol;
     const double t_end = t_out[nout - 1];
@@ -595,7 +595,7 @@ int gs_integrate(int n, gs_rhs_fn f, void *ctx, gs_event_fn events, int nevents,
                     double mid = (glo != ghi) ? (glo * hi - ghi * lo) / (glo - ghi) : 0.5 * (lo + hi);
                     if (!(mid > lo && mid < hi))
                         mid = 0.5 * (lo + hi);
-                    dense(n, k2, mid, h, y, w.fcur, w.ynew, w.fnew, w.ydense);
+                    dense(n, nw.k, mid, h, y, w.fcur, w.ynew, w.fnew, w.ydense);
                     events(ctx, t + mid * h, w.ydense, w.gtry);
                     double gm = w.gtry[k];
                     if (side_of(gm, w.sign[k]) == w.sign[k]) {
@@ -622,13 +622,13 @@ int gs_integrate(int n, gs_rhs_fn f, void *ctx, gs_event_fn events, int nevents,
         double t_stop = restart ? t + theta_first * h : t_new;
         while (out_i < nout && t_out[out_i] <= t_stop) {
             double theta = (t_out[out_i] - t) / h;
-            dense(n, k2, theta, h, y, w.fcur, w.ynew, w.fnew, y_out + (size_t)out_i * n);
+            dense(n, nw.k, theta, h, y, w.fcur, w.ynew, w.fnew, y_out + (size_t)out_i * n);
             out_i++;
         }
         if (restart) {
             /* Every crossing up to the restart time is an event now (several spheres may touch
                at once); a later crossing is found again from the restart. */
-            dense(n, k2, theta_first, h, y, w.fcur, w.ynew, w.fnew, w.ytry);
+            dense(n, nw.k, theta_first, h, y, w.fcur, w.ynew, w.fnew, w.ytry);
             events(ctx, t_stop, w.ytry, w.gtry);
             for (int k = 0; k < nevents; ++k)
                 if (w.theta[k] <= theta_first || side_of(w.gtry[k], w.sign[k]) != w.sign[k])

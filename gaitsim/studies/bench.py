@@ -127,6 +127,15 @@ def _ratio_at_equal_or_better_error(peer_runs, our_runs) -> list[float]:
     return ratios
 
 
+def drop_peer_request(system, y0, t, mode: str, tolerances, repeats: int, npz) -> dict:
+    """What `python -m modelgen.bench` needs to integrate our drop as a PyDy peer (mode "drop" or
+    "drop-symbolic"): every number of the system, so the peer integrates the same one."""
+    return {"mode": mode, "params": system.params.tolist(), "impact": system.settings["impact"],
+            "coulomb": system.settings["coulomb"], "passive_joints": system.settings["passive_joints"],
+            "joint_rest": y0[: system.model.nq].tolist(), "y0": y0.tolist(), "t_out": t.tolist(),
+            "tolerances": list(tolerances), "repeats": repeats, "npz": str(npz)}
+
+
 def bench_drop(repeats: int = 5, with_pydy: bool = True, tolerances=RACE_TOLERANCES, progress=True) -> dict:
     import tempfile
     import tracemalloc
@@ -158,10 +167,7 @@ def bench_drop(repeats: int = 5, with_pydy: bool = True, tolerances=RACE_TOLERAN
                       file=sys.stderr, flush=True)
             with tempfile.TemporaryDirectory() as tmp:
                 npz = Path(tmp) / "pydy.npz"
-                request = {"mode": mode, "params": system.params.tolist(), "impact": system.settings["impact"],
-                           "coulomb": system.settings["coulomb"], "passive_joints": system.settings["passive_joints"],
-                           "joint_rest": y0[: system.model.nq].tolist(), "y0": y0.tolist(), "t_out": t.tolist(),
-                           "tolerances": list(tolerances), "repeats": max(1, min(repeats, 3)), "npz": str(npz)}
+                request = drop_peer_request(system, y0, t, mode, tolerances, max(1, min(repeats, 3)), npz)
                 proc = subprocess.run([sys.executable, "-m", "modelgen.bench"], input=json.dumps(request),
                                       capture_output=True, text=True, cwd=ROOT)
                 if proc.returncode != 0:
@@ -280,7 +286,7 @@ def _walk_errors(walker, Y, ref: dict) -> tuple[float, float]:
     return hip, grf
 
 
-def _walk_peer(walker, y0, t_out, backend: str, rtol: float, max_wall_s: float = 60.0) -> tuple[np.ndarray, float, dict]:
+def _walk_peer(walker, y0, t_out, backend: str, rtol: float) -> tuple[np.ndarray, float, dict]:
     """One peer run on the walk's own C right-hand side (controller included) without event
     restarts: (states at t_out, NaN where it failed; wall s; counts)."""
     import time
@@ -291,7 +297,7 @@ def _walk_peer(walker, y0, t_out, backend: str, rtol: float, max_wall_s: float =
         from scipy.integrate import solve_ivp
 
         start = time.perf_counter()
-        sol = solve_ivp(lambda t, y: rhs(t, y), (float(t_out[0]), float(t_out[-1])), y0, method="LSODA",
+        sol = solve_ivp(rhs, (float(t_out[0]), float(t_out[-1])), y0, method="LSODA",
                         rtol=rtol, atol=rtol / 10, t_eval=t_out)
         wall = time.perf_counter() - start
         Y[:sol.y.shape[1]] = sol.y.T
@@ -314,23 +320,13 @@ def _walk_peer(walker, y0, t_out, backend: str, rtol: float, max_wall_s: float =
     return Y, wall, {"ok": bool(sol.success) and n == len(t_out), "steps": int(getattr(sol, "nsteps", -1) or -1)}
 
 
-def walk_time_split(walker, repeats: int = 20) -> dict:
-    """Where one default walk's integration spends its time, from the integrator's counts and the
-    C timings of its parts: right-hand sides (stages, and finite-difference Jacobian columns), LU
-    factorizations and solves of the Newton matrix (size ny - nq with the reduction), and what
-    simulate() adds in Python."""
-    import time
-
-    result = walker.simulate(steps=10)
+def walk_time_split(walker, result, simulate_s: float) -> dict:
+    """Where a walk (`result`, whose simulate() took simulate_s) spends its time, from the
+    integrator's counts and the C timing of one right-hand side at mid-walk: the right-hand sides'
+    share of simulate(), how many of them were finite-difference Jacobian columns, the
+    factorizations and rejected steps."""
     st = result.stats
-    y = result.states[len(result.states) // 2]
-    rhs_s = walker.kernel.time_rhs(y, repeats=20000)
-    walls = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        walker.simulate(steps=10)
-        walls.append(time.perf_counter() - t0)
-    simulate_s = float(np.median(walls))
+    rhs_s = walker.kernel.time_rhs(result.states[len(result.states) // 2], repeats=20000)
     ny = walker.kernel.ny
     jac_rhs = st["jacobians"] * ny
     return {"simulate_s": simulate_s, "integrate_s": float(result.wall_s), "rhs_us": 1e6 * rhs_s,
@@ -384,7 +380,7 @@ def bench_walk(repeats: int = 5, walks: int = 1000, with_peers: bool = True, pro
     ref_sig = _walk_signals(walker, ref_walk.states[:n])
     out["walk_error_mm"], out["walk_grf_error_pct_bw"] = _walk_errors(walker, result.states[:n], ref_sig)
     out["reference_tolerance"] = f"rtol {WALK_REFERENCE_RTOL:g}, atol {WALK_REFERENCE_RTOL / 10:g}, a fresh Jacobian every step"
-    out["time_split"] = walk_time_split(walker)
+    out["time_split"] = walk_time_split(walker, result, out["walk_s_median"])
     if not with_peers:
         return out
     # The race: one integration over the walk's simulated time, no phase stops, same start.
@@ -402,7 +398,7 @@ def bench_walk(repeats: int = 5, walks: int = 1000, with_peers: bool = True, pro
     ref = _walk_signals(walker, ref_Y)
     runs = []
     say("reference check: CVODE at rtol 1e-10")
-    check_Y, _, _ = _walk_peer(walker, y0, t_out, "cvode", 1e-10, max_wall_s=600.0)
+    check_Y, _, _ = _walk_peer(walker, y0, t_out, "cvode", 1e-10)
     out["reference_vs_cvode_1e-10_mm"], out["reference_vs_cvode_1e-10_grf_pct_bw"] = _walk_errors(walker, check_Y, ref)
     for rtol in WALK_OURS_RTOLS:
         say(f"gaitsim rtol {rtol:g}")
@@ -426,6 +422,7 @@ def bench_walk(repeats: int = 5, walks: int = 1000, with_peers: bool = True, pro
             runs.append({"backend": backend, "rtol": rtol, "wall_s": float(np.median(walls)), "hip_error_mm": hip,
                          "grf_error_pct_bw": grf, **stats})
     out["runs"] = runs
+
     def cost_at(backend, level):  # the least wall time of a run at least this accurate
         walls = [r["wall_s"] for r in runs if r["backend"] == backend and r["hip_error_mm"] <= level]
         return min(walls) if walls else None
@@ -479,6 +476,8 @@ def format_walk(r: dict) -> str:
 def walk_work_precision_figure(r: dict, path: Path) -> None:
     from ..plots import use_agg
 
+    from matplotlib.ticker import NullFormatter
+
     plt = use_agg()
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.5))
     for backend in dict.fromkeys(run["backend"] for run in r["runs"]):
@@ -488,8 +487,6 @@ def walk_work_precision_figure(r: dict, path: Path) -> None:
             w, e, g = zip(*pts)
             axes[0].loglog(w, e, "o-", label=backend)
             axes[1].loglog(w, g, "o-", label=backend)
-    from matplotlib.ticker import NullFormatter
-
     default = [run for run in r["runs"] if run["backend"] == "gaitsim" and run["rtol"] == r["default_rtol"]]
     for run in default:
         axes[0].plot(run["wall_s"], run["hip_error_mm"], "k*", ms=12, zorder=5, label="gaitsim, the default")

@@ -49,10 +49,8 @@ def _bench(args) -> int:
               + f"\nwrote {target / 'bench_drop.json'}, {target / 'work_precision.png'} and {target / 'run.json'}")
         return 0
     if args.what == "walk":
-        from .bench import bench_walk, format_walk
-
         from ..core.outputs import check_target, output_folder
-        from .bench import walk_work_precision_figure
+        from .bench import bench_walk, format_walk, walk_work_precision_figure
 
         if not args.json:
             print(f"gaitsim bench walk: one ten-step walk {args.repeats} times, {args.walks} on all cores, then the "
