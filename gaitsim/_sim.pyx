@@ -68,6 +68,7 @@ cdef extern from "gaitsim_contact.h" nogil:
     int gs_bristle_along(const gs_bristle *b, int n, const double *t, const double *slip, const double *fn,
                          double z0, double h_max, double *z)
     int gs_system_rhs(const gs_system *s, double t, const double *y, double *ydot)
+    int gs_system_jacobian(const gs_system *s, double t, const double *y, const double *ydot, double *J)
     void gs_system_contact_outputs(const gs_system *s, const double *y, double *out)
     void gs_system_clearance(const gs_system *s, const double *y, double *g)
     ctypedef struct gs_driven:
@@ -113,6 +114,7 @@ cdef extern from "gaitsim_walk.h" nogil:
         double push_t0, push_duration, push_fx, push_fy
     void gs_walk_control_at(const gs_walk *w, const double *y, double *tau, double *phase_rate, double *pitch_set)
     int gs_walk_rhs(const gs_walk *w, double t, const double *y, double *ydot)
+    int gs_walk_jacobian(const gs_walk *w, double t, const double *y, const double *ydot, double *J)
     int gs_walk_nevents(const gs_walk *w)
     void gs_walk_events(const gs_walk *w, const double *y, double *g)
 
@@ -122,6 +124,7 @@ cdef extern from "gaitsim_integrator.h" nogil:
     double GS_DEFAULT_MAX_WALL_S
     ctypedef int (*gs_rhs_fn)(void *ctx, double t, const double *y, double *ydot) noexcept nogil
     ctypedef void (*gs_event_fn)(void *ctx, double t, const double *y, double *g) noexcept nogil
+    ctypedef int (*gs_jac_fn)(void *ctx, double t, const double *y, const double *f, double *J) noexcept nogil
     ctypedef struct gs_options:
         int method
         double rtol, atol, h_init, h_max, h_event
@@ -130,6 +133,7 @@ cdef extern from "gaitsim_integrator.h" nogil:
         int jacobian_max_age, restart_on_events
         const int *terminal
         int second_order
+        gs_jac_fn jacobian
         int filter_fresh_only
     ctypedef struct gs_stats:
         long steps, rejected, rhs_evals, jacobians, factorizations, events
@@ -494,6 +498,10 @@ cdef int _rhs(void *ctx, double t, const double *y, double *ydot) noexcept nogil
     return gs_system_rhs(<const gs_system *> ctx, t, y, ydot)
 
 
+cdef int _jac(void *ctx, double t, const double *y, const double *f, double *J) noexcept nogil:
+    return gs_system_jacobian(<const gs_system *> ctx, t, y, f, J)
+
+
 cdef void _clearance(void *ctx, double t, const double *y, double *g) noexcept nogil:
     gs_system_clearance(<const gs_system *> ctx, y, g)
 
@@ -603,6 +611,22 @@ cdef class System:
             raise ArithmeticError(f"mass matrix not positive definite (pivot {status})")
         return out
 
+    def jacobian(self, double t, y):
+        """dy'/dy (ny, ny) at y, as the integrator takes it (analytic_jacobian=True): the model,
+        the contact kinematics and the contact laws differentiated analytically."""
+        ya = self._y(y)
+        f = self.rhs(t, ya)
+        J = np.empty((self.ny, self.ny))
+        cdef const double[::1] yv = ya
+        cdef const double[::1] fv = f
+        cdef double[:, ::1] jv = J
+        cdef int status
+        with nogil:
+            status = gs_system_jacobian(&self.s, t, &yv[0], &fv[0], &jv[0, 0])
+        if status:
+            raise ArithmeticError(f"mass matrix not positive definite (pivot {status})")
+        return J
+
     def contact_outputs(self, Y):
         """(n, ncontact, 8) for states Y (n, ny): penetration, its rate, normal and tangential
         force, fx, fy, mz (about the sphere centre) and slip velocity."""
@@ -630,13 +654,15 @@ cdef class System:
 
     def integrate(self, t0, y0, t_out, method="ros34pw2", rtol=1e-6, atol=1e-6, h_init=0.0, h_max=0.0,
                   h_event=0.0, max_steps=0, max_wall_s=0.0, jacobian_max_age=20, bint events=True,
-                  max_events=4096, bint reduced_newton=True, bint fresh_filter=True):
+                  max_events=4096, bint reduced_newton=True, bint fresh_filter=True, bint analytic_jacobian=True):
         """Integrate in C; returns (y_out (nout, ny), stats dict, events (times, contact, direction)).
         max_steps / max_wall_s 0: DEFAULT_MAX_STEPS / DEFAULT_MAX_WALL_S (see the module).
         reduced_newton: solve the stages' Newton matrix in the rates and bristles only (q' = u
         gives the positions' part; the same solution, less work), else the full matrix.
         fresh_filter: filter the error estimate through the Newton matrix only when its Jacobian
-        is this step's (a reused one hides error), else always."""
+        is this step's (a reused one hides error), else always.
+        analytic_jacobian: the Newton matrix from the system's analytic Jacobian (jacobian()),
+        else from forward differences of the right-hand side."""
         cdef double t_start = real_number("t0", t0)
         if not math.isfinite(t_start):
             raise ValueError(f"t0 is {t_start!r}: the start time must be finite")
@@ -649,6 +675,8 @@ cdef class System:
                  jacobian_max_age, t_start, ta[ta.shape[0] - 1])
         opt.second_order = self.s.model.nq if reduced_newton else 0
         opt.filter_fresh_only = 1 if fresh_filter else 0
+        if analytic_jacobian:  # else NULL (memset by _options): forward differences
+            opt.jacobian = _jac
         y_out = np.empty((ta.shape[0], self.ny))
         ev_t, ev_i, ev_d = _event_buffers(max_events)
         cdef int nmax = max_events
@@ -798,6 +826,10 @@ cdef int _walk_rhs(void *ctx, double t, const double *y, double *ydot) noexcept 
     return gs_walk_rhs(<const gs_walk *> ctx, t, y, ydot)
 
 
+cdef int _walk_jac(void *ctx, double t, const double *y, const double *f, double *J) noexcept nogil:
+    return gs_walk_jacobian(<const gs_walk *> ctx, t, y, f, J)
+
+
 cdef void _walk_events(void *ctx, double t, const double *y, double *g) noexcept nogil:
     gs_walk_events(<const gs_walk *> ctx, y, g)
 
@@ -937,6 +969,37 @@ cdef class Walk:
             raise ArithmeticError(f"mass matrix not positive definite (pivot {status})")
         return out
 
+    def jacobian(self, double t, y):
+        """dy'/dy (ny, ny) at y, as the integrator takes it (analytic_jacobian=True)."""
+        ya = self._y(y)
+        f = self.rhs(t, ya)
+        J = np.empty((self.ny, self.ny))
+        cdef const double[::1] yv = ya
+        cdef const double[::1] fv = f
+        cdef double[:, ::1] jv = J
+        cdef int status = gs_walk_jacobian(&self.w, t, &yv[0], &fv[0], &jv[0, 0])
+        if status:
+            raise ArithmeticError(f"mass matrix not positive definite (pivot {status})")
+        return J
+
+    def time_jacobian(self, y, long repeats=2000):
+        """Mean wall time (s) of one analytic walk Jacobian in a C loop."""
+        import time
+        ya = np.array(self._y(y))
+        f = self.rhs(0.0, ya)
+        J = np.empty((self.ny, self.ny))
+        cdef double[::1] yv = ya
+        cdef const double[::1] fv = f
+        cdef double[:, ::1] jv = J
+        cdef long i
+        cdef int nq = self.w.system.model.nq
+        start = time.perf_counter()
+        with nogil:
+            for i in range(repeats):
+                yv[nq] += 1e-12 * jv[0, 0]
+                gs_walk_jacobian(&self.w, 0.0, &yv[0], &fv[0], &jv[0, 0])
+        return (time.perf_counter() - start) / repeats
+
     def time_rhs(self, y, long repeats=20000):
         """Mean wall time (s) of one walk right-hand side (contacts, controller, model) in a C loop."""
         import time
@@ -980,13 +1043,14 @@ cdef class Walk:
 
     def integrate(self, t0, y0, t_out, rtol=1e-5, atol=1e-6, h_max=0.0, max_steps=0, max_wall_s=0.0,
                   terminal=None, max_events=4096, jacobian_max_age=20, h_event=0.0, phase_stop=1e300,
-                  push=None, ramp_goal=1.0, bint reduced_newton=True, bint fresh_filter=True):
+                  push=None, ramp_goal=1.0, bint reduced_newton=True, bint fresh_filter=True,
+                  bint analytic_jacobian=True):
         """Integrate in C until t_out[-1] or a terminal event (status 8; the last event is the phase
         reaching phase_stop); returns (y_out, stats, events (times, index, direction)). Rows past
         the stop are NaN. max_steps / max_wall_s 0: DEFAULT_MAX_STEPS / DEFAULT_MAX_WALL_S.
         push: None or (t0 s, duration s, peak fx N, peak fy N), a half-sine pulse on the push input.
         ramp_goal: the walk ramp's goal in this run (1: walk, 0: stand). reduced_newton,
-        fresh_filter: as in System.integrate."""
+        fresh_filter, analytic_jacobian: as in System.integrate."""
         cdef double t_start = real_number("t0", t0)
         if not math.isfinite(t_start):
             raise ValueError(f"t0 is {t_start!r}: the start time must be finite")
@@ -1001,6 +1065,8 @@ cdef class Walk:
                  jacobian_max_age, t_start, ta[ta.shape[0] - 1])
         opt.second_order = self.w.system.model.nq if reduced_newton else 0
         opt.filter_fresh_only = 1 if fresh_filter else 0
+        if analytic_jacobian:
+            opt.jacobian = _walk_jac
         term = (np.zeros(self.nevents, dtype=np.intc) if terminal is None
                 else np.ascontiguousarray(real_array("terminal", terminal) != 0, dtype=np.intc))
         if term.shape != (self.nevents,):

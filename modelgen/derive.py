@@ -43,6 +43,21 @@ class Derivation:
     energy: sm.Matrix  # kinetic, potential (gravity; zero at y = 0)
     point_names: list[str]
     points: sm.Matrix  # NPOINTS x 2, functions of q and p only
+    accelerations: list[sm.Symbol]  # a: the accelerations at which the residual's Jacobian is taken
+    residual_jacobian: sm.Matrix  # NQ x NX: d(f - M a)/dx at fixed a and inputs (the integrator's Jacobian)
+    input_jacobian: sm.Matrix  # NQ x NINPUT: df/d inputs (f is linear in them: the generalized-force map)
+    kinematics_jacobian: sm.Matrix  # (NC*6) x NX: d(contact kinematics)/dx, rows in contact_kinematics' order
+    points_jacobian: sm.Matrix  # (NPOINTS*2) x NQ: d(points)/dq, rows x, y per point
+
+
+def jacobians(mass_matrix: sm.Matrix, forcing: sm.Matrix, kinematics: sm.Matrix, x: list, inputs: list,
+              accelerations: list) -> tuple[sm.Matrix, sm.Matrix, sm.Matrix]:
+    """The derivatives an implicit integrator needs, for an analytic Jacobian of u' = M^-1 f:
+    du'/dx = M^-1 (d(f - M a)/dx + df/d inputs d inputs/dx) at a = u' (differentiate M u' = f).
+    The residual f - M a is differentiated rather than M^-1 f: the inverse never appears
+    symbolically, and the C solves with the M it has already factored."""
+    residual = forcing - mass_matrix * sm.Matrix(accelerations)
+    return residual.jacobian(x), forcing.jacobian(inputs), kinematics.jacobian(x)
 
 
 def _sym(name: str) -> sm.Symbol:
@@ -203,6 +218,12 @@ def derive(spec: ModelSpec) -> Derivation:
         r = com_body if p is None else p.pos_from(ground)
         point_xy.append([to_plain(r.dot(N.x)), to_plain(r.dot(N.y))])
 
+    accelerations = [_sym(n + "_accel") for n in coord_names]
+    kinematics = sm.Matrix([[pos[c][0], pos[c][1], vel[c][0], vel[c][1], ang[c], rate[c]] for c in range(len(contacts))])
+    x_plain = [_sym(n) for n in coord_names] + [_sym(n + "_rate") for n in coord_names]
+    residual_jac, input_jac, kin_jac = jacobians(
+        mass_matrix, forcing, kinematics.reshape(kinematics.shape[0] * kinematics.shape[1], 1) if contacts
+        else sm.zeros(0, 1), x_plain, [_sym(i.name) for i in inputs], accelerations)
     states = ([Quantity(n, "m" if i < 2 else "rad", f"{n} coordinate") for i, n in enumerate(coord_names)]
               + [Quantity(n + "_rate", "m/s" if i < 2 else "rad/s", f"time derivative of {n}")
                  for i, n in enumerate(coord_names)])
@@ -225,6 +246,11 @@ def derive(spec: ModelSpec) -> Derivation:
         energy=sm.Matrix([to_plain(kinetic), to_plain(potential)]),
         point_names=[n for n, _ in points],
         points=sm.Matrix(point_xy),
+        accelerations=accelerations,
+        residual_jacobian=residual_jac,
+        input_jacobian=input_jac,
+        kinematics_jacobian=kin_jac,
+        points_jacobian=sm.Matrix(point_xy).reshape(2 * len(point_xy), 1).jacobian(x_plain[:len(coord_names)]),
     )
 
 

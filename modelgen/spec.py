@@ -32,7 +32,7 @@ _ATTACH = ("origin", "distal", "point")
 _RESERVED = {
     "an argument or local of the generated functions": {
         "t", "x", "p", "inputs", "xdot", "mass_matrix", "forcing", "kinematics", "jacobian", "energy",
-        "points", "accel", "status", "i", "f"},
+        "points", "accel", "status", "i", "f", "residual_x", "forcing_inputs"},
     "a C keyword": {
         "auto", "break", "case", "char", "const", "continue", "default", "do", "double", "else", "entry",
         "enum", "extern", "float", "for", "goto", "if", "inline", "int", "long", "register", "restrict",
@@ -361,7 +361,8 @@ def c_symbols(segments, torques, pushed=()) -> list[tuple[str, str, str]]:
         out += [(f"{q}_{s.name}", where, f"a parameter of segment '{s.name}'") for q in quantities]
         where = f"segment '{s.name}': field 'coordinates'"
         for c in s.coordinates:
-            out += [(c, where, f"coordinate '{c}'"), (f"{c}_rate", where, f"the rate of coordinate '{c}'")]
+            out += [(c, where, f"coordinate '{c}'"), (f"{c}_rate", where, f"the rate of coordinate '{c}'"),
+                    (f"{c}_accel", where, f"the acceleration of coordinate '{c}' (the analytic Jacobian's)")]
             if c in torques:
                 out.append((f"tau_{c}", "[actuation]: field 'joint_torques'", f"the torque of joint '{c}'"))
         for con in s.contacts:

@@ -283,7 +283,7 @@ def test_derived_names_are_the_ones_the_spec_checks(tmp_path):
 
     spec = load_spec(_write(tmp_path, LINKED))
     d = derive(spec)
-    derived = [q.name for q in d.states + d.parameters + d.inputs]
+    derived = [q.name for q in d.states + d.parameters + d.inputs] + [a.name for a in d.accelerations]
     assert sorted(derived) == sorted(n for n, _, _ in c_symbols(spec.segments, spec.joint_torques,
                                                                 spec.external_forces))
     assert sorted(d.point_names) == sorted(n for n, _, _ in point_names(spec.segments))
@@ -306,7 +306,7 @@ def test_an_external_force_is_an_input_at_the_segment_com(tmp_path):
     dq = d.forcing.diff(fx)  # the generalized force per newton of fx
     assert any(e != 0 for e in dq)
     assert sorted(n for n, _, _ in c_symbols(spec.segments, spec.joint_torques, spec.external_forces)) == sorted(
-        q.name for q in d.states + d.parameters + d.inputs)
+        [q.name for q in d.states + d.parameters + d.inputs] + [a.name for a in d.accelerations])
 
 
 def test_reserved_names_cover_every_argument_and_local_beside_the_symbols(tmp_path, sled_derivation):
@@ -314,6 +314,7 @@ def test_reserved_names_cover_every_argument_and_local_beside_the_symbols(tmp_pa
     emit(sled_derivation, tmp_path, spec_rel="tests/specs/sled.toml")
     source = (tmp_path / "sled" / "sled.c").read_text()
     symbols = {q.name for q in sled_derivation.states + sled_derivation.parameters + sled_derivation.inputs}
+    symbols |= {a.name for a in sled_derivation.accelerations}  # <coordinate>_accel, checked unique by the spec
     functions = re.findall(r"^\w[^\n]*?\w+\(([^)]*)\)\n\{\n(.*?)^\}", source, re.S | re.M)
     declaring = [(args, body) for args, body in functions if re.search(r"= (x|p|inputs)\[", body)]
     assert len(declaring) >= 5

@@ -115,7 +115,9 @@ def _scipy(system, y0, t_out, backend, rtol, atol, max_wall_s, max_steps):
 
     start = time.perf_counter()
     try:
-        sol = solve_ivp(rhs, (t_out[0], t_out[-1]), y0, method=method, t_eval=t_out, rtol=rtol, atol=atol)
+        # The implicit peers are given our analytic Jacobian (the same one our integrator uses).
+        sol = solve_ivp(rhs, (t_out[0], t_out[-1]), y0, method=method, t_eval=t_out, rtol=rtol, atol=atol,
+                        jac=system.kernel.jacobian)
     except TimeoutError:
         return _failed(system, t_out, backend, rtol, atol, time.perf_counter() - start,
                        f"wall-time limit ({max_wall_s:g} s) reached", calls[0])
@@ -151,7 +153,14 @@ def _cvode(system, y0, t_out, backend, rtol, atol, max_wall_s, max_steps):
             failure.append(str(exc))
             yp[:] = np.nan
 
-    solver = CVODE(rhs, method="BDF", rtol=rtol, atol=atol, max_num_steps=max_steps)
+    def jacfn(t, y, yp, JJ):  # our analytic Jacobian, as our integrator's
+        try:
+            JJ[:, :] = system.kernel.jacobian(t, y)
+        except ArithmeticError as exc:
+            failure.append(str(exc))
+            JJ[:, :] = np.nan
+
+    solver = CVODE(rhs, method="BDF", rtol=rtol, atol=atol, max_num_steps=max_steps, jacfn=jacfn)
     start = time.perf_counter()
     sol = solver.solve(t_out, y0)
     wall = time.perf_counter() - start

@@ -119,6 +119,16 @@ typedef struct gs_system {
 void gs_system_inputs(const gs_system *s, const double *y, double *inputs, double *zdot);
 /* Returns 0, or the model's status (mass matrix not positive definite). */
 int gs_system_rhs(const gs_system *s, double t, const double *y, double *ydot);
+/* The analytic Jacobian (ld: the row length of the outputs, >= nx + nz): d inputs/dy (ninput rows)
+ * and d zdot/dy (nz rows), each law differentiated beside its definition in contact.c. */
+void gs_system_inputs_jacobian(const gs_system *s, const double *y, int ld, double *dinputs, double *dzdot);
+/* The rows of du'/dy (nq rows of ld) from M u' = f(y, inputs(y)) at accelerations accel = u':
+ * M^-1 (d(f - M a)/dy + df/d inputs . dinputs), dinputs being d inputs/dy (ninput rows of ld).
+ * Returns 0, or the 1-based pivot where M is not positive definite. */
+int gs_accel_jacobian(const gs_model *m, const double *params, const double *y, const double *inputs,
+                      const double *accel, const double *dinputs, int ld, double *rows);
+/* dy'/dy of gs_system_rhs (ny x ny, row-major, ny = nx + nz) at y with y' = ydot. */
+int gs_system_jacobian(const gs_system *s, double t, const double *y, const double *ydot, double *J);
 /* Contact outputs (GS_NCONTACT_OUT per contact) at state y. */
 void gs_system_contact_outputs(const gs_system *s, const double *y, double *out);
 /* Event functions: per contact, the height of the sphere's lowest point above the floor (m). */

@@ -13,6 +13,8 @@
 
 typedef int (*gs_rhs_fn)(void *ctx, double t, const double *y, double *ydot);  /* nonzero: failure */
 typedef void (*gs_event_fn)(void *ctx, double t, const double *y, double *g);
+/* dy'/dy at (t, y), whose y' is f (n x n, row-major into J); nonzero: failure. */
+typedef int (*gs_jac_fn)(void *ctx, double t, const double *y, const double *f, double *J);
 
 enum gs_method { GS_ROS34PW2 = 0, GS_RODAS3 = 1 };
 
@@ -49,6 +51,7 @@ typedef struct gs_options {
                                (Hairer & Wanner II, IV.8 "second order problems"), and the dense
                                output's rates are its positions' cubic differentiated; 0: the
                                full matrix and cubic Hermite output everywhere */
+    gs_jac_fn jacobian;     /* the system's own Jacobian (same ctx as f); NULL: forward differences */
     int filter_fresh_only;  /* filter the error estimate through the Newton matrix only with a
                                Jacobian taken at this step's start (integrator.c says why); 0: always */
 } gs_options;

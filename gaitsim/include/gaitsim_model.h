@@ -8,7 +8,7 @@
 #ifndef GAITSIM_MODEL_H
 #define GAITSIM_MODEL_H
 
-#define GS_MODEL_ABI 1
+#define GS_MODEL_ABI 2
 
 typedef struct gs_model {
     int abi;       /* GS_MODEL_ABI at generation time */
@@ -35,6 +35,13 @@ typedef struct gs_model {
     void (*points)(const double *x, const double *p, double *points);
     /* Names, units, default ratios of every layout, as a JSON document. */
     const char *(*metadata)(void);
+    /* The analytic Jacobian's pieces (ABI 2): d(f - M a)/dx (nq x nx) at accelerations a, with df/d
+     * inputs (nq x ninput); d(contact kinematics)/dx (ncontact * nkin rows of nx); d(points)/dq. */
+    void (*dynamics_jacobian)(const double *x, const double *inputs, const double *accel, const double *p,
+                              double *residual_x, double *forcing_inputs);
+    void (*contact_kinematics_jacobian)(const double *x, const double *p, double *jacobian);
+    /* d(points)/dq: 2 * npoint rows (x, y per point) of nq. */
+    void (*points_jacobian)(const double *x, const double *p, double *jacobian);
 } gs_model;
 
 #endif

@@ -55,6 +55,8 @@
 #define GS_WALK_HARMONICS 5
 #define GS_WALK_NCOEF (1 + 2 * GS_WALK_HARMONICS)   /* C0, A1, B1, ..., A5, B5 */
 #define GS_WALK_MAX_WATCH 8
+#define GS_WALK_NSTATE 4  /* the controller's states after the system's: s, v_est, E, c */
+#define GS_WALK_MAX_Y (2 * GS_MAX_Q + GS_MAX_CONTACTS + GS_WALK_NSTATE)
 
 typedef struct gs_walk {
     gs_system system;                   /* the model with contact laws (and any passive joints) */
@@ -111,6 +113,10 @@ void gs_walk_control(const gs_walk *w, const double *y, const double *inputs, do
 void gs_walk_control_at(const gs_walk *w, const double *y, double *tau, double *phase_rate, double *pitch_set);
 /* y' for y = [x, z, s, v_est, E, c]; returns 0 or the model's status. */
 int gs_walk_rhs(const gs_walk *w, double t, const double *y, double *ydot);
+/* dy'/dy (ny x ny, row-major) at y with y' = ydot: the model, contact kinematics and contact laws
+ * analytic, the controller by forward differences of its own small function. Returns 0 or the
+ * model's status. */
+int gs_walk_jacobian(const gs_walk *w, double t, const double *y, const double *ydot, double *J);
 /* Events, in this order: per contact its clearance (touchdown falling, lift-off rising), then the
  * fall margins: hip height above hip_min, pitch_limit - |p|, the height of each watched point; last
  * phase_stop - s. */

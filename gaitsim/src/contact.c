@@ -242,6 +242,27 @@ int gs_system_rhs(const gs_system *s, double t, const double *y, double *ydot)
     return s->model->rhs(t, y, inputs, s->params, ydot);
 }
 
+/* Cholesky of the n x n SPD matrix A in place (lower triangle); 0, or the 1-based failing pivot. */
+static int cholesky(int n, double *A)
+{
+    for (int j = 0; j < n; ++j) {
+        double diag = A[j * n + j];
+        for (int k = 0; k < j; ++k)
+            diag -= A[j * n + k] * A[j * n + k];
+        if (!(diag > 0.0))
+            return j + 1;
+        diag = sqrt(diag);
+        A[j * n + j] = diag;
+        for (int i = j + 1; i < n; ++i) {
+            double v = A[i * n + j];
+            for (int k = 0; k < j; ++k)
+                v -= A[i * n + k] * A[j * n + k];
+            A[i * n + j] = v / diag;
+        }
+    }
+    return 0;
+}
+
 /* The full system state at time t: prescribed coordinates interpolated linearly between samples
  * (held at the ends), free ones from y = [q_free, u_free, z]. */
 static void driven_state(const gs_driven *d, double t, const double *y, double *full, double *accel)
@@ -299,22 +320,9 @@ int gs_driven_rhs(const gs_driven *d, double t, const double *y, double *ydot)
         for (int c = 0; c < nf; ++c)
             a[r * nf + c] = mass[i * nq + d->free_q[c]];
     }
-    /* Cholesky of the SPD block M_ff (nf is small: the toe has one row). */
-    for (int j = 0; j < nf; ++j) {
-        double diag = a[j * nf + j];
-        for (int k = 0; k < j; ++k)
-            diag -= a[j * nf + k] * a[j * nf + k];
-        if (!(diag > 0.0))
-            return j + 1;
-        diag = sqrt(diag);
-        a[j * nf + j] = diag;
-        for (int i = j + 1; i < nf; ++i) {
-            double v = a[i * nf + j];
-            for (int k = 0; k < j; ++k)
-                v -= a[i * nf + k] * a[j * nf + k];
-            a[i * nf + j] = v / diag;
-        }
-    }
+    const int bad = cholesky(nf, a);  /* of the SPD block M_ff (nf is small: the toe has one row) */
+    if (bad)
+        return bad;
     for (int i = 0; i < nf; ++i) {
         for (int k = 0; k < i; ++k)
             b[i] -= a[i * nf + k] * b[k];
@@ -359,4 +367,252 @@ void gs_system_clearance(const gs_system *s, const double *y, double *g)
     s->model->contact_kinematics(y, s->params, kin);
     for (int c = 0; c < s->ncontact; ++c)
         g[c] = kin[c * s->model->nkin + 1] - s->contact[c].radius;
+}
+
+/* ---- The analytic Jacobian (issue 11): each law differentiated beside its definition above. ---- */
+
+/* d STEP / dx. */
+static double step_slope(double x, double x0, double h0, double x1, double h1)
+{
+    if (x <= x0 || x >= x1)
+        return 0.0;
+    const double d = (x - x0) / (x1 - x0);
+    return (h1 - h0) * 6.0 * d * (1.0 - d) / (x1 - x0);
+}
+
+/* d mu / d v of gs_coulomb_mu. */
+static double coulomb_slope(double v, double mu_s, double mu_d, double v_s, double v_d)
+{
+    const double speed = fabs(v);
+    if (speed <= v_s)
+        return step_slope(v, -v_s, mu_s, v_s, -mu_s);
+    if (speed < v_d)
+        return -step_slope(speed, v_s, mu_s, v_d, mu_d);  /* -sign(v) d/d|v| times d|v|/dv = sign(v) */
+    return 0.0;
+}
+
+/* gs_bristle_zdot and its partial derivatives by z and v. */
+static double bristle_zdot_slopes(const gs_bristle *b, double z, double v, double *dz, double *dv)
+{
+    const double r = v / b->v_stribeck, e = exp(-r * r);
+    const double z_ss = (b->mu_d + (b->mu_s - b->mu_d) * e) / b->sigma0;
+    const double dz_ss = (b->mu_s - b->mu_d) * e * (-2.0 * r / b->v_stribeck) / b->sigma0;  /* d z_ss / dv */
+    const double z_ba = b->beta * b->mu_d / b->sigma0, a = fabs(z);
+    double alpha = 0.0, da = 0.0, dss = 0.0;  /* alpha and its slopes by |z| and by z_ss */
+    if (z * v > 0.0) {
+        if (a >= z_ss) {
+            alpha = 1.0;
+        } else if (a > z_ba) {
+            const double w = z_ss - z_ba, th = M_PI * (a - 0.5 * (z_ss + z_ba)) / w;
+            alpha = 0.5 * sin(th) + 0.5;
+            da = 0.5 * cos(th) * M_PI / w;
+            dss = 0.5 * cos(th) * (-M_PI * (0.5 * w + a - 0.5 * (z_ss + z_ba)) / (w * w));
+        }
+    }
+    const double g = alpha * a / z_ss;
+    const double dg_da = (da * a + alpha) / z_ss, dg_dss = dss * a / z_ss - alpha * a / (z_ss * z_ss);
+    *dz = -v * dg_da * (z > 0.0 ? 1.0 : (z < 0.0 ? -1.0 : 0.0));
+    *dv = (1.0 - g) - v * dg_dss * dz_ss;
+    return v * (1.0 - g);
+}
+
+/* The slopes of one contact's fx, fy, mz and bristle rate by its local variables, in the order
+ * LOCAL_* below; the forces themselves are contact_forces'. Where a law switches (touch-down, a
+ * clipped pull, the damping's sign change) the slope is one side's: the Newton matrix needs no more. */
+enum { LOCAL_Y = 0, LOCAL_VX, LOCAL_VY, LOCAL_OMEGA, LOCAL_Z, NLOCAL };
+static const int LOCAL_KIN[NLOCAL - 1] = {1, 2, 3, 5};  /* their places in the contact kinematics */
+
+static void contact_slopes(const gs_contact *c, const double *kin, double z, double dF[3][NLOCAL], double dzdot[NLOCAL])
+{
+    const double R = c->radius, py = kin[1], vx = kin[2], vy = kin[3], omega = kin[5];
+    const double d = R - py, ddot = -vy;
+    double fn = 0.0, lever = R, roll = 0.0;
+    double dfn[NLOCAL] = {0}, dlever[NLOCAL] = {0}, droll[NLOCAL] = {0};
+    if (c->normal == GS_IMPACT) {
+        if (d > 0.0) {
+            const double damp = gs_step(d, 0.0, 0.0, c->d_max, c->c_max);
+            fn = c->k * pow(d, c->e) + damp * ddot;
+            if (fn > 0.0) {
+                dfn[LOCAL_Y] = -(c->k * c->e * pow(d, c->e - 1.0) + step_slope(d, 0.0, 0.0, c->d_max, c->c_max) * ddot);
+                dfn[LOCAL_VY] = -damp;
+            } else {
+                fn = 0.0;
+            }
+        }
+    } else if (d > 0.0) {
+        const double dd = d > 2.0 * R ? 0.0 : 1.0;  /* the cap stops growing past the whole sphere */
+        const double dc = d > 2.0 * R ? 2.0 * R : d;
+        const gs_cap cap = gs_sphere_cap(R, d);
+        const double a = gs_volumetric_damping(ddot, c->a, c->restitution_excess);
+        lever = py + cap.centroid_depth;
+        const double q = 3.0 * R - dc;
+        dlever[LOCAL_Y] = 1.0 - dd * ((4.0 * R - 2.0 * dc) * q + dc * (4.0 * R - dc)) / (4.0 * q * q);
+        fn = c->k_v * cap.volume * (1.0 + a * ddot);
+        if (fn > 0.0) {
+            dfn[LOCAL_Y] = -dd * c->k_v * cap.area * (1.0 + a * ddot);  /* dV/dd is the contact disk's area */
+            dfn[LOCAL_VY] = -c->k_v * cap.volume * a;
+            roll = -c->k_v * a * cap.second_moment * omega;
+            droll[LOCAL_Y] = dd * c->k_v * a * omega * M_PI * dc * dc * (2.0 * R - dc) * (2.0 * R - dc) / 4.0;
+            droll[LOCAL_OMEGA] = -c->k_v * a * cap.second_moment;
+        } else {
+            fn = 0.0;
+        }
+    }
+    if (c->rolling_arm > 0.0 && fn > 0.0) {
+        const double th = tanh(omega / c->rolling_rate);
+        roll -= c->rolling_arm * fn * th;
+        for (int k = 0; k < NLOCAL; ++k)
+            droll[k] -= c->rolling_arm * th * dfn[k];
+        droll[LOCAL_OMEGA] -= c->rolling_arm * fn * (1.0 - th * th) / c->rolling_rate;
+    }
+    const double slip = vx + omega * lever;
+    double dslip[NLOCAL] = {0};
+    dslip[LOCAL_VX] = 1.0;
+    dslip[LOCAL_OMEGA] = lever;
+    dslip[LOCAL_Y] = omega * dlever[LOCAL_Y];
+    double mu = 0.0, dmu[NLOCAL] = {0};
+    for (int k = 0; k < NLOCAL; ++k)
+        dzdot[k] = 0.0;
+    if (c->friction == GS_COULOMB) {
+        mu = gs_coulomb_mu(slip, c->mu_s, c->mu_d, c->v_s, c->v_d);
+        const double s = coulomb_slope(slip, c->mu_s, c->mu_d, c->v_s, c->v_d);
+        for (int k = 0; k < NLOCAL; ++k)
+            dmu[k] = s * dslip[k];
+    } else if (c->friction == GS_BRISTLE) {
+        const gs_bristle *b = &c->bristle;
+        if (fn > 0.0) {
+            double zd_z, zd_v;
+            const double zd = bristle_zdot_slopes(b, z, slip, &zd_z, &zd_v);
+            const double r = slip / b->v_stribeck, e = exp(-r * r), de = e * (-2.0 * r / b->v_stribeck);
+            mu = gs_bristle_mu(b, z, slip, zd);
+            const double mu_v = -b->sigma1 * (de * zd + e * zd_v) - b->sigma2;
+            for (int k = 0; k < NLOCAL; ++k) {
+                dzdot[k] = zd_v * dslip[k];
+                dmu[k] = mu_v * dslip[k];
+            }
+            dzdot[LOCAL_Z] += zd_z;
+            dmu[LOCAL_Z] += -b->sigma0 - b->sigma1 * e * zd_z;
+        } else {
+            dzdot[LOCAL_Z] = -1.0 / b->tau_release;
+        }
+    }
+    const double ft = mu * fn;
+    for (int k = 0; k < NLOCAL; ++k) {
+        const double dft = mu * dfn[k] + fn * dmu[k];
+        dF[0][k] = dft;
+        dF[1][k] = dfn[k];
+        dF[2][k] = dlever[k] * ft + lever * dft + droll[k];
+    }
+}
+
+void gs_system_inputs_jacobian(const gs_system *s, const double *y, int ld, double *dinputs, double *dzdot)
+{
+    const gs_model *m = s->model;
+    const int nq = m->nq, nx = m->nx;
+    double kin[GS_MAX_CONTACTS * 6], dkin[GS_MAX_CONTACTS * 6 * 2 * GS_MAX_Q];
+    memset(dinputs, 0, sizeof(double) * (size_t)m->ninput * ld);
+    if (s->nz > 0)
+        memset(dzdot, 0, sizeof(double) * (size_t)s->nz * ld);
+    m->contact_kinematics(y, s->params, kin);
+    m->contact_kinematics_jacobian(y, s->params, dkin);
+    for (int c = 0; c < s->ncontact; ++c) {
+        const gs_contact *ct = &s->contact[c];
+        const double z = ct->z_index >= 0 ? y[nx + ct->z_index] : 0.0;
+        double dF[3][NLOCAL], dZ[NLOCAL];
+        contact_slopes(ct, kin + c * m->nkin, z, dF, dZ);
+        for (int o = 0; o < 4; ++o) {  /* fx, fy, mz, then the bristle rate */
+            if (o == 3 && ct->z_index < 0)
+                break;
+            const double *slope = o < 3 ? dF[o] : dZ;
+            double *row = o < 3 ? dinputs + (size_t)(ct->input_fx + o) * ld : dzdot + (size_t)ct->z_index * ld;
+            for (int k = 0; k < NLOCAL - 1; ++k) {
+                if (slope[k] == 0.0)
+                    continue;
+                const double *dk = dkin + (size_t)(c * m->nkin + LOCAL_KIN[k]) * nx;
+                for (int j = 0; j < nx; ++j)
+                    row[j] += slope[k] * dk[j];
+            }
+            if (ct->z_index >= 0)
+                row[nx + ct->z_index] += slope[LOCAL_Z];
+        }
+    }
+    if (s->joint_stiffness != 0.0 || s->joint_damping != 0.0)
+        for (int i = 0; i < nq; ++i) {
+            const int k = s->joint_input[i];
+            if (k >= 0) {
+                dinputs[(size_t)k * ld + i] -= s->joint_stiffness;
+                dinputs[(size_t)k * ld + nq + i] -= s->joint_damping;
+            }
+        }
+}
+
+int gs_accel_jacobian(const gs_model *m, const double *params, const double *y, const double *inputs,
+                      const double *accel, const double *dinputs, int ld, double *rows)
+{
+    const int nq = m->nq, nx = m->nx, ni = m->ninput;
+    double mass[GS_MAX_Q * GS_MAX_Q], forcing[GS_MAX_Q], rx[GS_MAX_Q * 2 * GS_MAX_Q], fin[GS_MAX_Q * GS_MAX_INPUTS];
+    m->dynamics(y, inputs, params, mass, forcing);
+    m->dynamics_jacobian(y, inputs, accel, params, rx, fin);
+    int moving[GS_MAX_INPUTS];  /* inputs that change with y (an unloaded contact's do not) */
+    for (int k = 0; k < ni; ++k) {
+        const double *dk = dinputs + (size_t)k * ld;
+        int j = 0;
+        while (j < ld && dk[j] == 0.0)
+            ++j;
+        moving[k] = j < ld;
+    }
+    for (int i = 0; i < nq; ++i) {  /* G = d(f - M a)/dy + df/d inputs d inputs/dy */
+        double *g = rows + (size_t)i * ld;
+        for (int j = 0; j < ld; ++j)
+            g[j] = j < nx ? rx[i * nx + j] : 0.0;
+        for (int k = 0; k < ni; ++k) {
+            const double b = fin[i * ni + k];
+            if (b == 0.0 || !moving[k])
+                continue;
+            const double *dk = dinputs + (size_t)k * ld;
+            for (int j = 0; j < ld; ++j)
+                g[j] += b * dk[j];
+        }
+    }
+    int bad = cholesky(nq, mass);  /* then M du'/dy = G: L L^T X = G, a row of X at a time (rows vectorize) */
+    if (bad)
+        return bad;
+    double inv[GS_MAX_Q];
+    for (int i = 0; i < nq; ++i)
+        inv[i] = 1.0 / mass[i * nq + i];
+    for (int i = 0; i < nq; ++i) {
+        double *ri = rows + (size_t)i * ld;
+        for (int k = 0; k < i; ++k) {
+            const double l = mass[i * nq + k], *rk = rows + (size_t)k * ld;
+            for (int j = 0; j < ld; ++j)
+                ri[j] -= l * rk[j];
+        }
+        for (int j = 0; j < ld; ++j)
+            ri[j] *= inv[i];
+    }
+    for (int i = nq - 1; i >= 0; --i) {
+        double *ri = rows + (size_t)i * ld;
+        for (int k = i + 1; k < nq; ++k) {
+            const double l = mass[k * nq + i], *rk = rows + (size_t)k * ld;
+            for (int j = 0; j < ld; ++j)
+                ri[j] -= l * rk[j];
+        }
+        for (int j = 0; j < ld; ++j)
+            ri[j] *= inv[i];
+    }
+    return 0;
+}
+
+int gs_system_jacobian(const gs_system *s, double t, const double *y, const double *ydot, double *J)
+{
+    (void)t;
+    const gs_model *m = s->model;
+    const int nq = m->nq, nx = m->nx, ny = nx + s->nz;
+    double inputs[GS_MAX_INPUTS], zdot[GS_MAX_CONTACTS], dinputs[GS_MAX_INPUTS * (2 * GS_MAX_Q + GS_MAX_CONTACTS)];
+    gs_system_inputs(s, y, inputs, zdot);
+    gs_system_inputs_jacobian(s, y, ny, dinputs, J + (size_t)nx * ny);
+    memset(J, 0, sizeof(double) * (size_t)nq * ny);
+    for (int i = 0; i < nq; ++i)
+        J[(size_t)i * ny + nq + i] = 1.0;  /* q' = u */
+    return gs_accel_jacobian(m, s->params, y, inputs, ydot + nq, dinputs, ny, J + (size_t)nq * ny);
 }

@@ -454,7 +454,16 @@ int gs_integrate(int n, gs_rhs_fn f, void *ctx, gs_event_fn events, int nevents,
             break;
         }
 
-        if (need_jac) {  /* forward differences around (t, y) */
+        if (need_jac && opt->jacobian) {
+            if (opt->jacobian(ctx, t, y, w.fcur, w.J)) {
+                status = finish(st, GS_RHS_FAILURE, t, "the Jacobian failed at t = %g s", t);
+                break;
+            }
+            if (!all_finite(n * n, w.J)) {
+                status = finish(st, GS_NONFINITE, t, "the Jacobian is not finite at t = %g s", t);
+                break;
+            }
+        } else if (need_jac) {  /* forward differences around (t, y) */
             for (int j = 0; j < n; ++j) {
                 double yj = y[j], d = 1.4901161193847656e-08 * fmax(fabs(yj), 1e-3);
                 y[j] = yj + d;
@@ -474,6 +483,8 @@ int gs_integrate(int n, gs_rhs_fn f, void *ctx, gs_event_fn events, int nevents,
             }
             if (status)
                 break;
+        }
+        if (need_jac) {
             st->jacobians++;
             need_jac = 0;
             jac_age = 0;

@@ -22,17 +22,20 @@ static void harmonics(double s, double *sn, double *cs)
     }
 }
 
-/* theta(s) and d theta / ds of one Fourier series, from the harmonics of s. */
-static void fourier(const double *c, const double *sn, const double *cs, double *theta, double *dtheta)
+/* theta(s), d theta / ds and d2 theta / ds2 of one Fourier series, from the harmonics of s. */
+static void fourier(const double *c, const double *sn, const double *cs, double *theta, double *dtheta,
+                    double *ddtheta)
 {
-    double th = c[0], d = 0.0;
+    double th = c[0], d = 0.0, dd = 0.0;
     for (int k = 1; k <= GS_WALK_HARMONICS; ++k) {
-        const double a = c[2 * k - 1], b = c[2 * k];
+        const double a = c[2 * k - 1], b = c[2 * k], wk = 2.0 * M_PI * k;
         th += a * sn[k - 1] + b * cs[k - 1];
-        d += 2.0 * M_PI * k * (a * cs[k - 1] - b * sn[k - 1]);
+        d += wk * (a * cs[k - 1] - b * sn[k - 1]);
+        dd -= wk * wk * (a * sn[k - 1] + b * cs[k - 1]);
     }
     *theta = th;
     *dtheta = d;
+    *ddtheta = dd;
 }
 
 /* c' of the ramp: towards its goal at 1 / T_ramp, easing in over the last 0.02 of the way so that
@@ -63,8 +66,22 @@ static double amplitude(const gs_walk *w, double c, double *a_rate)
     return cc * cc * (3.0 - 2.0 * cc);
 }
 
-void gs_walk_control(const gs_walk *w, const double *y, const double *inputs, double *tau, double *phase_rate,
-                     double *pitch_set)
+/* Each joint's Fourier target theta and d theta / ds at its leg's phase (the right leg at s, the
+ * left half a cycle on): all that the controller needs of the phase's harmonics. */
+static void trajectories(const gs_walk *w, double s, double *theta, double *dtheta, double *ddtheta)
+{
+    double sn[2][GS_WALK_HARMONICS], cs[2][GS_WALK_HARMONICS];
+    harmonics(s, sn[0], cs[0]);
+    harmonics(s + 0.5, sn[1], cs[1]);
+    for (int j = 0; j < 6; ++j) {
+        const int side = j < 3 ? 0 : 1;
+        fourier(w->fourier[j % 3], sn[side], cs[side], &theta[j], &dtheta[j], &ddtheta[j]);
+    }
+}
+
+/* gs_walk_control with the trajectories at y's phase given (trajectories()). */
+static void control_along(const gs_walk *w, const double *y, const double *inputs, const double *theta,
+                          const double *dtheta, double *tau, double *phase_rate, double *pitch_set)
 {
     const gs_system *sys = &w->system;
     const gs_model *m = sys->model;
@@ -108,14 +125,9 @@ void gs_walk_control(const gs_walk *w, const double *y, const double *inputs, do
         standing = (1.0 - a) * (w->stand_com_gain * (pts[2 * w->com_point] - feet - w->stand_com_offset)
                                 + w->stand_speed_gain * y[w->speed_u]);
     }
-    double sn[2][GS_WALK_HARMONICS], cs[2][GS_WALK_HARMONICS];
-    harmonics(s, sn[0], cs[0]);
-    harmonics(s + 0.5, sn[1], cs[1]);
     for (int j = 0; j < 6; ++j) {
         const int kind = j % 3, side = j < 3 ? 0 : 1;
-        double ref, dref;
-        fourier(w->fourier[kind], sn[side], cs[side], &ref, &dref);
-        dref *= sdot;
+        double ref = theta[j], dref = dtheta[j] * sdot;
         double extra = 0.0;
         if (kind == 0) {
             const double free = w->swing_world * (1.0 - share[side]);
@@ -145,6 +157,14 @@ void gs_walk_control(const gs_walk *w, const double *y, const double *inputs, do
     *pitch_set = p_set;
 }
 
+void gs_walk_control(const gs_walk *w, const double *y, const double *inputs, double *tau, double *phase_rate,
+                     double *pitch_set)
+{
+    double theta[6], dtheta[6], ddtheta[6];
+    trajectories(w, y[w->system.model->nx + w->system.nz], theta, dtheta, ddtheta);
+    control_along(w, y, inputs, theta, dtheta, tau, phase_rate, pitch_set);
+}
+
 void gs_walk_control_at(const gs_walk *w, const double *y, double *tau, double *phase_rate, double *pitch_set)
 {
     double inputs[GS_MAX_INPUTS], zdot[GS_MAX_CONTACTS];
@@ -152,24 +172,25 @@ void gs_walk_control_at(const gs_walk *w, const double *y, double *tau, double *
     gs_walk_control(w, y, inputs, tau, phase_rate, pitch_set);
 }
 
-int gs_walk_rhs(const gs_walk *w, double t, const double *y, double *ydot)
+/* The push at the trunk at time t, added to the inputs. */
+static void add_push(const gs_walk *w, double t, double *inputs)
 {
-    const gs_system *s = &w->system;
-    const gs_model *m = s->model;
-    const int iz = m->nx + s->nz;
-    double inputs[GS_MAX_INPUTS], tau[6], sdot, p_set;
-    gs_system_inputs(s, y, inputs, ydot + m->nx);
-    gs_walk_control(w, y, inputs, tau, &sdot, &p_set);
-    for (int j = 0; j < 6; ++j)
-        inputs[w->joint_input[j]] += tau[j];
     if (w->push_input >= 0 && w->push_duration > 0.0 && t > w->push_t0 && t < w->push_t0 + w->push_duration) {
         const double shape = sin(M_PI * (t - w->push_t0) / w->push_duration);
         inputs[w->push_input] += w->push_fx * shape;
         inputs[w->push_input + 1] += w->push_fy * shape;
     }
-    int rc = m->rhs(t, y, inputs, s->params, ydot);
-    ydot[iz] = sdot;
-    ydot[iz + 1] = (y[w->speed_u] - y[iz + 1]) / w->speed_tau;
+}
+
+/* What the controller puts into the right-hand side at y, with the contact inputs: the joint
+ * torques tau and the rates of its four states (phase, speed estimate, speed integral, ramp). */
+static void controller(const gs_walk *w, const double *y, const double *inputs, const double *theta,
+                       const double *dtheta, double *tau, double *rates)
+{
+    const int iz = w->system.model->nx + w->system.nz;
+    double p_set;
+    control_along(w, y, inputs, theta, dtheta, tau, &rates[0], &p_set);
+    rates[1] = (y[w->speed_u] - y[iz + 1]) / w->speed_tau;
     /* The integral of the speed error, held while the set lean is at a limit that the error pushes
      * it past (no wind-up: a walk that cannot reach its speed does not store a lean it cannot use). */
     double a_rate;
@@ -178,9 +199,242 @@ int gs_walk_rhs(const gs_walk *w, double t, const double *y, double *ydot)
     const double lean = set_lean(w, a, y[iz + 1], y[iz + 2]);
     const int held = (lean >= w->pitch_set_max && err * w->speed_igain > 0.0)
                      || (lean <= w->pitch_set_min && err * w->speed_igain < 0.0);
-    ydot[iz + 2] = held ? 0.0 : a * err;  /* standing, nothing to integrate */
-    ydot[iz + 3] = ramp_rate(w, y[iz + 3]);
-    return rc;
+    rates[2] = held ? 0.0 : a * err;  /* standing, nothing to integrate */
+    rates[3] = ramp_rate(w, y[iz + 3]);
+}
+
+/* The controller's slopes, analytic: controller()'s torques and state rates differentiated by y
+ * (ld entries), the loads through dinputs (d inputs/dy, ninput rows of ld). Each line follows a
+ * line of control_along() and controller() (the walk Jacobian's test holds them to central
+ * differences of the right-hand side); a clamp at its limit has slope 0. */
+static int inside(double v, double lo, double hi)
+{
+    return v > lo && v < hi;
+}
+
+static double ramp_slope(const gs_walk *w, double c)  /* d ramp_rate / dc */
+{
+    const double gap = w->ramp_goal - c;
+    return (gap != 0.0 && fabs(gap / 0.02) < 1.0) ? -1.0 / (0.02 * w->ramp_s) : 0.0;
+}
+
+static void controller_slopes(const gs_walk *w, const double *y, const double *inputs, const double *dinputs,
+                              int ld, const double *theta, const double *dtheta, const double *ddtheta,
+                              double out[6 + GS_WALK_NSTATE][GS_WALK_MAX_Y])
+{
+    const gs_system *sys = &w->system;
+    const gs_model *m = sys->model;
+    const int nq = m->nq, iz = m->nx + sys->nz, is = iz, iv = iz + 1, ie = iz + 2, ic = iz + 3;
+    const double s = y[is], v_est = y[iv], e_int = y[ie], c = y[ic];
+    double a_rate;
+    const double a = amplitude(w, c, &a_rate);
+    /* Scalars' slopes along the ramp c (the only state the amplitude reads). */
+    double da = 0.0, da_rate = 0.0;
+    if (c < 1.0 - 1e-9 && c > 0.0 && c < 1.0) {
+        da = 6.0 * c * (1.0 - c);
+        da_rate = 6.0 * (1.0 - 2.0 * c) * ramp_rate(w, c) + 6.0 * c * (1.0 - c) * ramp_slope(w, c);
+    }
+    const double v_target = a * w->speed_target, dv_target = w->speed_target * da;  /* by c */
+    const double p = -y[w->pitch_q], pdot = -y[nq + w->pitch_q];
+    /* The lean's slopes: by v_est, e_int and c. */
+    const double lean = set_lean(w, a, v_est, e_int);
+    const double dlean_c = (a < 1.0 ? (w->pitch_set0 - w->pitch_stand) * da : 0.0) + w->speed_gain * dv_target
+                           + w->speed_igain * e_int * da;
+    const double dlean_v = -w->speed_gain, dlean_e = a * w->speed_igain;
+    const int set_free = inside(lean, w->pitch_set_min, w->pitch_set_max);
+    const double p_set = clamp(lean, w->pitch_set_min, w->pitch_set_max);
+    const double rate_arg = 1.0 + w->balance_gain * (p - p_set) + w->balance_rate_gain * pdot;
+    const int rate_free = inside(rate_arg, w->rate_min, w->rate_max);
+    const double r = clamp(rate_arg, w->rate_min, w->rate_max);
+    double g_pset[GS_WALK_MAX_Y], g_r[GS_WALK_MAX_Y], g_share0[GS_WALK_MAX_Y], g_trunk[GS_WALK_MAX_Y];
+    double g_sdot[GS_WALK_MAX_Y], g_stand[GS_WALK_MAX_Y];
+    for (int j = 0; j < ld; ++j)
+        g_pset[j] = g_share0[j] = g_stand[j] = 0.0;
+    if (set_free) {
+        g_pset[iv] = dlean_v;
+        g_pset[ie] = dlean_e;
+        g_pset[ic] = dlean_c;
+    }
+    double load[2] = {0.0, 0.0}, share[2] = {0.0, 0.0};
+    for (int k = 0; k < sys->ncontact; ++k)
+        load[w->contact_side[k]] += inputs[sys->contact[k].input_fx + 1];
+    if (load[0] + load[1] > 1.0) {
+        const double sum = load[0] + load[1];
+        share[0] = load[0] / sum;
+        share[1] = load[1] / sum;
+        for (int k = 0; k < sys->ncontact; ++k) {  /* d share0 = (load1 d load0 - load0 d load1) / sum^2 */
+            const double wgt = (w->contact_side[k] == 0 ? load[1] : -load[0]) / (sum * sum);
+            const double *dl = dinputs + (size_t)(sys->contact[k].input_fx + 1) * ld;
+            for (int j = 0; j < ld; ++j)
+                g_share0[j] += wgt * dl[j];
+        }
+    }
+    for (int j = 0; j < ld; ++j) {
+        const double dp = j == w->pitch_q ? -1.0 : 0.0, dpdot = j == nq + w->pitch_q ? -1.0 : 0.0;
+        g_r[j] = rate_free ? w->balance_gain * (dp - g_pset[j]) + w->balance_rate_gain * dpdot : 0.0;
+        g_trunk[j] = w->trunk_kp * (dp - g_pset[j]) + w->trunk_kd * dpdot;
+        g_sdot[j] = g_r[j] / w->period;
+    }
+    double sdot = r / w->period;
+    if (w->strike_rate > 0.0 && a > 0.0)
+        for (int side = 0; side < 2; ++side) {
+            const double ss = s + 0.5 * side - floor(s + 0.5 * side);
+            if (ss > w->strike_window) {
+                const double x = (ss - w->strike_window) / (1.0 - w->strike_window), sx = sin(M_PI * x);
+                const double sg = side == 0 ? 1.0 : -1.0;  /* share1 = 1 - share0 */
+                sdot += w->strike_rate * share[side] * sx;
+                for (int j = 0; j < ld; ++j)
+                    g_sdot[j] += w->strike_rate * sg * g_share0[j] * sx;
+                g_sdot[is] += w->strike_rate * share[side] * cos(M_PI * x) * M_PI / (1.0 - w->strike_window);
+            }
+        }
+    const int going = w->ramp_goal > 0.0 || c > 0.0;
+    const double floor_share = going ? w->ramp_rate_floor + (1.0 - w->ramp_rate_floor) * a : 0.0;
+    for (int j = 0; j < ld; ++j)
+        g_sdot[j] *= floor_share;
+    if (going)
+        g_sdot[ic] += sdot * (1.0 - w->ramp_rate_floor) * da;
+    sdot *= floor_share;
+    double standing = 0.0;
+    if (a < 1.0 && w->com_point >= 0 && w->nfeet_points > 0) {
+        double pts[2 * 64], jac[2 * 64 * GS_MAX_Q], feet = 0.0;
+        m->points(y, sys->params, pts);
+        m->points_jacobian(y, sys->params, jac);
+        for (int k = 0; k < w->nfeet_points; ++k)
+            feet += pts[2 * w->feet_point[k]] / w->nfeet_points;
+        const double inner = w->stand_com_gain * (pts[2 * w->com_point] - feet - w->stand_com_offset)
+                             + w->stand_speed_gain * y[w->speed_u];
+        standing = (1.0 - a) * inner;
+        for (int j = 0; j < nq; ++j) {
+            double dfeet = 0.0;
+            for (int k = 0; k < w->nfeet_points; ++k)
+                dfeet += jac[(2 * w->feet_point[k]) * nq + j] / w->nfeet_points;
+            g_stand[j] = (1.0 - a) * w->stand_com_gain * (jac[(2 * w->com_point) * nq + j] - dfeet);
+        }
+        g_stand[w->speed_u] += (1.0 - a) * w->stand_speed_gain;
+        g_stand[ic] -= da * inner;
+    }
+    const double trunk = w->trunk_kp * (p - p_set) + w->trunk_kd * pdot;
+    for (int jt = 0; jt < 6; ++jt) {
+        const int kind = jt % 3, side = jt < 3 ? 0 : 1, q = w->joint_q[jt];
+        const double sg = side == 0 ? 1.0 : -1.0;
+        double g_ref[GS_WALK_MAX_Y], g_dref[GS_WALK_MAX_Y], g_extra[GS_WALK_MAX_Y];
+        double ref = theta[jt], dref = dtheta[jt] * sdot, extra = 0.0;
+        for (int j = 0; j < ld; ++j) {
+            g_ref[j] = 0.0;
+            g_dref[j] = dtheta[jt] * g_sdot[j];
+            g_extra[j] = 0.0;
+        }
+        g_ref[is] += dtheta[jt];
+        g_dref[is] += ddtheta[jt] * sdot;
+        if (kind == 0) {
+            const double free = w->swing_world * (1.0 - share[side]);
+            const double place = w->placement_gain * (v_est - v_target);
+            for (int j = 0; j < ld; ++j) {
+                const double dshare = sg * g_share0[j], dfree = -w->swing_world * dshare;
+                g_ref[j] += dfree * p - dshare * place;
+                g_dref[j] += dfree * pdot;
+                g_extra[j] = -(dshare * trunk + share[side] * g_trunk[j]);
+            }
+            g_ref[w->pitch_q] -= free;
+            g_dref[nq + w->pitch_q] -= free;
+            g_ref[iv] += (1.0 - share[side]) * w->placement_gain;
+            g_ref[ic] -= (1.0 - share[side]) * w->placement_gain * dv_target;
+            ref += free * p + (1.0 - share[side]) * place;
+            dref += free * pdot;
+            extra = -share[side] * trunk;
+        }
+        if (a < 1.0) {
+            const double off = ref - w->stand[kind];
+            for (int j = 0; j < ld; ++j) {
+                g_dref[j] = a * g_dref[j] + a_rate * g_ref[j];
+                g_ref[j] = a * g_ref[j];
+            }
+            g_dref[ic] += da * dref + da_rate * off;
+            g_ref[ic] += da * off;
+            dref = a * dref + a_rate * off;
+            ref = w->stand[kind] + a * off;
+            if (kind == 2 && w->ramp_goal >= 1.0) {
+                const double cc = clamp(c, 0.0, 1.0), dcc = inside(c, 0.0, 1.0) ? 1.0 : 0.0;
+                g_ref[ic] += w->start_lean * M_PI * cos(M_PI * cc) * dcc;
+                g_dref[ic] += w->start_lean * M_PI * (-M_PI * sin(M_PI * cc) * dcc * ramp_rate(w, c)
+                                                      + cos(M_PI * cc) * ramp_slope(w, c));
+                ref += w->start_lean * sin(M_PI * cc);
+                dref += w->start_lean * M_PI * cos(M_PI * cc) * ramp_rate(w, c);
+            }
+        }
+        if (kind == 2) {
+            ref -= standing;
+            for (int j = 0; j < ld; ++j)
+                g_ref[j] -= g_stand[j];
+        }
+        const double t = w->kp[kind] * (ref - y[q]) + w->kd[kind] * (dref - y[nq + q]) + extra;
+        const int free_torque = inside(t, -w->tau_max[kind], w->tau_max[kind]);
+        for (int j = 0; j < ld; ++j)
+            out[jt][j] = free_torque ? w->kp[kind] * g_ref[j] + w->kd[kind] * g_dref[j] + g_extra[j] : 0.0;
+        if (free_torque) {
+            out[jt][q] -= w->kp[kind];
+            out[jt][nq + q] -= w->kd[kind];
+        }
+    }
+    /* The four state rates (controller()). */
+    const double err = a * w->speed_target - v_est;
+    const int held = (lean >= w->pitch_set_max && err * w->speed_igain > 0.0)
+                     || (lean <= w->pitch_set_min && err * w->speed_igain < 0.0);
+    for (int j = 0; j < ld; ++j) {
+        out[6][j] = g_sdot[j];
+        out[7][j] = out[8][j] = out[9][j] = 0.0;
+    }
+    out[7][w->speed_u] += 1.0 / w->speed_tau;
+    out[7][iv] -= 1.0 / w->speed_tau;
+    if (!held) {
+        out[8][iv] = -a;
+        out[8][ic] = da * err + a * w->speed_target * da;
+    }
+    out[9][ic] = ramp_slope(w, c);
+}
+
+int gs_walk_rhs(const gs_walk *w, double t, const double *y, double *ydot)
+{
+    const gs_system *s = &w->system;
+    const gs_model *m = s->model;
+    const int iz = m->nx + s->nz;
+    double inputs[GS_MAX_INPUTS], tau[6], theta[6], dtheta[6], ddtheta[6];
+    gs_system_inputs(s, y, inputs, ydot + m->nx);
+    trajectories(w, y[iz], theta, dtheta, ddtheta);
+    controller(w, y, inputs, theta, dtheta, tau, ydot + iz);
+    for (int j = 0; j < 6; ++j)
+        inputs[w->joint_input[j]] += tau[j];
+    add_push(w, t, inputs);
+    return m->rhs(t, y, inputs, s->params, ydot);
+}
+
+int gs_walk_jacobian(const gs_walk *w, double t, const double *y, const double *ydot, double *J)
+{
+    const gs_system *s = &w->system;
+    const gs_model *m = s->model;
+    const int nq = m->nq, nx = m->nx, iz = nx + s->nz, ny = iz + GS_WALK_NSTATE;
+    double inputs[GS_MAX_INPUTS], zdot[GS_MAX_CONTACTS], dinputs[GS_MAX_INPUTS * GS_WALK_MAX_Y];
+    gs_system_inputs(s, y, inputs, zdot);
+    gs_system_inputs_jacobian(s, y, ny, dinputs, J + (size_t)nx * ny);  /* and the bristle rows */
+    double tau0[6], rate0[GS_WALK_NSTATE], theta[6], dtheta[6], ddtheta[6];
+    double dctl[6 + GS_WALK_NSTATE][GS_WALK_MAX_Y];
+    trajectories(w, y[iz], theta, dtheta, ddtheta);
+    controller(w, y, inputs, theta, dtheta, tau0, rate0);
+    controller_slopes(w, y, inputs, dinputs, ny, theta, dtheta, ddtheta, dctl);
+    for (int j = 0; j < 6; ++j) {
+        inputs[w->joint_input[j]] += tau0[j];
+        double *row = dinputs + (size_t)w->joint_input[j] * ny;
+        for (int i = 0; i < ny; ++i)
+            row[i] += dctl[j][i];
+    }
+    add_push(w, t, inputs);
+    memset(J, 0, sizeof(double) * (size_t)nq * ny);
+    for (int i = 0; i < nq; ++i)
+        J[(size_t)i * ny + nq + i] = 1.0;  /* q' = u */
+    for (int k = 0; k < GS_WALK_NSTATE; ++k)
+        memcpy(J + (size_t)(iz + k) * ny, dctl[6 + k], sizeof(double) * ny);
+    return gs_accel_jacobian(m, s->params, y, inputs, ydot + nq, dinputs, ny, J + (size_t)nq * ny);
 }
 
 int gs_walk_nevents(const gs_walk *w)

@@ -262,8 +262,8 @@ def _walk_once(speed_offset: float) -> tuple[bool, int]:
     return r.fell, r.steps
 
 
-WALK_OURS_RTOLS = (3e-4, 2e-4, 1e-4, 5e-5, 2e-5, 1e-5, 5e-6, 2e-6, 1e-6, 1e-7)
-WALK_PEER_RTOLS = (1e-3, 1e-4, 3e-5, 1e-5, 3e-6, 1e-6, 1e-7, 1e-8)
+WALK_OURS_RTOLS = (3e-4, 2e-4, 1e-4, 7e-5, 5e-5, 3e-5, 2e-5, 1e-5, 5e-6, 2e-6, 1e-6, 1e-7)
+WALK_PEER_RTOLS = (1e-3, 3e-4, 1e-4, 5e-5, 3e-5, 2e-5, 1e-5, 5e-6, 3e-6, 1e-6, 1e-7, 1e-8)  # as dense as ours where the levels fall
 WALK_REFERENCE_RTOL = 1e-9
 WALK_ERROR_LEVELS_MM = (3.0, 1.0, 0.3, 0.1, 0.03, 0.01)  # hip path errors at which the race compares costs
 
@@ -286,19 +286,21 @@ def _walk_errors(walker, Y, ref: dict) -> tuple[float, float]:
     return hip, grf
 
 
-def _walk_peer(walker, y0, t_out, backend: str, rtol: float) -> tuple[np.ndarray, float, dict]:
+def _walk_peer(walker, y0, t_out, backend: str, rtol: float, jacobian: bool = True) -> tuple[np.ndarray, float, dict]:
     """One peer run on the walk's own C right-hand side (controller included) without event
-    restarts: (states at t_out, NaN where it failed; wall s; counts)."""
+    restarts: (states at t_out, NaN where it failed; wall s; counts). jacobian: the peer is given
+    our analytic Jacobian (Walk.jacobian, as the issue asks: the same Jacobian we have), else it
+    takes its own by differences."""
     import time
 
-    rhs = walker.kernel.rhs
+    rhs, jac = walker.kernel.rhs, walker.kernel.jacobian
     Y = np.full((len(t_out), walker.kernel.ny), np.nan)
     if backend == "lsoda":
         from scipy.integrate import solve_ivp
 
         start = time.perf_counter()
         sol = solve_ivp(rhs, (float(t_out[0]), float(t_out[-1])), y0, method="LSODA",
-                        rtol=rtol, atol=rtol / 10, t_eval=t_out)
+                        rtol=rtol, atol=rtol / 10, t_eval=t_out, jac=jac if jacobian else None)
         wall = time.perf_counter() - start
         Y[:sol.y.shape[1]] = sol.y.T
         return Y, wall, {"rhs_evals": int(sol.nfev), "jacobians": int(sol.njev), "ok": sol.status == 0}
@@ -311,7 +313,11 @@ def _walk_peer(walker, y0, t_out, backend: str, rtol: float) -> tuple[np.ndarray
     def f(t, y, yp):
         yp[:] = rhs(t, y)
 
-    solver = CVODE(f, method="BDF", rtol=rtol, atol=rtol / 10, max_num_steps=10_000_000)
+    def jacfn(t, y, yp, JJ):
+        JJ[:, :] = jac(t, y)
+
+    solver = CVODE(f, method="BDF", rtol=rtol, atol=rtol / 10, max_num_steps=10_000_000,
+                   jacfn=jacfn if jacobian else None)
     start = time.perf_counter()
     sol = solver.solve(t_out, y0)
     wall = time.perf_counter() - start
@@ -326,13 +332,18 @@ def walk_time_split(walker, result, simulate_s: float) -> dict:
     share of simulate(), how many of them were finite-difference Jacobian columns, the
     factorizations and rejected steps."""
     st = result.stats
-    rhs_s = walker.kernel.time_rhs(result.states[len(result.states) // 2], repeats=20000)
-    ny = walker.kernel.ny
-    jac_rhs = st["jacobians"] * ny
+    mid = result.states[len(result.states) // 2]
+    rhs_s = walker.kernel.time_rhs(mid, repeats=20000)
+    analytic = walker.settings["integration"]["jacobian"] == "analytic"
+    # A Jacobian by differences is ny right-hand sides (counted in rhs_evals); an analytic one is one call.
+    jac_s = walker.kernel.time_jacobian(mid, repeats=2000) if analytic else walker.kernel.ny * rhs_s
+    jac_rhs = 0 if analytic else st["jacobians"] * walker.kernel.ny
     return {"simulate_s": simulate_s, "integrate_s": float(result.wall_s), "rhs_us": 1e6 * rhs_s,
+            "jacobian": walker.settings["integration"]["jacobian"], "jacobian_us": 1e6 * jac_s,
             "rhs_evals": st["rhs_evals"], "rhs_evals_jacobian": jac_rhs, "steps": st["steps"], "rejected": st["rejected"],
             "jacobians": st["jacobians"], "factorizations": st["factorizations"],
-            "rhs_share_of_simulate": st["rhs_evals"] * rhs_s / simulate_s,
+            "rhs_share_of_simulate": (st["rhs_evals"] - jac_rhs) * rhs_s / simulate_s,
+            "jacobian_share_of_simulate": st["jacobians"] * jac_s / simulate_s,
             "jacobian_share_of_rhs": jac_rhs / max(st["rhs_evals"], 1)}
 
 
@@ -381,6 +392,16 @@ def bench_walk(repeats: int = 5, walks: int = 1000, with_peers: bool = True, pro
     out["walk_error_mm"], out["walk_grf_error_pct_bw"] = _walk_errors(walker, result.states[:n], ref_sig)
     out["reference_tolerance"] = f"rtol {WALK_REFERENCE_RTOL:g}, atol {WALK_REFERENCE_RTOL / 10:g}, a fresh Jacobian every step"
     out["time_split"] = walk_time_split(walker, result, out["walk_s_median"])
+    # The same default walk with the Jacobian by differences (the engine before the analytic one),
+    # timed in this run: the before of the time split.
+    fd = Walker(load_walk_settings(overrides={"integration": {"jacobian": "differences"}}))
+    fd_times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fd_result = fd.simulate(steps=10)
+        fd_times.append(time.perf_counter() - t0)
+    out["walk_s_median_differences"] = float(np.median(fd_times))
+    out["time_split_differences"] = walk_time_split(fd, fd_result, out["walk_s_median_differences"])
     if not with_peers:
         return out
     # The race: one integration over the walk's simulated time, no phase stops, same start.
@@ -400,27 +421,28 @@ def bench_walk(repeats: int = 5, walks: int = 1000, with_peers: bool = True, pro
     say("reference check: CVODE at rtol 1e-10")
     check_Y, _, _ = _walk_peer(walker, y0, t_out, "cvode", 1e-10)
     out["reference_vs_cvode_1e-10_mm"], out["reference_vs_cvode_1e-10_grf_pct_bw"] = _walk_errors(walker, check_Y, ref)
-    for rtol in WALK_OURS_RTOLS:
-        say(f"gaitsim rtol {rtol:g}")
-        walls = []
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            Y, stats = ours(rtol, ig["jacobian_max_age"])
-            walls.append(time.perf_counter() - t0)
-        hip, grf = _walk_errors(walker, Y, ref)
-        runs.append({"backend": "gaitsim", "rtol": rtol, "wall_s": float(np.median(walls)), "hip_error_mm": hip,
-                     "grf_error_pct_bw": grf, "rhs_evals": stats["rhs_evals"], "steps": stats["steps"],
-                     "ok": stats["status"] == 0})
-    for backend in ("lsoda", "cvode"):
-        for rtol in WALK_PEER_RTOLS:
-            say(f"{backend} rtol {rtol:g}")
-            walls = []
-            for _ in range(max(1, min(repeats, 3))):
+    # Every point runs `repeats` times, the points taken in turn (round-robin): a slow spell of a
+    # shared machine then falls on ours and the peers' alike, and each point keeps its median.
+    points = [("gaitsim", r) for r in WALK_OURS_RTOLS] + [(b, r) for b in ("lsoda", "cvode") for r in WALK_PEER_RTOLS]
+    walls, last = {p: [] for p in points}, {}
+    for rep in range(repeats):
+        say(f"the race, round {rep + 1} of {repeats}: ours at {len(WALK_OURS_RTOLS)} tolerances, "
+            f"LSODA and CVODE at {len(WALK_PEER_RTOLS)} each")
+        for backend, rtol in points:
+            if backend == "gaitsim":
+                t0 = time.perf_counter()
+                Y, stats = ours(rtol, ig["jacobian_max_age"])
+                walls[backend, rtol].append(time.perf_counter() - t0)
+                stats = {"rhs_evals": stats["rhs_evals"], "steps": stats["steps"], "ok": stats["status"] == 0}
+            else:
                 Y, wall, stats = _walk_peer(walker, y0, t_out, backend, rtol)
-                walls.append(wall)
-            hip, grf = _walk_errors(walker, Y, ref)
-            runs.append({"backend": backend, "rtol": rtol, "wall_s": float(np.median(walls)), "hip_error_mm": hip,
-                         "grf_error_pct_bw": grf, **stats})
+                walls[backend, rtol].append(wall)
+            last[backend, rtol] = (Y, stats)
+    for backend, rtol in points:
+        Y, stats = last[backend, rtol]
+        hip, grf = _walk_errors(walker, Y, ref)
+        runs.append({"backend": backend, "rtol": rtol, "wall_s": float(np.median(walls[backend, rtol])),
+                     "hip_error_mm": hip, "grf_error_pct_bw": grf, **stats})
     out["runs"] = runs
 
     def cost_at(backend, level):  # the least wall time of a run at least this accurate
@@ -437,7 +459,7 @@ def bench_walk(repeats: int = 5, walks: int = 1000, with_peers: bool = True, pro
         ratios = [lv["ratio"] for lv in levels if lv["ratio"] is not None]
         out[key] = float(min(ratios)) if ratios else None
     out["peers"] = ("scipy LSODA and CVODE (BDF, scikit-sundae 'cvode'), each on the walk's C right-hand side "
-                    "through Python, with its own finite-difference Jacobian (as ours), atol = rtol / 10, "
+                    "and given our analytic Jacobian (Walk.jacobian), both through Python, atol = rtol / 10, "
                     "no event restarts (ours restarts at every contact event)")
     return out
 
@@ -451,9 +473,14 @@ def format_walk(r: dict) -> str:
              f"{r['rhs_evals']} right-hand sides",
              f"  against the same walk at the reference ({r['reference_tolerance']}): hip path within "
              f"{r['walk_error_mm']:.3f} mm, ground reactions within {r['walk_grf_error_pct_bw']:.2f} % BW RMS",
-             f"  time split: right-hand sides {100 * sp['rhs_share_of_simulate']:.0f} % of simulate() "
-             f"({sp['rhs_us']:.2f} us each; {100 * sp['jacobian_share_of_rhs']:.0f} % of them Jacobian columns, "
-             f"{sp['jacobians']} Jacobians), {sp['factorizations']} factorizations, {sp['rejected']} rejected steps",
+             f"  time split: {sp['rhs_evals']} right-hand sides {100 * sp['rhs_share_of_simulate']:.0f} % of simulate() "
+             f"({sp['rhs_us']:.2f} us each), {sp['jacobians']} analytic Jacobians "
+             f"{100 * sp['jacobian_share_of_simulate']:.0f} % ({sp['jacobian_us']:.2f} us each), "
+             f"{sp['factorizations']} factorizations, {sp['rejected']} rejected steps",
+             f"  the same walk with the Jacobian by differences (before): median "
+             f"{1e3 * r['walk_s_median_differences']:.1f} ms ({r['walk_s_median_differences'] / r['walk_s_median']:.2f}x "
+             f"the analytic one's), {r['time_split_differences']['rhs_evals']} right-hand sides "
+             f"({100 * r['time_split_differences']['jacobian_share_of_rhs']:.0f} % of them Jacobian columns)",
              f"{r['walks']} walks on {r['cores']} cores: {r['walks_wall_s']:.1f} s "
              f"(per 1000: {r['thousand_s']:.1f} s; {r['walks_fell']} fell); the seed: about 8 hours with DynaFlexPro"]
     if "runs" in r:

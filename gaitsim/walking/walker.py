@@ -100,6 +100,9 @@ def _check(settings: dict, where: str) -> None:
     for key in ("h_max", "max_wall_s"):
         num("integration", key, nonneg=True)
     num("integration", "jacobian_max_age", positive=True)
+    if settings["integration"]["jacobian"] not in ("analytic", "differences"):
+        raise WalkSettingsError(f"{where}: field 'integration.jacobian' must be \"analytic\" or \"differences\", "
+                                f"got {settings['integration']['jacobian']!r}")
     num("integration", "h_event", nonneg=True)
     for key in ("body_mass_kg", "height_m"):
         num("subject", key, positive=True)
@@ -449,7 +452,8 @@ class Walker:
             Y, stats, (ev_t, ev_i, ev_d) = self.kernel.integrate(
                 t_from, y_from, t_out, rtol=ig["rtol"], atol=ig["atol"], h_max=ig["h_max"],
                 max_wall_s=max(wall_left, 1e-9), terminal=terminal, jacobian_max_age=ig["jacobian_max_age"],
-                h_event=ig["h_event"], phase_stop=stop_at, push=pulse, ramp_goal=goal)
+                h_event=ig["h_event"], phase_stop=stop_at, push=pulse, ramp_goal=goal,
+                analytic_jacobian=ig["jacobian"] == "analytic")
             if stats["status"] == 5:  # the C knows only what was left of the budget: name the budget
                 stats["message"] = (f"wall-time limit ({wall_budget:g} s for the walk) reached at "
                                     f"t = {stats['t_reached']:.3f} s")

@@ -162,6 +162,214 @@ void foot_rigid2_contact_jacobian(const double *x, const double *p, double *jaco
     jacobian[17] = 1;
 }
 
+void foot_rigid2_dynamics_jacobian(const double *x, const double *inputs, const double *accel,
+    const double *p, double *residual_x, double *forcing_inputs)
+{
+    const double foot_angle = x[2];
+    const double foot_angle_rate = x[5];
+    const double g = p[0];
+    const double m_foot = p[1];
+    const double com_x_foot = p[4];
+    const double com_y_foot = p[5];
+    const double heel_x = p[6];
+    const double heel_y = p[7];
+    const double metatarsal_x = p[9];
+    const double metatarsal_y = p[10];
+    const double heel_fx = inputs[0];
+    const double heel_fy = inputs[1];
+    const double metatarsal_fx = inputs[3];
+    const double metatarsal_fy = inputs[4];
+    const double ankle_x_accel = accel[0];
+    const double ankle_y_accel = accel[1];
+    const double foot_angle_accel = accel[2];
+    const double w0 = sin(foot_angle);
+    const double w1 = com_x_foot*w0;
+    const double w2 = (foot_angle_rate*foot_angle_rate);
+    const double w3 = m_foot*w2;
+    const double w4 = cos(foot_angle);
+    const double w5 = com_y_foot*w4;
+    const double w6 = com_x_foot*w4;
+    const double w7 = com_y_foot*w0 - w6;
+    const double w8 = foot_angle_accel*m_foot;
+    const double w9 = 2*foot_angle_rate*m_foot;
+    const double w10 = com_y_foot*w0;
+    const double w11 = -w1 - w5;
+    residual_x[0] = 0;
+    residual_x[1] = 0;
+    residual_x[2] = -w1*w3 - w3*w5 - w7*w8;
+    residual_x[3] = 0;
+    residual_x[4] = 0;
+    residual_x[5] = -w10*w9 + w6*w9;
+    residual_x[6] = 0;
+    residual_x[7] = 0;
+    residual_x[8] = com_x_foot*m_foot*w2*w4 - w10*w3 - w11*w8;
+    residual_x[9] = 0;
+    residual_x[10] = 0;
+    residual_x[11] = w1*w9 + w5*w9;
+    residual_x[12] = 0;
+    residual_x[13] = 0;
+    residual_x[14] = -ankle_x_accel*m_foot*w7 - ankle_y_accel*m_foot*w11 + com_x_foot*g*m_foot*w0 + com_y_foot*g*m_foot*w4 + heel_x*(-heel_fx*w4 - heel_fy*w0) - heel_y*(-heel_fx*w0 + heel_fy*w4) + metatarsal_x*(-metatarsal_fx*w4 - metatarsal_fy*w0) - metatarsal_y*(-metatarsal_fx*w0 + metatarsal_fy*w4);
+    residual_x[15] = 0;
+    residual_x[16] = 0;
+    residual_x[17] = 0;
+    forcing_inputs[0] = 1;
+    forcing_inputs[1] = 0;
+    forcing_inputs[2] = 0;
+    forcing_inputs[3] = 1;
+    forcing_inputs[4] = 0;
+    forcing_inputs[5] = 0;
+    forcing_inputs[6] = 0;
+    forcing_inputs[7] = 1;
+    forcing_inputs[8] = 0;
+    forcing_inputs[9] = 0;
+    forcing_inputs[10] = 1;
+    forcing_inputs[11] = 0;
+    forcing_inputs[12] = -heel_x*w0 - heel_y*w4;
+    forcing_inputs[13] = heel_x*w4 - heel_y*w0;
+    forcing_inputs[14] = 1;
+    forcing_inputs[15] = -metatarsal_x*w0 - metatarsal_y*w4;
+    forcing_inputs[16] = metatarsal_x*w4 - metatarsal_y*w0;
+    forcing_inputs[17] = 1;
+}
+
+void foot_rigid2_contact_kinematics_jacobian(const double *x, const double *p, double *jacobian)
+{
+    const double foot_angle = x[2];
+    const double foot_angle_rate = x[5];
+    const double heel_x = p[6];
+    const double heel_y = p[7];
+    const double metatarsal_x = p[9];
+    const double metatarsal_y = p[10];
+    const double w0 = sin(foot_angle);
+    const double w1 = heel_x*w0;
+    const double w2 = cos(foot_angle);
+    const double w3 = heel_y*w2;
+    const double w4 = -w1 - w3;
+    const double w5 = heel_x*w2;
+    const double w6 = -heel_y*w0 + w5;
+    const double w7 = metatarsal_x*w0;
+    const double w8 = metatarsal_y*w2;
+    const double w9 = -w7 - w8;
+    const double w10 = metatarsal_x*w2;
+    const double w11 = -metatarsal_y*w0 + w10;
+    jacobian[0] = 1;
+    jacobian[1] = 0;
+    jacobian[2] = w4;
+    jacobian[3] = 0;
+    jacobian[4] = 0;
+    jacobian[5] = 0;
+    jacobian[6] = 0;
+    jacobian[7] = 1;
+    jacobian[8] = w6;
+    jacobian[9] = 0;
+    jacobian[10] = 0;
+    jacobian[11] = 0;
+    jacobian[12] = 0;
+    jacobian[13] = 0;
+    jacobian[14] = foot_angle_rate*heel_y*w0 - foot_angle_rate*w5;
+    jacobian[15] = 1;
+    jacobian[16] = 0;
+    jacobian[17] = w4;
+    jacobian[18] = 0;
+    jacobian[19] = 0;
+    jacobian[20] = -foot_angle_rate*w1 - foot_angle_rate*w3;
+    jacobian[21] = 0;
+    jacobian[22] = 1;
+    jacobian[23] = w6;
+    jacobian[24] = 0;
+    jacobian[25] = 0;
+    jacobian[26] = 1;
+    jacobian[27] = 0;
+    jacobian[28] = 0;
+    jacobian[29] = 0;
+    jacobian[30] = 0;
+    jacobian[31] = 0;
+    jacobian[32] = 0;
+    jacobian[33] = 0;
+    jacobian[34] = 0;
+    jacobian[35] = 1;
+    jacobian[36] = 1;
+    jacobian[37] = 0;
+    jacobian[38] = w9;
+    jacobian[39] = 0;
+    jacobian[40] = 0;
+    jacobian[41] = 0;
+    jacobian[42] = 0;
+    jacobian[43] = 1;
+    jacobian[44] = w11;
+    jacobian[45] = 0;
+    jacobian[46] = 0;
+    jacobian[47] = 0;
+    jacobian[48] = 0;
+    jacobian[49] = 0;
+    jacobian[50] = foot_angle_rate*metatarsal_y*w0 - foot_angle_rate*w10;
+    jacobian[51] = 1;
+    jacobian[52] = 0;
+    jacobian[53] = w9;
+    jacobian[54] = 0;
+    jacobian[55] = 0;
+    jacobian[56] = -foot_angle_rate*w7 - foot_angle_rate*w8;
+    jacobian[57] = 0;
+    jacobian[58] = 1;
+    jacobian[59] = w11;
+    jacobian[60] = 0;
+    jacobian[61] = 0;
+    jacobian[62] = 1;
+    jacobian[63] = 0;
+    jacobian[64] = 0;
+    jacobian[65] = 0;
+    jacobian[66] = 0;
+    jacobian[67] = 0;
+    jacobian[68] = 0;
+    jacobian[69] = 0;
+    jacobian[70] = 0;
+    jacobian[71] = 1;
+}
+
+void foot_rigid2_points_jacobian(const double *x, const double *p, double *jacobian)
+{
+    const double foot_angle = x[2];
+    const double l_foot = p[2];
+    const double com_x_foot = p[4];
+    const double com_y_foot = p[5];
+    const double heel_x = p[6];
+    const double heel_y = p[7];
+    const double metatarsal_x = p[9];
+    const double metatarsal_y = p[10];
+    const double w0 = cos(foot_angle);
+    const double w1 = sin(foot_angle);
+    jacobian[0] = 1;
+    jacobian[1] = 0;
+    jacobian[2] = 0;
+    jacobian[3] = 0;
+    jacobian[4] = 1;
+    jacobian[5] = 0;
+    jacobian[6] = 1;
+    jacobian[7] = 0;
+    jacobian[8] = -l_foot*w0;
+    jacobian[9] = 0;
+    jacobian[10] = 1;
+    jacobian[11] = -l_foot*w1;
+    jacobian[12] = 1;
+    jacobian[13] = 0;
+    jacobian[14] = -heel_x*w1 - heel_y*w0;
+    jacobian[15] = 0;
+    jacobian[16] = 1;
+    jacobian[17] = heel_x*w0 - heel_y*w1;
+    jacobian[18] = 1;
+    jacobian[19] = 0;
+    jacobian[20] = -metatarsal_x*w1 - metatarsal_y*w0;
+    jacobian[21] = 0;
+    jacobian[22] = 1;
+    jacobian[23] = metatarsal_x*w0 - metatarsal_y*w1;
+    jacobian[24] = 1;
+    jacobian[25] = 0;
+    jacobian[26] = -com_x_foot*w1 - com_y_foot*w0;
+    jacobian[27] = 0;
+    jacobian[28] = 1;
+    jacobian[29] = com_x_foot*w0 - com_y_foot*w1;
+}
+
 void foot_rigid2_energy(const double *x, const double *p, double *energy)
 {
     const double ankle_y = x[1];
@@ -408,5 +616,6 @@ const char *foot_rigid2_metadata(void)
 const gs_model foot_rigid2_model = {
     GS_MODEL_ABI, "foot_rigid2", FOOT_RIGID2_NQ, FOOT_RIGID2_NX, FOOT_RIGID2_NINPUT, FOOT_RIGID2_NPARAM, FOOT_RIGID2_NCONTACT, FOOT_RIGID2_NPOINT, FOOT_RIGID2_NKIN,
     foot_rigid2_dynamics, foot_rigid2_rhs, foot_rigid2_contact_kinematics, foot_rigid2_contact_jacobian, foot_rigid2_energy, foot_rigid2_points,
-    foot_rigid2_metadata,
+    foot_rigid2_metadata, foot_rigid2_dynamics_jacobian, foot_rigid2_contact_kinematics_jacobian,
+    foot_rigid2_points_jacobian,
 };

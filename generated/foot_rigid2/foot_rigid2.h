@@ -64,6 +64,15 @@ int foot_rigid2_rhs(double t, const double *x, const double *inputs, const doubl
 void foot_rigid2_contact_kinematics(const double *x, const double *p, double *kinematics);
 /* Per contact, 3 rows of FOOT_RIGID2_NQ (x, y, rotation): [vx, vy, omega] = J u. */
 void foot_rigid2_contact_jacobian(const double *x, const double *p, double *jacobian);
+/* The analytic Jacobian's pieces: d(f - M a)/dx (NQ x NX, row-major) at fixed accelerations a and
+   inputs, and df/d inputs (NQ x NINPUT); then du'/dx = M^-1 (residual_x + forcing_inputs d inputs/dx)
+   at a = u'. */
+void foot_rigid2_dynamics_jacobian(const double *x, const double *inputs, const double *accel,
+    const double *p, double *residual_x, double *forcing_inputs);
+/* d(contact kinematics)/dx: FOOT_RIGID2_NCONTACT * FOOT_RIGID2_NKIN rows of FOOT_RIGID2_NX, in contact_kinematics' order. */
+void foot_rigid2_contact_kinematics_jacobian(const double *x, const double *p, double *jacobian);
+/* d(points)/dq: 2 * FOOT_RIGID2_NPOINT rows (x, y per point) of FOOT_RIGID2_NQ. */
+void foot_rigid2_points_jacobian(const double *x, const double *p, double *jacobian);
 /* Kinetic and potential (gravity, zero at y = 0) energy. */
 void foot_rigid2_energy(const double *x, const double *p, double *energy);
 /* Named points (joints, contact centres, whole-body COM) as x, y pairs; uses coordinates only. */

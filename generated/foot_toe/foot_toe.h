@@ -83,6 +83,15 @@ int foot_toe_rhs(double t, const double *x, const double *inputs, const double *
 void foot_toe_contact_kinematics(const double *x, const double *p, double *kinematics);
 /* Per contact, 3 rows of FOOT_TOE_NQ (x, y, rotation): [vx, vy, omega] = J u. */
 void foot_toe_contact_jacobian(const double *x, const double *p, double *jacobian);
+/* The analytic Jacobian's pieces: d(f - M a)/dx (NQ x NX, row-major) at fixed accelerations a and
+   inputs, and df/d inputs (NQ x NINPUT); then du'/dx = M^-1 (residual_x + forcing_inputs d inputs/dx)
+   at a = u'. */
+void foot_toe_dynamics_jacobian(const double *x, const double *inputs, const double *accel,
+    const double *p, double *residual_x, double *forcing_inputs);
+/* d(contact kinematics)/dx: FOOT_TOE_NCONTACT * FOOT_TOE_NKIN rows of FOOT_TOE_NX, in contact_kinematics' order. */
+void foot_toe_contact_kinematics_jacobian(const double *x, const double *p, double *jacobian);
+/* d(points)/dq: 2 * FOOT_TOE_NPOINT rows (x, y per point) of FOOT_TOE_NQ. */
+void foot_toe_points_jacobian(const double *x, const double *p, double *jacobian);
 /* Kinetic and potential (gravity, zero at y = 0) energy. */
 void foot_toe_energy(const double *x, const double *p, double *energy);
 /* Named points (joints, contact centres, whole-body COM) as x, y pairs; uses coordinates only. */

@@ -134,6 +134,15 @@ int gait2d_rhs(double t, const double *x, const double *inputs, const double *p,
 void gait2d_contact_kinematics(const double *x, const double *p, double *kinematics);
 /* Per contact, 3 rows of GAIT2D_NQ (x, y, rotation): [vx, vy, omega] = J u. */
 void gait2d_contact_jacobian(const double *x, const double *p, double *jacobian);
+/* The analytic Jacobian's pieces: d(f - M a)/dx (NQ x NX, row-major) at fixed accelerations a and
+   inputs, and df/d inputs (NQ x NINPUT); then du'/dx = M^-1 (residual_x + forcing_inputs d inputs/dx)
+   at a = u'. */
+void gait2d_dynamics_jacobian(const double *x, const double *inputs, const double *accel,
+    const double *p, double *residual_x, double *forcing_inputs);
+/* d(contact kinematics)/dx: GAIT2D_NCONTACT * GAIT2D_NKIN rows of GAIT2D_NX, in contact_kinematics' order. */
+void gait2d_contact_kinematics_jacobian(const double *x, const double *p, double *jacobian);
+/* d(points)/dq: 2 * GAIT2D_NPOINT rows (x, y per point) of GAIT2D_NQ. */
+void gait2d_points_jacobian(const double *x, const double *p, double *jacobian);
 /* Kinetic and potential (gravity, zero at y = 0) energy. */
 void gait2d_energy(const double *x, const double *p, double *energy);
 /* Named points (joints, contact centres, whole-body COM) as x, y pairs; uses coordinates only. */
