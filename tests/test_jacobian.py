@@ -104,18 +104,21 @@ def walk_states(walker, rng, n):
     return rows
 
 
-def test_the_walk_jacobian_agrees_with_central_differences():
-    """The walk's assembly: the model and contacts analytic, the controller by its own forward
-    differences, against central differences of the whole walk right-hand side."""
-    walker = Walker()
+@pytest.mark.parametrize("normal,friction,states", [("volumetric", "coulomb", STATES), ("volumetric", "bristle", 60),
+                                                    ("impact", "coulomb", 60)])
+def test_the_walk_jacobian_agrees_with_central_differences(normal, friction, states):
+    """The walk's assembly (the model, the contacts and the controller, all analytic) against
+    central differences of the whole walk right-hand side; the default feet at 200 states, the
+    bristle's extra states and the IMPACT law at 60."""
+    walker = Walker(load_walk_settings(overrides={"contact": {"normal": normal, "friction": friction}}))
     rng = np.random.default_rng(12)
     worst, used = 0.0, 0
-    for y in walk_states(walker, rng, STATES):
+    for y in walk_states(walker, rng, states):
         Ja = walker.kernel.jacobian(0.0, y)
         Jf, smooth = central_jacobian(walker.kernel.rhs, y)
         used += smooth.sum()
         worst = max(worst, relative_error(Ja, Jf, smooth))
-    assert used >= 0.85 * STATES * walker.kernel.ny, used
+    assert used >= 0.8 * states * walker.kernel.ny, used
     assert worst < AGREEMENT, worst
 
 

@@ -126,3 +126,21 @@ def test_the_strongest_pydy_peer_integrates_the_same_drop(tmp_path):
     assert ours["heel_r_force"].max() > 100.0  # the heel did land in the window
     for key in ours:
         assert relative_error(theirs[key], ours[key]) < 1e-5, key
+
+
+def test_the_walk_bench_splits_the_time_before_and_after_the_analytic_jacobian():
+    """gaitsim bench walk without its race (four walks on the pool, one repeat; about 10 s): the
+    default walk's split counts no Jacobian columns among its right-hand sides, the same walk with
+    its Jacobian by differences (the before) counts 22 per Jacobian, and both take the same steps
+    within a few percent."""
+    from gaitsim.studies.bench import bench_walk, format_walk
+
+    r = bench_walk(repeats=1, walks=4, with_peers=False, progress=False)
+    now, before = r["time_split"], r["time_split_differences"]
+    assert now["jacobian"] == "analytic" and before["jacobian"] == "differences"
+    assert now["rhs_evals_jacobian"] == 0 and now["jacobian_us"] > 0
+    assert before["rhs_evals_jacobian"] == before["jacobians"] * 22
+    assert now["rhs_evals"] < 0.5 * before["rhs_evals"]
+    assert abs(now["steps"] - before["steps"]) <= 0.05 * before["steps"]
+    assert r["walk_error_mm"] < 1.0 and r["walks_fell"] == 0
+    assert "by differences (before)" in format_walk(r)

@@ -113,9 +113,9 @@ void gs_walk_control(const gs_walk *w, const double *y, const double *inputs, do
 void gs_walk_control_at(const gs_walk *w, const double *y, double *tau, double *phase_rate, double *pitch_set);
 /* y' for y = [x, z, s, v_est, E, c]; returns 0 or the model's status. */
 int gs_walk_rhs(const gs_walk *w, double t, const double *y, double *ydot);
-/* dy'/dy (ny x ny, row-major) at y with y' = ydot: the model, contact kinematics and contact laws
- * analytic, the controller by forward differences of its own small function. Returns 0 or the
- * model's status. */
+/* dy'/dy (ny x ny, row-major) at y with y' = ydot, all analytic: the model and contact kinematics
+ * (generated), the contact laws (contact.c) and the controller (walk.c, controller_slopes). Returns
+ * 0 or the model's status. */
 int gs_walk_jacobian(const gs_walk *w, double t, const double *y, const double *ydot, double *J);
 /* Events, in this order: per contact its clearance (touchdown falling, lift-off rising), then the
  * fall margins: hip height above hip_min, pitch_limit - |p|, the height of each watched point; last

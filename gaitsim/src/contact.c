@@ -509,7 +509,7 @@ void gs_system_inputs_jacobian(const gs_system *s, const double *y, int ld, doub
 {
     const gs_model *m = s->model;
     const int nq = m->nq, nx = m->nx;
-    double kin[GS_MAX_CONTACTS * 6], dkin[GS_MAX_CONTACTS * 6 * 2 * GS_MAX_Q];
+    double kin[GS_MAX_CONTACTS * 6], dkin[m->ncontact * m->nkin * nx + 1];  /* sized to the model: small stack frames */
     memset(dinputs, 0, sizeof(double) * (size_t)m->ninput * ld);
     if (s->nz > 0)
         memset(dzdot, 0, sizeof(double) * (size_t)s->nz * ld);
@@ -550,7 +550,7 @@ int gs_accel_jacobian(const gs_model *m, const double *params, const double *y, 
                       const double *accel, const double *dinputs, int ld, double *rows)
 {
     const int nq = m->nq, nx = m->nx, ni = m->ninput;
-    double mass[GS_MAX_Q * GS_MAX_Q], forcing[GS_MAX_Q], rx[GS_MAX_Q * 2 * GS_MAX_Q], fin[GS_MAX_Q * GS_MAX_INPUTS];
+    double mass[GS_MAX_Q * GS_MAX_Q], forcing[GS_MAX_Q], rx[nq * nx], fin[nq * ni];
     m->dynamics(y, inputs, params, mass, forcing);
     m->dynamics_jacobian(y, inputs, accel, params, rx, fin);
     int moving[GS_MAX_INPUTS];  /* inputs that change with y (an unloaded contact's do not) */
@@ -608,7 +608,7 @@ int gs_system_jacobian(const gs_system *s, double t, const double *y, const doub
     (void)t;
     const gs_model *m = s->model;
     const int nq = m->nq, nx = m->nx, ny = nx + s->nz;
-    double inputs[GS_MAX_INPUTS], zdot[GS_MAX_CONTACTS], dinputs[GS_MAX_INPUTS * (2 * GS_MAX_Q + GS_MAX_CONTACTS)];
+    double inputs[GS_MAX_INPUTS], zdot[GS_MAX_CONTACTS], dinputs[m->ninput * ny];
     gs_system_inputs(s, y, inputs, zdot);
     gs_system_inputs_jacobian(s, y, ny, dinputs, J + (size_t)nx * ny);
     memset(J, 0, sizeof(double) * (size_t)nq * ny);

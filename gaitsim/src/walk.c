@@ -297,7 +297,7 @@ static void controller_slopes(const gs_walk *w, const double *y, const double *i
     sdot *= floor_share;
     double standing = 0.0;
     if (a < 1.0 && w->com_point >= 0 && w->nfeet_points > 0) {
-        double pts[2 * 64], jac[2 * 64 * GS_MAX_Q], feet = 0.0;
+        double pts[2 * 64], jac[2 * m->npoint * nq], feet = 0.0;
         m->points(y, sys->params, pts);
         m->points_jacobian(y, sys->params, jac);
         for (int k = 0; k < w->nfeet_points; ++k)
@@ -414,7 +414,7 @@ int gs_walk_jacobian(const gs_walk *w, double t, const double *y, const double *
     const gs_system *s = &w->system;
     const gs_model *m = s->model;
     const int nq = m->nq, nx = m->nx, iz = nx + s->nz, ny = iz + GS_WALK_NSTATE;
-    double inputs[GS_MAX_INPUTS], zdot[GS_MAX_CONTACTS], dinputs[GS_MAX_INPUTS * GS_WALK_MAX_Y];
+    double inputs[GS_MAX_INPUTS], zdot[GS_MAX_CONTACTS], dinputs[m->ninput * ny];  /* sized to the model */
     gs_system_inputs(s, y, inputs, zdot);
     gs_system_inputs_jacobian(s, y, ny, dinputs, J + (size_t)nx * ny);  /* and the bristle rows */
     double tau0[6], rate0[GS_WALK_NSTATE], theta[6], dtheta[6], ddtheta[6];
