@@ -2,7 +2,8 @@
  *
  * It knows nothing of biomechanics (the SUNDIALS way): a right-hand side, optional event
  * functions, output times. Linearly implicit Rosenbrock-W methods need no Newton iteration: each
- * stage is one solve with (I/(h gamma) - J), J a finite-difference Jacobian, LU-factored densely.
+ * stage is one solve with (I/(h gamma) - J), LU-factored densely; J is the system's own (analytic:
+ * gs_options.jacobian) or taken by forward differences.
  * The W-method (Rang & Angermann 2005, ROS34PW2) keeps its order with an approximate Jacobian, so
  * J is reused across steps and only refactored when h changes. Dense output is cubic Hermite (in
  * the positions, with second_order; see gs_options);

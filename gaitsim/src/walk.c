@@ -66,8 +66,8 @@ static double amplitude(const gs_walk *w, double c, double *a_rate)
     return cc * cc * (3.0 - 2.0 * cc);
 }
 
-/* Each joint's Fourier target theta and d theta / ds at its leg's phase (the right leg at s, the
- * left half a cycle on): all that the controller needs of the phase's harmonics. */
+/* Each joint's Fourier target theta, d theta / ds and d2 theta / ds2 at its leg's phase (the right
+ * leg at s, the left half a cycle on): all that the controller and its slopes need of the phase. */
 static void trajectories(const gs_walk *w, double s, double *theta, double *dtheta, double *ddtheta)
 {
     double sn[2][GS_WALK_HARMONICS], cs[2][GS_WALK_HARMONICS];
@@ -203,11 +203,7 @@ static void controller(const gs_walk *w, const double *y, const double *inputs, 
     rates[3] = ramp_rate(w, y[iz + 3]);
 }
 
-/* The controller's slopes, analytic: controller()'s torques and state rates differentiated by y
- * (ld entries), the loads through dinputs (d inputs/dy, ninput rows of ld). Each line follows a
- * line of control_along() and controller() (the walk Jacobian's test holds them to central
- * differences of the right-hand side); a clamp at its limit has slope 0. */
-static int inside(double v, double lo, double hi)
+static int inside(double v, double lo, double hi)  /* a clamp passes slopes only strictly inside */
 {
     return v > lo && v < hi;
 }
@@ -218,6 +214,10 @@ static double ramp_slope(const gs_walk *w, double c)  /* d ramp_rate / dc */
     return (gap != 0.0 && fabs(gap / 0.02) < 1.0) ? -1.0 / (0.02 * w->ramp_s) : 0.0;
 }
 
+/* The controller's slopes, analytic: controller()'s torques and state rates differentiated by y
+ * (ld entries), the loads through dinputs (d inputs/dy, ninput rows of ld). Each line follows a
+ * line of control_along() and controller() (the walk Jacobian's test holds them to central
+ * differences of the right-hand side); a clamp at its limit has slope 0. */
 static void controller_slopes(const gs_walk *w, const double *y, const double *inputs, const double *dinputs,
                               int ld, const double *theta, const double *dtheta, const double *ddtheta,
                               double out[6 + GS_WALK_NSTATE][GS_WALK_MAX_Y])
