@@ -502,6 +502,21 @@ cdef int _jac(void *ctx, double t, const double *y, const double *f, double *J) 
     return gs_system_jacobian(<const gs_system *> ctx, t, y, f, J)
 
 
+cdef _jacobian_matrix(gs_jac_fn jac, void *ctx, double t, y, f):
+    """The Jacobian the integrator's callback `jac` gives at y (whose y' is f), as a new array."""
+    cdef Py_ssize_t n = y.shape[0]
+    J = np.empty((n, n))
+    cdef const double[::1] yv = y
+    cdef const double[::1] fv = f
+    cdef double[:, ::1] jv = J
+    cdef int status
+    with nogil:
+        status = jac(ctx, t, &yv[0], &fv[0], &jv[0, 0])
+    if status:
+        raise ArithmeticError(f"mass matrix not positive definite (pivot {status})")
+    return J
+
+
 cdef void _clearance(void *ctx, double t, const double *y, double *g) noexcept nogil:
     gs_system_clearance(<const gs_system *> ctx, y, g)
 
@@ -615,17 +630,7 @@ cdef class System:
         """dy'/dy (ny, ny) at y, as the integrator takes it (analytic_jacobian=True): the model,
         the contact kinematics and the contact laws differentiated analytically."""
         ya = self._y(y)
-        f = self.rhs(t, ya)
-        J = np.empty((self.ny, self.ny))
-        cdef const double[::1] yv = ya
-        cdef const double[::1] fv = f
-        cdef double[:, ::1] jv = J
-        cdef int status
-        with nogil:
-            status = gs_system_jacobian(&self.s, t, &yv[0], &fv[0], &jv[0, 0])
-        if status:
-            raise ArithmeticError(f"mass matrix not positive definite (pivot {status})")
-        return J
+        return _jacobian_matrix(_jac, &self.s, t, ya, self.rhs(t, ya))
 
     def contact_outputs(self, Y):
         """(n, ncontact, 8) for states Y (n, ny): penetration, its rate, normal and tangential
@@ -972,15 +977,7 @@ cdef class Walk:
     def jacobian(self, double t, y):
         """dy'/dy (ny, ny) at y, as the integrator takes it (analytic_jacobian=True)."""
         ya = self._y(y)
-        f = self.rhs(t, ya)
-        J = np.empty((self.ny, self.ny))
-        cdef const double[::1] yv = ya
-        cdef const double[::1] fv = f
-        cdef double[:, ::1] jv = J
-        cdef int status = gs_walk_jacobian(&self.w, t, &yv[0], &fv[0], &jv[0, 0])
-        if status:
-            raise ArithmeticError(f"mass matrix not positive definite (pivot {status})")
-        return J
+        return _jacobian_matrix(_walk_jac, &self.w, t, ya, self.rhs(t, ya))
 
     def time_jacobian(self, y, long repeats=2000):
         """Mean wall time (s) of one analytic walk Jacobian in a C loop."""

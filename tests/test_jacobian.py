@@ -9,7 +9,7 @@ from gaitsim.core.model import load_model
 from gaitsim.walking.walker import Walker, load_walk_settings
 
 STATES = 200
-AGREEMENT = 1e-6  # relative to the row's largest entry (a row is one state's rate)
+AGREEMENT = 1e-6  # relative to the column's largest entry (relative_error)
 
 
 def central_jacobian(rhs, y, rel=1e-4):

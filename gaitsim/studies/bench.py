@@ -328,9 +328,10 @@ def _walk_peer(walker, y0, t_out, backend: str, rtol: float, jacobian: bool = Tr
 
 def walk_time_split(walker, result, simulate_s: float) -> dict:
     """Where a walk (`result`, whose simulate() took simulate_s) spends its time, from the
-    integrator's counts and the C timing of one right-hand side at mid-walk: the right-hand sides'
-    share of simulate(), how many of them were finite-difference Jacobian columns, the
-    factorizations and rejected steps."""
+    integrator's counts and the C timings of one right-hand side and one Jacobian at mid-walk: the
+    right-hand sides' and the Jacobians' shares of simulate(), how many right-hand sides were
+    finite-difference Jacobian columns (none with the analytic Jacobian), the factorizations and
+    rejected steps."""
     st = result.stats
     mid = result.states[len(result.states) // 2]
     rhs_s = walker.kernel.time_rhs(mid, repeats=20000)
