@@ -184,8 +184,12 @@ def test_the_generator_refuses_an_effect_the_base_refit_takes_up(monkeypatch):
     """The same damping asymmetry, checked as the generator checks every case: the base refitted
     to it leaves less than the detectability threshold after the refit, so no such case is made."""
     monkeypatch.setattr(synth, "REFIT_DRAWS", 1)
+    # On csu2, whose truth comes out the same whatever the BLAS, the refit leaves 0.10 % BW and
+    # 0.73 mm of the 9.9x asymmetry drawn (measured on two OpenBLAS kernels), well below 2 mm. csu1's
+    # truth stops in a valley that hangs on the BLAS (synth.make_truth): the same seed leaves 1.80 mm
+    # on one truth and 2.7 mm on another, a refusal by 0.2 mm or none.
     with pytest.raises(synth.Undetectable, match="taken up by the base's refit") as refused:
-        synth.effect_case("damping_asymmetry", "csu1", 1)
+        synth.effect_case("damping_asymmetry", "csu2", 1)
     assert "absorbed" in str(refused.value)
 
 

@@ -73,6 +73,16 @@ def validate_settings(settings: dict, where: str = "contact settings") -> None:
         raise ContactSettingsError(f"{where}: [bristle]: field 'beta' must lie strictly between 0 and 1")
 
 
+def _copy_tables(settings):
+    """A copy of {table: {field: value}} settings that the caller's later edits cannot reach: what
+    copy.deepcopy gives, at a tenth of its cost for tables of numbers (a foot fit builds a system
+    per physics column of its Jacobian, thousands per diagnosis). Anything else is deep-copied."""
+    if not isinstance(settings, dict):
+        return copy.deepcopy(settings)
+    return {t: ({k: v if isinstance(v, (int, float)) else copy.deepcopy(v) for k, v in fields.items()}
+                if isinstance(fields, dict) else copy.deepcopy(fields)) for t, fields in settings.items()}
+
+
 class ContactSystem:
     """The model with contact laws on every sphere and passive joints; y = [x, z].
 
@@ -90,7 +100,7 @@ class ContactSystem:
         if friction not in FRICTION_LAWS:
             raise ValueError(f"friction law must be one of {FRICTION_LAWS}, got {friction!r}")
         self.model, self.normal, self.friction = model, normal, friction
-        self.settings = copy.deepcopy(settings if settings is not None else load_settings())
+        self.settings = _copy_tables(settings if settings is not None else load_settings())
         validate_settings(self.settings)
         self.params = _sim.state_vector("params", params, model.param_names, "parameters").copy()
         p = dict(zip(model.param_names, self.params))
@@ -99,7 +109,7 @@ class ContactSystem:
                                             and all(isinstance(v, dict) for v in per_contact.values())):
             raise ValueError(f"per_contact must be {{contact name: {{law field: value}}}}, got {per_contact!r:.80}")
         for c, fields in (per_contact or {}).items():  # one sphere's values meet the same rules as everyone's
-            own = copy.deepcopy(self.settings)
+            own = _copy_tables(self.settings)
             for table in (normal, friction):
                 own.get(table, {}).update({k: v for k, v in fields.items() if k in own.get(table, {})})
             validate_settings(own, f"per_contact[{c!r}]")

@@ -53,6 +53,7 @@ from scipy.optimize import least_squares
 from ..core.datafolder import parse_float
 from .chain import MeasurementChain
 from .fit import STATIC_EXCESS, TOE_JOINT, G, DrivenFoot, FootParameters
+from .gram_svd import gram_svd
 from .recording import FootRecording, RecordingError
 
 HEAD = 3  # a stance's local unknowns start with the Fx and Fy zero offsets and the belt velocity error
@@ -536,13 +537,32 @@ class StanceModel:
     def through_plate(self, g: np.ndarray, lag_s: float | None = None) -> np.ndarray:
         """Fine-grid forces as the plate records them: filtered, at the recording's times, and (with
         a lag) the force of lag_s earlier, interpolated linearly between fine samples."""
-        f = self.ch.filter_forces(g, axis=0) if self.d.chain is not None else g
         if not lag_s:
-            return f[self.iout]
-        at = np.clip(self.iout - lag_s * self.ch.plate_rate_hz, 0, len(f) - 1)
-        i0 = np.minimum(np.floor(at).astype(int), len(f) - 2)
-        w = (at - i0).reshape((-1,) + (1,) * (f.ndim - 1))
-        return f[i0] * (1 - w) + f[i0 + 1] * w
+            i0, w = self.iout, None
+        else:
+            at = np.clip(self.iout - lag_s * self.ch.plate_rate_hz, 0, len(self.tf) - 1)
+            i0 = np.minimum(np.floor(at).astype(int), len(self.tf) - 2)
+            w = at - i0
+        if self.d.chain is None:
+            if w is None:
+                return g[i0]
+            w = w.reshape((-1,) + (1,) * (g.ndim - 1))
+            return g[i0] * (1 - w) + g[i0 + 1] * w
+        rows = self.plate_filter[i0] if w is None else (
+            self.plate_filter[i0] * (1 - w)[:, None] + self.plate_filter[i0 + 1] * w[:, None])
+        return (rows @ g.reshape(len(g), -1)).reshape((len(i0),) + g.shape[1:])
+
+    @property
+    def plate_filter(self) -> np.ndarray:
+        """The lab's zero-lag force filter over this stance's fine grid as a matrix F: F g is
+        filter_forces(g) to rounding (filtfilt, its odd padding and initial conditions included, is
+        linear in g). The Jacobian's columns pass the filter at every iteration; as the rows of F at
+        the recorded samples that is one matrix product, not two filter passes over every fine
+        sample of which one in five is kept (1000 Hz plate, 200 Hz record): 21 % of a diagnosis's
+        time before (measured, 34 of 161 s)."""
+        if getattr(self, "_plate_filter", None) is None:
+            self._plate_filter = self.ch.filter_forces(np.eye(len(self.tf)), axis=0)
+        return self._plate_filter
 
     def signals(self, ph: Physics, local: np.ndarray, system=None):
         """Model signals at the recording's times (Fx, Fy with offsets, moment about the plate's
@@ -742,8 +762,9 @@ def local_fit(models: list[StanceModel], opt: EIVOptions, start: Physics, locals
         return lambda z: np.nan_to_num(f(z), nan=1e6, posinf=1e6, neginf=-1e6)
 
     try:
-        sol = least_squares(finite(fun), z0, jac=finite(jac), bounds=(lower, upper), method="trf", x_scale="jac",
-                            max_nfev=opt.max_nfev, ftol=opt.ftol)
+        with gram_svd():
+            sol = least_squares(finite(fun), z0, jac=finite(jac), bounds=(lower, upper), method="trf",
+                                x_scale="jac", max_nfev=opt.max_nfev, ftol=opt.ftol)
     except np.linalg.LinAlgError:
         # the dense SVD of a badly scaled step failed to converge: the iterative solver has no SVD
         sol = least_squares(finite(fun), z0, jac=finite(jac), bounds=(lower, upper), method="trf", x_scale="jac",
