@@ -210,3 +210,24 @@ def test_validate_foot_says_which_models_the_estimated_fit_takes(null_case, tmp_
     assert main(["validate-foot", str(tmp_path), "--models", "foot_rigid3"]) == 2
     err = capsys.readouterr().err
     assert "fits foot_rigid2 and foot_toe" in err and "--kinematics prescribed for foot_rigid3" in err
+
+
+@needs_data
+def test_the_plate_filter_as_a_matrix_is_the_labs_filter():
+    """through_plate filters the fine grid's forces with the lab's zero-lag filter as a matrix: the same
+    as filtfilt on the forces to rounding, with and without a plate lag (SYNTHETIC stance)."""
+    from gaitsim.foot import eiv, synth
+
+    rec, _ = synth.null_case("csu1", 3)
+    m = eiv.StanceModel(eiv.StanceData.from_recording(rec), eiv.EIVOptions())
+    rng = np.random.default_rng(0)
+    g = rng.standard_normal((len(m.tf), 3, 5)).cumsum(axis=0)  # smooth-ish, like forces
+    filtered = m.ch.filter_forces(g, axis=0)
+    assert np.allclose(m.through_plate(g), filtered[m.iout], rtol=0, atol=1e-10 * np.abs(filtered).max())
+    lag = 0.0123
+    at = np.clip(m.iout - lag * m.ch.plate_rate_hz, 0, len(m.tf) - 1)
+    i0 = np.minimum(np.floor(at).astype(int), len(m.tf) - 2)
+    w = (at - i0)[:, None, None]
+    expected = filtered[i0] * (1 - w) + filtered[i0 + 1] * w
+    assert np.allclose(m.through_plate(g, lag), expected, rtol=0, atol=1e-10 * np.abs(filtered).max())
+    assert m.through_plate(g[:, 0, 0], lag).shape == (len(m.iout),)

@@ -53,7 +53,6 @@ from scipy.optimize import least_squares
 from ..core.datafolder import parse_float
 from .chain import MeasurementChain
 from .fit import STATIC_EXCESS, TOE_JOINT, G, DrivenFoot, FootParameters
-from .gram_svd import gram_svd
 from .recording import FootRecording, RecordingError
 
 HEAD = 3  # a stance's local unknowns start with the Fx and Fy zero offsets and the belt velocity error
@@ -762,9 +761,8 @@ def local_fit(models: list[StanceModel], opt: EIVOptions, start: Physics, locals
         return lambda z: np.nan_to_num(f(z), nan=1e6, posinf=1e6, neginf=-1e6)
 
     try:
-        with gram_svd():
-            sol = least_squares(finite(fun), z0, jac=finite(jac), bounds=(lower, upper), method="trf",
-                                x_scale="jac", max_nfev=opt.max_nfev, ftol=opt.ftol)
+        sol = least_squares(finite(fun), z0, jac=finite(jac), bounds=(lower, upper), method="trf", x_scale="jac",
+                            max_nfev=opt.max_nfev, ftol=opt.ftol)
     except np.linalg.LinAlgError:
         # the dense SVD of a badly scaled step failed to converge: the iterative solver has no SVD
         sol = least_squares(finite(fun), z0, jac=finite(jac), bounds=(lower, upper), method="trf", x_scale="jac",

@@ -30,7 +30,6 @@ from . import eiv
 from .chain import MeasurementChain
 from .datasets import _foot_angle, _stances, foot_fixed_point, foot_local, load_csu_treadmill, load_winter_appendix_a
 from .fit import G
-from .gram_svd import scipy_svd
 from .recording import FootRecording
 
 # Markers in the foot frame (its x-axis is the heel-to-metatarsal marker line, its origin the
@@ -164,8 +163,7 @@ def make_truth(path: RealPath, k_heel: float = 2.5e8, k_meta: float = 6e8, dampi
     # (kernel and thread count). Measured on csu1: the heel 2 mm behind the ankle, 1.48 % BW of
     # normal force from the real stance, or pinned at its bound 20 mm ahead, 2.32 % BW. Starts moved
     # along the foot did not settle it (every start also unconverged, each machine its own ranking).
-    with scipy_svd():  # the same truths as before the fits took their SVDs through J^T J
-        res = eiv.staged_fit([m], start, opt)
+    res = eiv.staged_fit([m], start, opt)
     states = m.states(res.locals[0])
     if res.physics.toes:
         # The fit holds the toe's balance only to its residual's scale (eiv.TOE_BALANCE_SIGMA_NM); the
