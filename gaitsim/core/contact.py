@@ -75,8 +75,9 @@ def validate_settings(settings: dict, where: str = "contact settings") -> None:
 
 def _copy_tables(settings):
     """A copy of {table: {field: value}} settings that the caller's later edits cannot reach: what
-    copy.deepcopy gives, at a tenth of its cost for tables of numbers (a foot fit builds a system
-    per physics column of its Jacobian, thousands per diagnosis). Anything else is deep-copied."""
+    copy.deepcopy gives, at a fifth of its cost for tables of numbers (8 against 40 us for the
+    defaults; a foot fit builds a system per physics column of its Jacobian, over 10 000 per
+    diagnosis). Anything else is deep-copied."""
     if not isinstance(settings, dict):
         return copy.deepcopy(settings)
     return {t: ({k: v if isinstance(v, (int, float)) else copy.deepcopy(v) for k, v in fields.items()}

@@ -557,8 +557,8 @@ class StanceModel:
         filter_forces(g) to rounding (filtfilt, its odd padding and initial conditions included, is
         linear in g). The Jacobian's columns pass the filter at every iteration; as the rows of F at
         the recorded samples that is one matrix product, not two filter passes over every fine
-        sample of which one in five is kept (1000 Hz plate, 200 Hz record): 21 % of a diagnosis's
-        time before (measured, 34 of 161 s)."""
+        sample of which one in five is kept (1000 Hz plate, 200 Hz record). Measured under cProfile
+        on one diagnosis: 34.9 s of 161 in the filter before, 14.4 s in the product after."""
         if getattr(self, "_plate_filter", None) is None:
             self._plate_filter = self.ch.filter_forces(np.eye(len(self.tf)), axis=0)
         return self._plate_filter
