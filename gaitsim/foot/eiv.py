@@ -45,6 +45,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 
 import numpy as np
 from scipy.interpolate import BSpline, CubicSpline
@@ -537,21 +538,21 @@ class StanceModel:
         """Fine-grid forces as the plate records them: filtered, at the recording's times, and (with
         a lag) the force of lag_s earlier, interpolated linearly between fine samples."""
         if not lag_s:
-            i0, w = self.iout, None
+            def at_record(a):
+                return a[self.iout]
         else:
             at = np.clip(self.iout - lag_s * self.ch.plate_rate_hz, 0, len(self.tf) - 1)
             i0 = np.minimum(np.floor(at).astype(int), len(self.tf) - 2)
-            w = at - i0
-        if self.d.chain is None:
-            if w is None:
-                return g[i0]
-            w = w.reshape((-1,) + (1,) * (g.ndim - 1))
-            return g[i0] * (1 - w) + g[i0 + 1] * w
-        rows = self.plate_filter[i0] if w is None else (
-            self.plate_filter[i0] * (1 - w)[:, None] + self.plate_filter[i0 + 1] * w[:, None])
-        return (rows @ g.reshape(len(g), -1)).reshape((len(i0),) + g.shape[1:])
 
-    @property
+            def at_record(a):  # rows of a (fine samples first) interpolated at the lagged times
+                w = (at - i0).reshape((-1,) + (1,) * (a.ndim - 1))
+                return a[i0] * (1 - w) + a[i0 + 1] * w
+        if self.d.chain is None:
+            return at_record(g)
+        rows = at_record(self.plate_filter)
+        return (rows @ g.reshape(len(g), -1)).reshape((len(rows),) + g.shape[1:])
+
+    @cached_property
     def plate_filter(self) -> np.ndarray:
         """The lab's zero-lag force filter over this stance's fine grid as a matrix F: F g is
         filter_forces(g) to rounding (filtfilt, its odd padding and initial conditions included, is
@@ -559,9 +560,7 @@ class StanceModel:
         the recorded samples that is one matrix product, not two filter passes over every fine
         sample of which one in five is kept (1000 Hz plate, 200 Hz record). Measured under cProfile
         on one diagnosis: 34.9 s of 161 in the filter before, 14.4 s in the product after."""
-        if getattr(self, "_plate_filter", None) is None:
-            self._plate_filter = self.ch.filter_forces(np.eye(len(self.tf)), axis=0)
-        return self._plate_filter
+        return self.ch.filter_forces(np.eye(len(self.tf)), axis=0)
 
     def signals(self, ph: Physics, local: np.ndarray, system=None):
         """Model signals at the recording's times (Fx, Fy with offsets, moment about the plate's
