@@ -170,9 +170,11 @@ def test_a_damping_asymmetry_the_corrections_absorb_is_not_misnamed():
 def test_a_concealed_toe_is_named_against_its_rival_the_midfoot():
     """A toe on an MTP spring of 37 N m/rad (SYNTHETIC, csu1 seed 1) leaves the COP behind in
     toe-off; a mid-foot sphere also lowers the cost there (the base's nearest rival for it), but
-    the toe's fit, started from the recorded path too, must lower it more and validate."""
+    the toe's fit, started from the recorded path too, must lower it more and validate. The
+    damping asymmetry's solution refits the base lower (541 -> 516), and from that base the toe
+    fit ends in another valley of friction: the toe must still be fitted from the first base."""
     rec, key = synth.effect_case("toe", "csu1", 1, refit_check=False)
-    d = diagnose.diagnose([rec], catalog=("midfoot", "toe"))
+    d = diagnose.diagnose([rec], catalog=("damping_asymmetry", "midfoot", "toe"))
     assert d.added[:1] == ["toe"], d.text()
     toe = next(c for c in d.candidates if c.name == "toe")
     assert toe.validation_after["cop_rmse_cm"] < toe.validation_before["cop_rmse_cm"]

@@ -12,7 +12,10 @@ belt's speed error are already among its unknowns). Then:
 - each catalog entry (CATALOG) is a model transformation the fit can carry: a generated model
   (foot_rigid3's mid-foot sphere, foot_toe's toe segment) or a measurement term (a time lag
   between the plate and the markers). Each is fitted from the base's solution (quick refits from
-  a few starts; the base is nested in every entry, so the refit can only lower the cost);
+  a few starts; the base is nested in every entry, so the refit can only lower the cost). An
+  entry's gain counts against the base refitted from the entry's solution with the entry taken
+  out; when that finds a lower base, the entries are tried again from it, and one that passes
+  there is fitted from the first base too and keeps the better fit;
 - an entry is accepted only when (1) an information criterion agrees: the cost falls by more than
   k ln(n_eff) / 2 in units of the base's own residual variance, where n_eff counts the plate
   samples divided by their correlation length (filtered signals are correlated over about
@@ -305,6 +308,7 @@ def diagnose(recordings: list[FootRecording], base: str = "foot_rigid2", catalog
     remaining = list(names)
     round_ = 1
     base_refits, kept, passed_before = 0, {}, set()
+    first_base = None  # the current model before it was refitted lower, while no entry has been added since
     while remaining:
         tried = []
         usable = [n for n in FIT_ORDER if n in remaining and not any(a in BY_NAME[n].excludes for a in added)
@@ -318,6 +322,21 @@ def diagnose(recordings: list[FootRecording], base: str = "foot_rigid2", catalog
             t1 = time.perf_counter()
             say(f"round {round_}: {name} ...")
             res, res_models = fit_entry(name, current_models, current, opt, say)
+            k = len(BY_NAME[name].parameters)
+            statistic, threshold = _criterion(current.cost - res.cost, k, variance, n_eff)
+            if first_base is not None and name not in kept and statistic > threshold:
+                # It passes from the base refitted lower; fitted from the first base too, it keeps the better
+                # fit. A lower base is no better start for every entry: measured on a SYNTHETIC toe (csu1 seed
+                # 1), the base refitted from the damping asymmetry's solution went 541 -> 516, and the toe
+                # fitted from it converged at 240.4 in another valley of friction, where from the first base it
+                # reaches 143.8; fitted from the lower base only, it failed the held-out test and a mid-foot
+                # was named in its place. (Only a passing entry is fitted twice: the others decide nothing.)
+                say(f"round {round_}: {name} passes; fitted from the base before its refit too ...")
+                alt, alt_models = fit_entry(name, current_models, first_base, opt, say)
+                if alt.cost < res.cost:
+                    res, res_models = alt, alt_models
+            if name in kept and kept[name][1].cost < res.cost:  # fitted from the first base, it ended lower
+                res, res_models = kept[name][1], kept[name][2]
             # An entry's gain counts against the best model without it that we know: the current model
             # refitted from the entry's own solution with the entry taken out. A fit that found a lower
             # valley of the corrections through an entry is the optimizer's gain, not the entry's
@@ -326,7 +345,7 @@ def diagnose(recordings: list[FootRecording], base: str = "foot_rigid2", catalog
             # Only an entry that passes against the current model needs it: the null refit can only lower
             # the reference, and so the entry's gain.
             null = None
-            statistic, threshold = _criterion(current.cost - res.cost, len(BY_NAME[name].parameters), variance, n_eff)
+            statistic, threshold = _criterion(current.cost - res.cost, k, variance, n_eff)
             if statistic > threshold:
                 ph_null, locs_null = without_entry(name, res, res_models)
                 null = eiv.local_fit(current_models, replace(opt, max_nfev=opt.stage_nfev[1]), ph_null, locs_null)
@@ -338,7 +357,7 @@ def diagnose(recordings: list[FootRecording], base: str = "foot_rigid2", catalog
                     base_refits += 1
                     say(f"round {round_}: the current model refitted from {name}'s solution without it: cost "
                         f"{current.cost:.1f} -> {null.cost:.1f}; the entries are tried again against it")
-                    current = null
+                    first_base, current = current, null
                     if not added:
                         best_base = current
                         variance = max(1.0, force_sse(current_models, current.physics, current.locals) / n_eff)
@@ -403,7 +422,7 @@ def diagnose(recordings: list[FootRecording], base: str = "foot_rigid2", catalog
         # against the worse model is not expected to against the better (and each try costs a refit)
         passed_before = {c.name for c in candidates if c.passes_criterion}
         round_ += 1
-        kept = {}
+        kept, first_base = {}, None
     rows, findings = locate(models, best_base.physics, best_base.locals)
     base_errors = errors_of(models, best_base.physics, best_base.locals)
     final_errors = errors_of(current_models, current.physics, current.locals)
