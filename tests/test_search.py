@@ -281,6 +281,30 @@ def test_the_committed_soft_landing_gait_lands_as_winter_at_its_target_speed():
     assert rec["loading_rate_bw_s"] < start["loading_rate_bw_s"] and rec["cost_J_kg_m"] < start["cost_J_kg_m"] - 0.5
 
 
+def test_the_committed_fast_gait_is_what_its_search_command_scores_feasible():
+    """gaitsim optimize --speed 1.6 --robust start-pushes: the start scaled to 1.6 m/s, the band
+    1.55-1.65; the committed fast gait walks in it cleanly, from standing and through the pushes."""
+    import argparse
+
+    from gaitsim.search.cli import problem_from
+    from gaitsim.search.objective import evaluate
+    from gaitsim.search.space import base_value
+    from gaitsim.walking.trajectories import FAST_FILE, load_trajectories
+
+    args = argparse.Namespace(trajectories=None, settings=None, space=None, speed_band=None, speed=1.6,
+                              cost="margaria", steps=10, robust="start-pushes", loading_limit=None, peak_weight=4.0)
+    problem = problem_from(args)
+    assert problem.speed_band_m_s == pytest.approx((1.55, 1.65))
+    assert problem.trajectories.speed_m_s == 1.6 and problem.settings["velocity"]["speed_target"] == 1.6
+    found = load_trajectories(FAST_FILE)
+    assert problem.trajectories.period_s == found.period_s  # the search keeps the scaled period
+    rec = evaluate(problem, [base_value(n, found, problem.settings, "") for n in problem.space.names])
+    assert rec["feasible"] and rec["robust_failed"] == [], rec["reason"]
+    assert abs(rec["speed_m_s"] - 1.6) < 0.05
+    start = evaluate(problem, problem.space.start)  # the committed gait scaled to 1.6 m/s alone
+    assert not start["feasible"] and "outside" in start["reason"]
+
+
 def test_winters_own_gait_costs_about_4_5_J_per_kg_m_under_margaria_and_basal():
     from gaitsim.core.datafolder import data_dir
     from gaitsim.search.report import winter_cost

@@ -162,7 +162,10 @@ def test_the_settings_subject_walks_unscaled_and_another_subject_scaled(walker):
 
 
 def test_a_speed_changes_the_period_and_the_hip_excursion_as_documented(walker):
-    fast = Walker(speed_m_s=1.5)
+    """A gait of the caller's own (here the committed one, passed in) is scaled alone."""
+    from gaitsim.walking.trajectories import load_trajectories
+
+    fast = Walker(trajectories=load_trajectories(), speed_m_s=1.5)
     r = 1.5 / walker.preferred_speed_m_s
     e = walker.settings["speed_scaling"]["stride_exponent"]
     assert fast.traj.period_s == pytest.approx(walker.traj.period_s * r ** (e - 1))
@@ -171,6 +174,44 @@ def test_a_speed_changes_the_period_and_the_hip_excursion_as_documented(walker):
     assert fast.settings["velocity"]["speed_target"] == 1.5
     with pytest.raises(ValueError, match="speed must be 0.2 to 3 m/s"):
         Walker(speed_m_s=7.0)
+
+
+def test_the_committed_gait_blends_into_its_fast_companion_above_its_speed(walker):
+    """Between the reference speed and the fast gait's, the committed gait's coefficients and period
+    go over into the fast gait's in proportion; at the fast gait's speed it is that gait; below the
+    reference speed the blend is not used at all."""
+    from gaitsim.walking.subject import blend, for_speed
+    from gaitsim.walking.trajectories import FAST_FILE, load_trajectories
+
+    base, fast = load_trajectories(), load_trajectories(FAST_FILE)
+    v_ref = walker.preferred_speed_m_s
+    assert fast.speed_m_s > base.speed_m_s == pytest.approx(v_ref)
+    at_fast = Walker(speed_m_s=fast.speed_m_s).traj
+    for j in ("hip", "knee", "ankle"):
+        np.testing.assert_allclose(at_fast.series[j].vector(), fast.series[j].vector(), rtol=0, atol=1e-15)
+    assert at_fast.period_s == pytest.approx(fast.period_s, rel=1e-14)
+    v = 0.5 * (v_ref + fast.speed_m_s)
+    mid = Walker(speed_m_s=v).traj
+    s = walker.settings
+    _, alone = for_speed(s, base, v, v_ref)
+    _, fast_there = for_speed(s, fast, v, fast.speed_m_s)
+    expected = blend(alone, fast_there, 0.5)
+    for j in ("hip", "knee", "ankle"):
+        np.testing.assert_allclose(mid.series[j].vector(), expected.series[j].vector(), rtol=1e-12)
+        assert not np.allclose(mid.series[j].vector(), alone.series[j].vector())
+    slow = Walker(speed_m_s=1.0).traj
+    _, scaled = for_speed(s, base, 1.0, v_ref)
+    for j in ("hip", "knee", "ankle"):
+        assert np.array_equal(slow.series[j].vector(), scaled.series[j].vector())
+
+
+@pytest.mark.parametrize("speed", [1.45, 1.6])
+def test_fast_walks_are_clean_and_keep_their_target_speed(speed):
+    """Issue 9's speed tracking at its fast end (the committed gait alone, scaled, walked 1.39 and
+    1.44 m/s at 1.5 and 1.6): 1.45 m/s lies between the two gaits, off the speeds study's grid."""
+    r = Walker(speed_m_s=speed).simulate(steps=10)
+    assert r.clean, r.not_clean_because()
+    assert abs(r.speed_m_s() - speed) <= 0.05
 
 
 def test_a_push_delivers_its_impulse_to_the_centre_of_mass(walker):

@@ -8,6 +8,7 @@ import sys
 from ..core.argtypes import integer, number, path_arg
 
 TITLE = "search (gaitsim/search): the gait of least metabolic cost"
+SPEED_HALF_BAND_M_S = 0.05  # --speed V: a feasible gait walks V within this (issue 9's speed tracking)
 
 
 def problem_from(args):
@@ -15,13 +16,20 @@ def problem_from(args):
     from ..core.datafolder import data_dir
     from ..walking.trajectories import load_trajectories
     from ..walking.walker import load_walk_settings
-    from .objective import ROBUST_SETS, Problem, reference_angles
+    from .objective import ROBUST_SETS, SPEED_BAND_M_S, Problem, reference_angles
     from .space import load_space
 
     trajectories = load_trajectories(args.trajectories)
     settings = load_walk_settings(args.settings)
+    band = args.speed_band or SPEED_BAND_M_S
+    if getattr(args, "speed", None) is not None:
+        # a gait for another speed: the start scaled to it (subject.for_speed), the band around it
+        from ..walking.subject import for_speed
+
+        settings, trajectories = for_speed(settings, trajectories, args.speed, settings["velocity"]["speed_target"])
+        band = args.speed_band or (args.speed - SPEED_HALF_BAND_M_S, args.speed + SPEED_HALF_BAND_M_S)
     space = load_space(args.space, trajectories, settings)
-    lo, hi = args.speed_band
+    lo, hi = band
     reference = None
     if (data_dir() / "winter-normative-gait").is_dir():
         reference = reference_angles()
@@ -135,12 +143,13 @@ def _common(p, out_default: str) -> None:
     p.add_argument("--trajectories", type=path_arg, help="the start's trajectories (default: the committed ones)")
     p.add_argument("--settings", type=path_arg, help="the start's walk settings (overriding gaitsim/data/walk.toml)")
     p.add_argument("--cost", choices=["margaria", "torque_squared"], default="margaria", help="cost model (cost.py)")
-    p.add_argument("--speed-band", type=_band, default=(1.2, 1.45), metavar="LOW-HIGH",
-                   help="the mean speed a feasible gait keeps, m/s (default 1.2-1.45)")
+    p.add_argument("--speed-band", type=_band, metavar="LOW-HIGH",
+                   help="the mean speed a feasible gait keeps, m/s (default 1.2-1.45; with --speed V, V -/+ 0.05)")
     p.add_argument("--steps", type=integer(2, 100), default=10, help="steps of each walk (default 10)")
-    p.add_argument("--robust", nargs="?", const="speeds-pushes", choices=["speeds-pushes", "all"],
+    p.add_argument("--robust", nargs="?", const="speeds-pushes", choices=["speeds-pushes", "start-pushes", "all"],
                    help="a feasible gait must also walk cleanly at 0.95 and 1.45 m/s and through two 12 N s pushes "
-                        "(five walks a candidate); 'all': also with two perturbed trajectories and from standing")
+                        "(five walks a candidate); 'all': also with two perturbed trajectories and from standing; "
+                        "'start-pushes' (for --speed): from standing and through the two pushes")
     p.add_argument("--loading-limit", type=number(1.0, 10_000.0), metavar="BW_PER_S",
                    help="also hold the heel strikes' peak loading rate (steepest 10 ms rise) below this "
                         "(0.05 J/(kg m) per BW/s above; default: not held)")
@@ -165,6 +174,9 @@ def add_commands(sub) -> None:
                    help="pattern/greedy: stop when the step is below this, in scales (1/16)")
     p.add_argument("--sigma", type=number(1e-6, 100.0), default=SIGMA, help=f"cma: first step size, in scales ({SIGMA:g})")
     p.add_argument("--popsize", type=integer(2, 10_000), help="cma: population (default: cma's 4 + 3 ln n)")
+    p.add_argument("--speed", type=number(0.2, 3.0), metavar="V",
+                   help="search a gait for V m/s: the start's trajectories and settings scaled to V as a walk at V "
+                        "scales them (gaitsim/walking/subject.py), the speed band V -/+ 0.05 unless given")
     p.add_argument("--write-space", type=path_arg, metavar="FILE",
                    help="write the default search space (every Fourier coefficient) to FILE and stop")
     p.set_defaults(func=_optimize)

@@ -100,11 +100,15 @@ class RobustWalk:
 # Robustness walks that no study walks (tune.py's training kind: speeds off the studies' 0.8-1.6
 # grid, pushes of 12 N s at times the push study does not use, perturbation draws from tune.py's
 # seeds, not the perturb study's), so the studies still measure how a gait found with them
-# generalizes. `--robust` takes the first four, `--robust all` all seven.
+# generalizes. `--robust` takes the first four, `--robust all` all seven; `--robust start-pushes` (for
+# a gait searched at another speed with --speed, where the 0.95 and 1.45 m/s walks would scale it far
+# from where it walks) the start from standing and the two pushes.
+PUSHES = (RobustWalk("pushed forward 12 N s at 2.1 s", push_Ns=12.0, push_onset_s=2.1),
+          RobustWalk("pushed backward 12 N s at 2.4 s", push_Ns=-12.0, push_onset_s=2.4))
 SPEEDS_AND_PUSHES = (RobustWalk("slower, 0.95 m/s", speed_m_s=0.95), RobustWalk("faster, 1.45 m/s", speed_m_s=1.45),
-                     RobustWalk("pushed forward 12 N s at 2.1 s", push_Ns=12.0, push_onset_s=2.1),
-                     RobustWalk("pushed backward 12 N s at 2.4 s", push_Ns=-12.0, push_onset_s=2.4))
+                     *PUSHES)
 ROBUST_SETS = {"speeds-pushes": SPEEDS_AND_PUSHES,
+               "start-pushes": (RobustWalk("from quiet standing", from_standing=True), *PUSHES),
                "all": SPEEDS_AND_PUSHES + (RobustWalk("perturbed 10 % (draw 1000)", perturbation_seed=1000),
                                            RobustWalk("perturbed 10 % (draw 1001)", perturbation_seed=1001),
                                            RobustWalk("from quiet standing", from_standing=True))}

@@ -475,8 +475,9 @@ def run_walk(out_dir: str | Path = "out/walk", settings_path=None, trajectories_
         params = model.load_parameters(params_path)
     elif body_mass_kg is not None or height_m is not None:
         params = model.default_parameters(body_mass_kg, height_m)
-    walker = Walker(load_walk_settings(settings_path), load_trajectories(trajectories_path), params,
-                    speed_m_s=speed_m_s)
+    # the committed gait (None) walks faster than its own speed with its fast companion (subject.py)
+    walker = Walker(load_walk_settings(settings_path), load_trajectories(trajectories_path) if trajectories_path else None,
+                    params, speed_m_s=speed_m_s)
     result = walker.simulate(steps=steps, push=push, from_standing=from_standing)
     summary = summarize(walker, result)
     summary["steps_requested"] = steps

@@ -69,9 +69,9 @@ def walker_for(case: Case, settings=None, trajectories=None):
     from .trajectories import load_trajectories
     from .walker import Walker
 
-    traj = trajectories or load_trajectories()
+    traj = trajectories  # None: the committed gait, with its fast companion for walks above its speed
     if case.perturbation_seed is not None:
-        traj = perturbed(traj, case.perturbation_seed, case.perturbation_fraction)
+        traj = perturbed(traj or load_trajectories(), case.perturbation_seed, case.perturbation_fraction)
     params = None
     if case.body_mass_kg is not None or case.height_m is not None:
         params = load_model("gait2d").default_parameters(case.body_mass_kg, case.height_m)

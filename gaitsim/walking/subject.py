@@ -26,6 +26,16 @@ speed V (relative to the similar speed V_ref of the reference walk) therefore ge
 about proportional to them) times (V / V_ref)^0.6 (`[speed_scaling] stride_exponent` of the walk
 settings, 0.6 by default); the set lean moves by `pitch_per_speed` (V - V_ref) (ours: the lean the
 walk needs at another speed), and the velocity controller corrects the rest.
+
+**Faster than the reference gait.** Scaling alone does not reach the fast end: the committed gait
+scaled to 1.4 / 1.5 / 1.6 m/s walks 1.33 / 1.39 / 1.44 m/s, whatever the stride exponent (0 to 0.6,
+measured), because its joint patterns are those of a 1.3 m/s walk. Humans change the pattern too
+(larger knee flexion in swing and at loading, a stronger push-off; Lelas et al. 2003, Gait Posture
+17:106-112). So the default walk carries a second gait, searched for 1.6 m/s
+(`gaitsim/data/trajectories_fast.toml`, its header says how), and a walk asked for a Froude-similar
+speed between the two takes their Fourier coefficients and periods in proportion to its speed
+(`faster` of for_speed); below the reference speed nothing changes, beyond the fast gait's speed that
+gait is scaled as above.
 """
 from __future__ import annotations
 
@@ -94,11 +104,13 @@ def period_for(traj: Trajectories, settings: dict, height_m: float) -> float:
     return traj.period_s * math.sqrt(height_m / settings["subject"]["height_m"])
 
 
-def for_speed(settings: dict, traj: Trajectories, speed_m_s: float, similar_speed_m_s: float
-              ) -> tuple[dict, Trajectories]:
+def for_speed(settings: dict, traj: Trajectories, speed_m_s: float, similar_speed_m_s: float,
+              faster: Trajectories | None = None) -> tuple[dict, Trajectories]:
     """Settings and trajectories for a walk at `speed_m_s`, from those of a walk that goes at
     `similar_speed_m_s` (module docstring: period times r^-0.4, hip harmonics times r^0.6, r their
-    ratio). The starting speed scales with r as well."""
+    ratio). The starting speed scales with r as well. `faster`: a gait searched for a higher speed
+    with these settings (its `speed_m_s` against `traj.speed_m_s` says how much higher, at the
+    reference size); a walk between the two speeds blends the two gaits, each scaled to it."""
     exponent = settings["speed_scaling"]["stride_exponent"]
     if not (isinstance(speed_m_s, (int, float)) and math.isfinite(speed_m_s) and 0.2 <= speed_m_s <= 3.0):
         raise ValueError(f"speed must be 0.2 to 3 m/s (walking), got {speed_m_s!r}")
@@ -107,8 +119,36 @@ def for_speed(settings: dict, traj: Trajectories, speed_m_s: float, similar_spee
     out["velocity"]["speed_target"] = float(speed_m_s)
     out["velocity"]["pitch_set0"] += settings["speed_scaling"]["pitch_per_speed"] * (speed_m_s - similar_speed_m_s)
     out["initial"]["speed"] *= r
+    scaled = _stride_scaled(traj, r, exponent)
+    if faster is not None and r > 1.0:
+        r_fast = faster.speed_m_s / traj.speed_m_s
+        if not r_fast > 1.0:
+            raise ValueError(f"the faster gait ({faster.source}) goes at {faster.speed_m_s} m/s, not above "
+                             f"the reference gait's {traj.speed_m_s} m/s")
+        w = min(1.0, (r - 1.0) / (r_fast - 1.0))
+        scaled = blend(scaled, _stride_scaled(faster, r / r_fast, exponent), w)
+    return out, replace(scaled, speed_m_s=float(speed_m_s))
+
+
+def _stride_scaled(traj: Trajectories, r: float, exponent: float) -> Trajectories:
+    """A gait r times faster: the hip's harmonics times r^exponent, the period times r^(exponent - 1)."""
     hip = traj.series["hip"]
     series = dict(traj.series)
     series["hip"] = replace(hip, a=hip.a * r ** exponent, b=hip.b * r ** exponent)
-    period = traj.period_s * r ** (exponent - 1.0)
-    return out, replace(traj, series=series, period_s=period, speed_m_s=float(speed_m_s))
+    return replace(traj, series=series, period_s=traj.period_s * r ** (exponent - 1.0))
+
+
+def blend(a: Trajectories, b: Trajectories, w: float) -> Trajectories:
+    """(1 - w) of gait a and w of gait b: every Fourier coefficient, the period, the toe-off phase and
+    the swing ankle's bump in proportion (the series share their phase: 0 at right heel contact);
+    the data source stays a's. w = 0 returns a itself, w = 1 b itself."""
+    if w <= 0.0:
+        return a
+    if w >= 1.0:
+        return b
+    mix = lambda x, y: (1.0 - w) * x + w * y  # noqa: E731
+    series = {j: replace(s, c0=float(mix(s.c0, b.series[j].c0)), a=mix(s.a, b.series[j].a), b=mix(s.b, b.series[j].b))
+              for j, s in a.series.items()}
+    return replace(a, series=series, period_s=float(mix(a.period_s, b.period_s)),
+                   toe_off_phase=float(mix(a.toe_off_phase, b.toe_off_phase)),
+                   swing_ankle_bump_deg=float(mix(a.swing_ankle_bump_deg, b.swing_ankle_bump_deg)))

@@ -28,6 +28,8 @@ from ..core.tomlfiles import finite_number, locate, read_toml
 JOINTS = ("hip", "knee", "ankle")
 HARMONICS = 5
 DEFAULT_FILE = Path(__file__).resolve().parent.parent / "data" / "trajectories.toml"
+# The default gait's companion for walks faster than its own speed (subject.for_speed, Walker)
+FAST_FILE = DEFAULT_FILE.with_name("trajectories_fast.toml")
 SOURCES = ("winter-normative-gait", "winter-appendix-a")
 
 
@@ -205,7 +207,7 @@ class Trajectories:
             f"# Reproduce: {command}",
             "",
             f'source = "{self.source}"',
-            f"period_s = {self.period_s:.6g}",
+            f"period_s = {self.period_s:.{17 if digits >= 17 else 6}g}",  # a search's start may be a scaled period
             f"speed_m_s = {self.speed_m_s:.6g}",
             f"toe_off_phase = {self.toe_off_phase:.6g}",
             f"swing_ankle_bump_deg = {self.swing_ankle_bump_deg:.6g}  # the swing-phase ankle rule's amplitude",

@@ -19,7 +19,7 @@ from ..core.contact import ContactSystem, load_settings
 from ..core.model import load_model
 from ..core.tomlfiles import finite_number, overlay, read_toml
 from .steps import GaitEvents, StepRules, add_clearances, classify, contacts, is_clean
-from .trajectories import JOINTS, Trajectories, load_trajectories
+from .trajectories import FAST_FILE, JOINTS, Trajectories, load_trajectories
 
 DEFAULTS_FILE = Path(__file__).resolve().parent.parent / "data" / "walk.toml"
 SIDES = ("r", "l")
@@ -228,6 +228,9 @@ class Walker:
 
         settings = copy.deepcopy(settings) if settings is not None else load_walk_settings()
         traj = trajectories or load_trajectories()
+        # The committed gait walks faster than its own speed by blending into the fast gait searched for
+        # these settings (subject.py); a gait of the caller's own is scaled alone.
+        faster = load_trajectories(FAST_FILE) if trajectories is None and speed_m_s is not None else None
         self.model = load_model("gait2d")
         m = self.model
         self.params = m.default_parameters() if params is None else params
@@ -240,9 +243,11 @@ class Walker:
             settings = scale_settings(settings, ref["body_mass_kg"] * self.mass_ratio,
                                       ref["height_m"] * self.size_ratio, exponent)
             traj = _with_period(traj, traj.period_s * math.sqrt(self.size_ratio))
+            if faster is not None:
+                faster = _with_period(faster, faster.period_s * math.sqrt(self.size_ratio))
         self.preferred_speed_m_s = float(settings["velocity"]["speed_target"])
         if speed_m_s is not None:
-            settings, traj = for_speed(settings, traj, speed_m_s, self.preferred_speed_m_s)
+            settings, traj = for_speed(settings, traj, speed_m_s, self.preferred_speed_m_s, faster)
         self.settings, self.traj = settings, traj
         self.system = ContactSystem(m, self.params, c["normal"], c["friction"], contact_settings, passive_joints=False)
         fourier = np.array([self.traj.series[j].vector() for j in JOINTS])
