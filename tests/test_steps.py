@@ -191,7 +191,9 @@ def test_the_committed_gait_blends_into_its_fast_companion_above_its_speed(walke
         np.testing.assert_allclose(at_fast.series[j].vector(), fast.series[j].vector(), rtol=0, atol=1e-15)
     assert at_fast.period_s == pytest.approx(fast.period_s, rel=1e-14)
     v = 0.5 * (v_ref + fast.speed_m_s)
-    mid = Walker(speed_m_s=v).traj
+    mid_walker = Walker(speed_m_s=v)
+    mid = mid_walker.traj
+    assert mid_walker.fast_gait_share == pytest.approx(0.5) and walker.fast_gait_share == 0.0
     s = walker.settings
     _, alone = for_speed(s, base, v, v_ref)
     _, fast_there = for_speed(s, fast, v, fast.speed_m_s)
@@ -199,7 +201,9 @@ def test_the_committed_gait_blends_into_its_fast_companion_above_its_speed(walke
     for j in ("hip", "knee", "ankle"):
         np.testing.assert_allclose(mid.series[j].vector(), expected.series[j].vector(), rtol=1e-12)
         assert not np.allclose(mid.series[j].vector(), alone.series[j].vector())
-    slow = Walker(speed_m_s=1.0).traj
+    slow_walker = Walker(speed_m_s=1.0)
+    slow = slow_walker.traj
+    assert slow_walker.fast_gait_share == 0.0
     _, scaled = for_speed(s, base, 1.0, v_ref)
     for j in ("hip", "knee", "ankle"):
         assert np.array_equal(slow.series[j].vector(), scaled.series[j].vector())

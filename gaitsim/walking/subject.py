@@ -120,14 +120,21 @@ def for_speed(settings: dict, traj: Trajectories, speed_m_s: float, similar_spee
     out["velocity"]["pitch_set0"] += settings["speed_scaling"]["pitch_per_speed"] * (speed_m_s - similar_speed_m_s)
     out["initial"]["speed"] *= r
     scaled = _stride_scaled(traj, r, exponent)
-    if faster is not None and r > 1.0:
-        r_fast = faster.speed_m_s / traj.speed_m_s
-        if not r_fast > 1.0:
-            raise ValueError(f"the faster gait ({faster.source}) goes at {faster.speed_m_s} m/s, not above "
-                             f"the reference gait's {traj.speed_m_s} m/s")
-        w = min(1.0, (r - 1.0) / (r_fast - 1.0))
-        scaled = blend(scaled, _stride_scaled(faster, r / r_fast, exponent), w)
+    w = fast_share(traj, faster, r)
+    if w > 0.0:
+        scaled = blend(scaled, _stride_scaled(faster, r / (faster.speed_m_s / traj.speed_m_s), exponent), w)
     return out, replace(scaled, speed_m_s=float(speed_m_s))
+
+
+def fast_share(traj: Trajectories, faster: Trajectories | None, r: float) -> float:
+    """How much of the faster gait a walk r times the reference gait's speed takes (0 to 1)."""
+    if faster is None or r <= 1.0:
+        return 0.0
+    r_fast = faster.speed_m_s / traj.speed_m_s
+    if not r_fast > 1.0:
+        raise ValueError(f"the faster gait ({faster.source}) goes at {faster.speed_m_s} m/s, not above "
+                         f"the reference gait's {traj.speed_m_s} m/s")
+    return min(1.0, (r - 1.0) / (r_fast - 1.0))
 
 
 def _stride_scaled(traj: Trajectories, r: float, exponent: float) -> Trajectories:

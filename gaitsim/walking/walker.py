@@ -224,7 +224,7 @@ class Walker:
         1.8 m subject the defaults were tuned for); `params` of another subject (a different body
         mass or leg length) scale them by dynamic similarity (subject.py), so any subject walks at
         their Froude-similar speed, or at `speed_m_s` when given (period and stride by subject.for_speed)."""
-        from .subject import for_speed, scale_settings
+        from .subject import fast_share, for_speed, scale_settings
 
         settings = copy.deepcopy(settings) if settings is not None else load_walk_settings()
         traj = trajectories or load_trajectories()
@@ -246,7 +246,9 @@ class Walker:
             if faster is not None:
                 faster = _with_period(faster, faster.period_s * math.sqrt(self.size_ratio))
         self.preferred_speed_m_s = float(settings["velocity"]["speed_target"])
+        self.fast_gait_share = 0.0  # of the committed gait's fast companion in this walk's gait (subject.py)
         if speed_m_s is not None:
+            self.fast_gait_share = fast_share(traj, faster, speed_m_s / self.preferred_speed_m_s)
             settings, traj = for_speed(settings, traj, speed_m_s, self.preferred_speed_m_s, faster)
         self.settings, self.traj = settings, traj
         self.system = ContactSystem(m, self.params, c["normal"], c["friction"], contact_settings, passive_joints=False)
