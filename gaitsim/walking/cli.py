@@ -20,14 +20,22 @@ def _walk(args) -> int:
         from .walker import Push
 
         push = Push(*args.push)
-    print(f"gaitsim walk: {args.steps} steps of the default gait (trajectories fitted to Winter, "
-          "controllers in C) ...", file=sys.stderr, flush=True)
+    if args.stop_after is not None:
+        if args.steps is not None and args.steps != args.stop_after:
+            raise ValueError(f"--steps {args.steps} and --stop-after {args.stop_after}: the walk stops after "
+                             "its last step, give one")
+        args.steps = args.stop_after
+    elif args.steps is None:
+        args.steps = 10
+    print(f"gaitsim walk: {args.steps} steps of the default gait (trajectories fitted to Winter, controllers in C)"
+          + (", then a stop" if args.stop_after is not None else "") + " ...", file=sys.stderr, flush=True)
     summary = run_walk(args.out, args.settings, args.trajectories, steps=args.steps, animate=not args.no_animation,
                        params_path=args.params, body_mass_kg=args.mass, height_m=args.height, speed_m_s=args.speed,
-                       push=push, from_standing=args.from_standing)
+                       push=push, from_standing=args.from_standing, stop=args.stop_after is not None)
     if not summary["fell"] and summary["steps"] < args.steps:
         print(f"gaitsim walk: {summary['fall_reason']}", file=sys.stderr)
-    return 1 if summary["fell"] or summary["steps"] < args.steps else 0
+    stopped = args.stop_after is None or summary.get("stop", {}).get("at_rest", False)
+    return 1 if summary["fell"] or summary["steps"] < args.steps or not stopped else 0
 
 
 def _push_arg(text: str):
@@ -64,10 +72,14 @@ def _study(args) -> int:
         cases = studies.footslap_cases()
     elif args.study == "starts":
         cases = studies.start_cases()
+    elif args.study == "stops":
+        cases = studies.stop_cases()
     else:
         cases = studies.perturb_cases(args.draws, args.fraction, args.seed)
-    print(f"gaitsim study {args.study}: {len(cases)} ten-step walks ...", file=sys.stderr, flush=True)
-    rows = studies.run_cases(cases, processes=args.processes, label=args.study)
+    steps = studies.STOP_AFTER_STEPS if args.study == "stops" else 10
+    print(f"gaitsim study {args.study}: {len(cases)} walks of {steps} steps"
+          + (", each followed by a stop" if args.study == "stops" else "") + " ...", file=sys.stderr, flush=True)
+    rows = studies.run_cases(cases, steps=steps, processes=args.processes, label=args.study)
     result = studies.summary(args.study, rows)
     extra = studies.push_recovery_series() if args.study == "pushes" else None
     with output_folder(args.out, job=f"gaitsim.walking.studies {args.study}") as out:
@@ -120,6 +132,26 @@ def _tune_walk(args) -> int:
     return 0
 
 
+def _tune_stop(args) -> int:
+    from ..core.outputs import check_file_target
+    from .stopping import search_stop
+
+    check_file_target(args.out)  # before a search of minutes, not after it
+
+    def say(m):
+        print(m, file=sys.stderr, flush=True)
+
+    say(f"gaitsim tune-stop: CMA-ES, {args.generations} generations of {args.popsize} stopping gaits, each scored on "
+        "the training stops (minutes) ...")
+    result = search_stop(args.generations, args.popsize, args.sigma, args.seed, args.processes, progress=say)
+    command = (f"gaitsim tune-stop --seed {args.seed} --generations {args.generations} --popsize {args.popsize} "
+               f"--sigma {args.sigma:g}")
+    result["trajectories"].write(args.out, f"{command} (score {result['score']:.4f}; [stopping] ramp_s = "
+                                 f"{result['ramp_s']!r})", digits=17)
+    print(f"score {result['score']:.4f}; wrote {args.out}; its ramp time: [stopping] ramp_s = {result['ramp_s']!r}")
+    return 0
+
+
 def _fit_trajectories(args) -> int:
     from ..core.outputs import check_file_target
     from .trajectories import DEFAULT_FILE, fit_trajectories
@@ -139,7 +171,7 @@ def _fit_trajectories(args) -> int:
 def add_commands(sub) -> None:
     p = sub.add_parser("walk", help="the main job: walk ten steps with the default gait (make run)")
     p.add_argument("--out", type=path_arg, default="out/walk", help="output folder (default: out/walk)")
-    p.add_argument("--steps", type=integer(1, 500), default=10, help="heel strikes to walk (1..500; default 10)")
+    p.add_argument("--steps", type=integer(1, 500), default=None, help="heel strikes to walk (1..500; default 10)")
     p.add_argument("--settings", type=path_arg, help="walk settings file (TOML) overriding gaitsim/data/walk.toml")
     p.add_argument("--trajectories", type=path_arg, help="trajectory file (default: gaitsim/data/trajectories.toml)")
     p.add_argument("--no-animation", action="store_true", help="skip the stick-figure GIF")
@@ -152,15 +184,19 @@ def add_commands(sub) -> None:
     p.add_argument("--from-standing", action="store_true",
                    help="start from quiet standing (both feet down, at rest; walk.toml [standing]) instead of a heel strike "
                         "at walking speed; the summary's 'start' says how the walk began")
+    p.add_argument("--stop-after", type=integer(1, 500), metavar="N",
+                   help="walk N steps, then come back to quiet standing (walk.toml [stopping], the stopping gait "
+                        "trajectories_stop.toml); the summary's 'stop' says when the body came to rest")
     p.add_argument("--push", type=_push_arg, metavar="IMPULSE@ONSET[/DURATION]",
                    help="a half-sine push on the trunk: N s (+ forward) at s, lasting s (default 0.1)")
     p.set_defaults(func=_walk)
 
     p = sub.add_parser("study", help="walking studies counted strictly: subjects, speeds, pushes, perturbed gaits")
-    p.add_argument("study", choices=["subjects", "speeds", "pushes", "perturb", "footslap", "starts"],
+    p.add_argument("study", choices=["subjects", "speeds", "pushes", "perturb", "footslap", "starts", "stops"],
                    help="subjects: 5 x 5 grid 50-110 kg x 1.5-2.0 m; speeds: 0.8-1.6 m/s; pushes: +-5 to 40 N s at "
                         "8 phases; perturb: Fourier coefficients x (1 + U(-f, f)); footslap: softer, more damped feet; "
-                        "starts: from quiet standing, the subjects' grid and the speeds")
+                        "starts: from quiet standing, the subjects' grid and the speeds; stops: the same grid and "
+                        "speeds, six steps from a heel strike and then a stop")
     p.add_argument("--out", type=path_arg, help="output folder (default: out/study_STUDY)")
     p.add_argument("--json", action="store_true", help="print the result as JSON (cases, clean_fraction)")
     p.add_argument("--processes", type=integer(1, 256), help="worker processes (default: all cores)")
@@ -181,6 +217,16 @@ def add_commands(sub) -> None:
     p.add_argument("--iterations", type=integer(0, 1000), default=10, help="compass: sweeps then (default 10)")
     p.add_argument("--out", type=path_arg, default="out/walk_tuned.toml", help="settings file to write")
     p.set_defaults(func=_tune_walk)
+
+    p = sub.add_parser("tune-stop", help="search the stopping gait and its ramp time (how trajectories_stop.toml was found)")
+    p.add_argument("--seed", type=integer(0, 2**32 - 1), default=1)
+    p.add_argument("--generations", type=integer(1, 10_000), default=40, help="generations (default 40)")
+    p.add_argument("--popsize", type=integer(2, 1000), default=16, help="candidates per generation (default 16)")
+    p.add_argument("--sigma", type=number(0.001, 100.0), default=3.0,
+                   help="first step, in units of 0.02 rad per coefficient and 0.3 s of ramp time (default 3)")
+    p.add_argument("--processes", type=integer(1, 256), help="worker processes (default: all cores)")
+    p.add_argument("--out", type=path_arg, default="out/trajectories_stop.toml", help="trajectory file to write")
+    p.set_defaults(func=_tune_stop)
 
     p = sub.add_parser("fit-trajectories", help="fit the Fourier joint trajectories to Winter's angles")
     p.add_argument("--source", default="winter-normative-gait", choices=["winter-normative-gait", "winter-appendix-a"])

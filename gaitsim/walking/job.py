@@ -228,6 +228,8 @@ def summarize(walker: Walker, result: WalkResult) -> dict:
     }
     if result.from_standing:
         summary["start"] = start_summary(walker, result, strides)
+    if result.stop is not None:
+        summary["stop"] = result.stop
     return summary
 
 
@@ -411,6 +413,13 @@ def format_summary(summary: dict, winter: dict) -> str:
             ("peak heel compression", f"{summary['peak_heel_compression_mm']:.1f} mm", "7-10 mm (DESIGN.md)"),
             ("peak metatarsal compression", f"{summary['peak_meta_compression_mm']:.1f} mm", "about 7 mm (DESIGN.md)"),
             ("wall time", f"{summary['wall_s'] * 1e3:.0f} ms", "")]
+    if "stop" in summary:
+        sp = summary["stop"]
+        how = (f"at rest {sp['at_rest_s']:.2f} s after the last heel strike, {sp['distance_m']:.2f} m on; feet "
+               f"{100 * sp['feet_apart_m']:.0f} cm apart carrying {sp['foot_loads_bw']['r']:.2f} / "
+               f"{sp['foot_loads_bw']['l']:.2f} BW (right / left)" if sp["at_rest"]
+               else f"NOT at rest: {sp['fall_reason'] or 'still moving at %.2f m/s' % sp['final_speed_m_s']}")
+        rows.insert(5, ("stop", how, "quiet standing on both feet"))
     if "start" in summary:
         st = summary["start"]
         reached = (f"step {st['steps_to_target']}" if st["steps_to_target"] is not None
@@ -458,12 +467,13 @@ def _finite(v):
 
 def run_walk(out_dir: str | Path = "out/walk", settings_path=None, trajectories_path=None, steps: int = 10,
              animate: bool = True, params_path=None, body_mass_kg: float | None = None, height_m: float | None = None,
-             speed_m_s: float | None = None, push=None, from_standing: bool = False) -> dict:
+             speed_m_s: float | None = None, push=None, from_standing: bool = False, stop: bool = False) -> dict:
     """Walk and write the run into `out_dir` whole (core/outputs.py: a reader sees this run or the
     previous one, and no file of the previous one survives beside this one's). A subject other than
     the settings' (params_path, or a Winter-proportioned body_mass_kg / height_m) gets the settings
     scaled by dynamic similarity (subject.py); speed_m_s replaces the preferred speed; from_standing
-    starts from quiet standing (Walker.simulate), and the summary's `start` says how."""
+    starts from quiet standing (Walker.simulate), and the summary's `start` says how; stop comes back
+    to quiet standing after the last step, and the summary's `stop` says how."""
     from ..core.model import load_model
     from ..core.outputs import check_target, in_target, output_folder
     from .trajectories import DEFAULT_FILE, load_trajectories
@@ -479,7 +489,7 @@ def run_walk(out_dir: str | Path = "out/walk", settings_path=None, trajectories_
     # the committed gait (None) walks faster than its own speed with its fast companion (subject.py)
     walker = Walker(load_walk_settings(settings_path), load_trajectories(trajectories_path) if trajectories_path else None,
                     params, speed_m_s=speed_m_s)
-    result = walker.simulate(steps=steps, push=push, from_standing=from_standing)
+    result = walker.simulate(steps=steps, push=push, from_standing=from_standing, stop=stop)
     summary = summarize(walker, result)
     summary["steps_requested"] = steps
     summary["subject"] = {"body_mass_kg": result.body_mass_kg, "mass_ratio": walker.mass_ratio,

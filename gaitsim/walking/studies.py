@@ -47,6 +47,7 @@ class Case:
     contact_damping_s_m: float | None = None     # volumetric a (contact.toml's is 0.5 s/m)
     contact_stiffness_scale: float | None = None  # times contact.toml's k_v
     from_standing: bool | None = None            # start from quiet standing (Walker.simulate)
+    stop: bool | None = None                     # come back to quiet standing after the last step
 
     def inputs(self) -> dict:
         return {k: v for k, v in self.__dict__.items() if v is not None}
@@ -99,7 +100,7 @@ def run_case(case: Case, settings=None, trajectories=None, steps: int = 10, keep
     push = None
     if case.push_impulse_Ns is not None:
         push = Push(case.push_impulse_Ns, case.push_onset_s)
-    r = walker.simulate(steps=steps, push=push, from_standing=bool(case.from_standing))
+    r = walker.simulate(steps=steps, push=push, from_standing=bool(case.from_standing), stop=bool(case.stop))
     case_inputs = {**case.inputs(), "target_speed_m_s": walker.settings["velocity"]["speed_target"]}
     faults = r.gait.faults()
     from .job import start_summary, stride_means, stride_table
@@ -112,6 +113,10 @@ def run_case(case: Case, settings=None, trajectories=None, steps: int = 10, keep
     if case.from_standing:
         st = start_summary(walker, r, strides)
         row.update({k: st[k] for k in ("cop_shift_back_mm", "first_heel_strike_s", "steps_to_target")})
+    if case.stop:
+        sp = r.stop or {"at_rest": False, "at_rest_s": None, "distance_m": float("nan"), "feet_apart_m": float("nan")}
+        row.update({"at_rest": bool(sp["at_rest"]), "at_rest_s": sp["at_rest_s"], "stop_distance_m": sp["distance_m"],
+                    "feet_apart_m": sp["feet_apart_m"]})
     if keep_series:
         names = list(r.state_names)
         row["series"] = {"time_s": r.time_s, "speed_m_s": r.states[:, names.index("hip_x_rate")],
@@ -189,6 +194,16 @@ def start_cases() -> list[Case]:
             + [Case(target_speed_m_s=c.target_speed_m_s, from_standing=True) for c in speed_cases()])
 
 
+STOP_AFTER_STEPS = 6  # the stops study: six steps, then the stop (the stopping gait was searched on 5 and 7 too)
+
+
+def stop_cases() -> list[Case]:
+    """Stops after STOP_AFTER_STEPS steps from a heel strike: every subject of the grid at the
+    preferred speed, and the default subject at each target speed of the speeds study."""
+    return ([Case(body_mass_kg=c.body_mass_kg, height_m=c.height_m, stop=True) for c in subject_cases()]
+            + [Case(target_speed_m_s=c.target_speed_m_s, stop=True) for c in speed_cases()])
+
+
 def summary(study: str, rows: list[dict]) -> dict:
     clean = [r["clean"] for r in rows]
     out = {"study": study, "cases": rows, "clean_fraction": float(np.mean(clean)) if rows else float("nan"),
@@ -196,6 +211,8 @@ def summary(study: str, rows: list[dict]) -> dict:
     if study == "starts":
         within = [r.get("steps_to_target") is not None and r["steps_to_target"] <= 3 and r["clean"] for r in rows]
         out["target_within_3_steps_fraction"] = float(np.mean(within)) if rows else float("nan")
+    if study == "stops":
+        out["at_rest_fraction"] = float(np.mean([bool(r.get("at_rest")) and r["clean"] for r in rows])) if rows else float("nan")
     if study == "speeds":
         for r in rows:
             r["speed_error_m_s"] = r["speed_m_s"] - r["target_speed_m_s"]
@@ -231,6 +248,8 @@ def format_table(result: dict) -> str:
     if "tracked_fraction" in result:
         tail += f"; speed within {SPEED_TOLERANCE_M_S} m/s of the target and clean in " \
                 f"{100 * result['tracked_fraction']:.0f} %"
+    if "at_rest_fraction" in result:
+        tail += f"; clean and at rest on both feet after the stop in {100 * result['at_rest_fraction']:.0f} %"
     return "\n".join(lines + [tail])
 
 
@@ -277,6 +296,21 @@ def figure(result: dict, path, extra=None) -> None:
         axes[1].axhline(3, color="0.5", ls="--", lw=1)
         axes[1].set(xlabel="target speed (m/s)", ylabel="step reaching the target speed (11: never)",
                     ylim=(0, 11.5), title="Default subject from standing (dashed: issue 9's three steps)")
+    elif study == "stops":
+        fig, axes = plt.subplots(1, 2, figsize=(13, 5), gridspec_kw={"width_ratios": [1.3, 1]})
+
+        def rested(r):
+            return f"at rest after {r['at_rest_s']:.2f} s" if r.get("at_rest") else "not at rest"
+
+        _subject_grid(axes[0], [r for r in rows if r.get("body_mass_kg") is not None], rested,
+                      f"Subjects stopping after {STOP_AFTER_STEPS} steps at the preferred speed\n(green clean, yellow "
+                      "faults, red fell; time from the last heel strike to rest)")
+        for r in [r for r in rows if r.get("body_mass_kg") is None]:
+            rest = r.get("at_rest_s") if r.get("at_rest") else None
+            axes[1].plot(r["target_speed_m_s"], rest if rest is not None else 3.2, "o" if rest is not None else "x",
+                         color="tab:green" if rest is not None else ("tab:red" if r["fell"] else "tab:orange"))
+        axes[1].set(xlabel="target speed (m/s)", ylabel="last heel strike to rest (s; 3.2: not at rest)",
+                    ylim=(0, 3.4), title="Default subject stopping (o at rest, x not)")
     elif study == "subjects":
         fig, ax = plt.subplots(figsize=(7, 5))
         _subject_grid(ax, rows, lambda r: f"{r['speed_m_s']:.2f} m/s",

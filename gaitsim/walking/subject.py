@@ -88,6 +88,9 @@ def scale_settings(settings: dict, body_mass_kg: float, height_m: float, contact
     for key in ("ramp_s", "quiet_s"):
         stand[key] *= T
     stand["com_gain"] /= L  # rad per m
+    stop = out["stopping"]
+    for key in ("ramp_s", "duration_s", "rest_speed_m_s"):  # two times and a speed: each times sqrt(L)
+        stop[key] *= T
     stand["speed_gain"] /= T  # rad per m/s
     st = out["steps"]
     st["min_swing_s"] *= T

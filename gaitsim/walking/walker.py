@@ -9,7 +9,7 @@ from __future__ import annotations
 import copy
 import math
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -88,6 +88,8 @@ def _check(settings: dict, where: str) -> None:
     num("standing", "start_phase", nonneg=True)
     if not st["start_phase"] < 1:
         raise WalkSettingsError(f"{where}: field 'standing.start_phase' must be a phase below 1 (cycles)")
+    for key in ("ramp_s", "rest_speed_m_s", "duration_s"):
+        num("stopping", key, positive=True)
     num("fall", "hip_min", positive=True)
     num("fall", "pitch_limit", positive=True)
     if not isinstance(settings["fall"]["watch"], list):
@@ -152,6 +154,7 @@ class WalkResult:
     push: object = None             # the Push applied, if any
     from_standing: bool = False     # started from quiet standing
     start_s: float = 0.0            # when the walk began (from standing: the end of the quiet standing)
+    stop: dict | None = None        # simulate(stop=True): the stop after the last step (stopping.StopResult.summary)
 
     @property
     def heel_strikes(self) -> list:
@@ -174,11 +177,20 @@ class WalkResult:
     def not_clean_because(self) -> list[str]:
         return is_clean(self.gait, self.fell, self.steps_requested)[1]
 
+    def _walking_rows(self) -> int:
+        """Rows of the walk itself: a stop's rows after the last heel strike are not walking."""
+        if self.stop is None:
+            return len(self.time_s)
+        return int(np.searchsorted(self.time_s, self.stop["t_start_s"], side="right"))
+
     def distance_m(self) -> float:
-        return float(self.states[-1, 0] - self.states[0, 0])
+        """The hip's travel while walking (a stop's own is stop["distance_m"])."""
+        n = self._walking_rows()
+        return float(self.states[n - 1, 0] - self.states[0, 0])
 
     def speed_m_s(self) -> float:
-        d = self.time_s[-1] - self.time_s[0]
+        n = self._walking_rows()
+        d = self.time_s[n - 1] - self.time_s[0]
         return self.distance_m() / d if d > 0 else float("nan")
 
 
@@ -381,7 +393,7 @@ class Walker:
         return x
 
     def simulate(self, steps: int = 10, duration_s: float | None = None, y0=None, dt_out: float = 0.005,
-                 push: Push | None = None, from_standing: bool = False) -> WalkResult:
+                 push: Push | None = None, from_standing: bool = False, stop: bool = False) -> WalkResult:
         """Walk until `steps` heel strikes after the start (or for `duration_s`), or a fall.
 
         Steps are counted strictly (steps.py: alternating heel strikes; scuffs, bounces and stutters
@@ -392,6 +404,8 @@ class Walker:
 
         from_standing: start from quiet standing (standing_state(): `standing.quiet_s` of standing
         first), the gait growing in over `standing.ramp_s`; the steps are counted from the first.
+        stop: after the last step, come back to quiet standing (stopping.py): its rows follow the
+        walk's, and `result.stop` says whether and when the body came to rest.
 
         Refused with a ValueError naming the argument: steps not a whole number >= 1; dt_out or
         duration_s not positive and finite (duration_s must exceed dt_out; dt_out at most 0.05 s); y0
@@ -418,6 +432,10 @@ class Walker:
             raise ValueError(f"from_standing must be True or False, got {from_standing!r}")
         if from_standing and y0 is not None:
             raise ValueError("y0 and from_standing: give one (from_standing starts from standing_state())")
+        if not isinstance(stop, (bool, np.bool_)):
+            raise ValueError(f"stop must be True or False, got {stop!r}")
+        if stop and duration_s is not None:
+            raise ValueError("stop and duration_s: a stop follows the last of `steps`, not a set duration")
         pulse = None if push is None else (push.onset_s, push.duration_s, push.peak_force_N, 0.0)
         m, st = self.model, self.settings["standing"]
         from_heel_strike = y0 is None and not from_standing  # the default start: the right heel strike
@@ -524,7 +542,27 @@ class Walker:
         result.push = push
         result.from_standing = bool(from_standing)
         result.start_s = float(quiet)
+        if stop and not fell and len(gait.steps) >= steps:
+            result = self._with_stop(result, dt_out)
         return result
+
+    def _with_stop(self, walk: WalkResult, dt_out: float) -> WalkResult:
+        """The walk with its stop (stopping.stop_from from its last row, the last heel strike)
+        appended: rows, torques and ground reactions of the stopping walker."""
+        from .stopping import stop_from, stop_walker
+
+        st = stop_from(self, float(walk.time_s[-1]), walk.states[-1].copy(), dt_out=dt_out)
+        ws = stop_walker(self)
+        after = ws._result(st.time_s[1:], st.states[1:], walk.gait, st.fell, st.fall_reason, walk.stats, 0.0, None)
+        join = lambda a, b: np.concatenate([a, b])  # noqa: E731
+        grf = {side: {k: join(walk.grf[side][k], after.grf[side][k]) for k in walk.grf[side]} for side in walk.grf}
+        comp = {k: join(v, after.compression_mm[k]) for k, v in walk.compression_mm.items()}
+        out = replace(walk, time_s=join(walk.time_s, after.time_s), states=join(walk.states, after.states),
+                      torques_Nm=join(walk.torques_Nm, after.torques_Nm), phase_rate=join(walk.phase_rate, after.phase_rate),
+                      pitch_set=join(walk.pitch_set, after.pitch_set), grf=grf, compression_mm=comp,
+                      fell=st.fell, fall_reason=st.fall_reason)
+        out.stop = {"t_start_s": float(walk.time_s[-1]), **st.summary()}
+        return out
 
     def _gait(self, events, y_start, t_end: float, from_heel_strike: bool) -> GaitEvents:
         """The strict step count of the contact events so far (the phase-stop events are ignored)."""
