@@ -64,6 +64,7 @@ class StopResult:
 
 
 MIN_FOOT_LOAD_BW = 0.1  # quiet standing is on both feet: each carries a tenth of the weight at least
+REST_HOLD_S = 0.5  # and it lasts: the hip slow for half a second at least (times sqrt(L) for a subject)
 
 
 def load_stop_trajectories(path: str | Path | None = None) -> Trajectories:
@@ -108,10 +109,12 @@ def stop_from(walker, t0: float, y0: np.ndarray, stop_traj: Trajectories | None 
     t, Y = t_out[:n], Y[:n]
     vx = Y[:, walker.state_names.index("hip_x_rate")]
     slow = np.abs(vx) < st["rest_speed_m_s"]
-    # at rest from the first row after which every row is slow (and the run did not end in a fall)
+    # at rest from the first row after which every row is slow, held REST_HOLD_S at least (a body
+    # swinging back through zero speed is slow for a row or two), and not ending in a fall
     moving = np.flatnonzero(~slow)
     first = 0 if len(moving) == 0 else int(moving[-1]) + 1
-    at_rest_s = None if fell or first >= n else float(t[first] - t0)
+    held = first < n and t[-1] - t[first] >= REST_HOLD_S * math.sqrt(walker.size_ratio)
+    at_rest_s = float(t[first] - t0) if held and not fell else None
     out = walker.system.contact_outputs(Y[-1:, :walker.system.ny])
     weight = walker.model.body_mass(walker.params) * 9.81
     contacts = list(walker.model.contact_names)

@@ -300,11 +300,15 @@ def figure(result: dict, path, extra=None) -> None:
         fig, axes = plt.subplots(1, 2, figsize=(13, 5), gridspec_kw={"width_ratios": [1.3, 1]})
 
         def rested(r):
-            return f"at rest after {r['at_rest_s']:.2f} s" if r.get("at_rest") else "not at rest"
+            return f"at rest after {r['at_rest_s']:.2f} s" if r.get("at_rest") else ""
 
-        _subject_grid(axes[0], [r for r in rows if r.get("body_mass_kg") is not None], rested,
-                      f"Subjects stopping after {STOP_AFTER_STEPS} steps at the preferred speed\n(green clean, yellow "
-                      "faults, red fell; time from the last heel strike to rest)")
+        # a cell is green only at rest: a clean walk still moving after its stop is yellow
+        cells = [{**r, "clean": r["clean"] and bool(r.get("at_rest")),
+                  "not_clean_because": r["not_clean_because"] or ([] if r.get("at_rest") else ["still moving"])}
+                 for r in rows if r.get("body_mass_kg") is not None]
+        _subject_grid(axes[0], cells, rested,
+                      f"Subjects stopping after {STOP_AFTER_STEPS} steps at the preferred speed\n(green at rest, "
+                      "yellow still moving or faults, red fell; time from the last heel strike to rest)")
         for r in [r for r in rows if r.get("body_mass_kg") is None]:
             rest = r.get("at_rest_s") if r.get("at_rest") else None
             axes[1].plot(r["target_speed_m_s"], rest if rest is not None else 3.2, "o" if rest is not None else "x",

@@ -553,7 +553,9 @@ class Walker:
 
         st = stop_from(self, float(walk.time_s[-1]), walk.states[-1].copy(), dt_out=dt_out)
         ws = stop_walker(self)
-        after = ws._result(st.time_s[1:], st.states[1:], walk.gait, st.fell, st.fall_reason, walk.stats, 0.0, None)
+        # a copy of the gait: _result adds clearances to it, and the walk's own are already there
+        after = ws._result(st.time_s[1:], st.states[1:], copy.deepcopy(walk.gait), st.fell, st.fall_reason, walk.stats,
+                           0.0, None)
         join = lambda a, b: np.concatenate([a, b])  # noqa: E731
         grf = {side: {k: join(walk.grf[side][k], after.grf[side][k]) for k in walk.grf[side]} for side in walk.grf}
         comp = {k: join(v, after.compression_mm[k]) for k, v in walk.compression_mm.items()}
