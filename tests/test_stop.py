@@ -35,11 +35,28 @@ def test_a_walk_comes_back_to_quiet_standing_on_both_feet(walker, stopped):
 
 
 def test_the_walk_before_the_stop_is_the_walk_without_it(walker, stopped):
+    from gaitsim.walking.job import summarize
+
     plain = walker.simulate(steps=6)
     n = len(plain.time_s)
     assert np.array_equal(stopped.states[:n], plain.states) and stopped.time_s[n - 1] == plain.time_s[-1]
     assert stopped.speed_m_s() == plain.speed_m_s() and stopped.steps == plain.steps == 6 and stopped.clean
     assert plain.stop is None
+    # the walk's figures are the walking part's; the stop's are its own
+    a, b = summarize(walker, plain), summarize(walker, stopped)
+    for key in ("cost_of_transport_J_kg_m", "peak_grf_y_bw", "positive_work_J", "speed_m_s", "duration_s"):
+        assert a[key] == b[key], key
+    assert "stop" in b and np.isfinite(b["stop"]["peak_grf_y_bw"])
+
+
+def test_a_push_during_the_stop_reaches_it(walker, stopped):
+    from gaitsim.walking.walker import Push
+
+    t_stop = stopped.stop["t_start_s"]
+    pushed = walker.simulate(steps=6, stop=True, push=Push(10.0, onset_s=t_stop + 0.3))
+    n = np.searchsorted(pushed.time_s, t_stop + 0.3)
+    assert np.array_equal(pushed.states[:n], stopped.states[:n])
+    assert not np.allclose(pushed.states[n + 40:, 0], stopped.states[n + 40:len(pushed.states), 0])
 
 
 def test_from_quiet_standing_to_quiet_standing(walker):
@@ -85,11 +102,13 @@ def test_the_stops_study_walks_the_grid_and_the_speeds_then_stops():
 
     cases = studies.stop_cases()
     assert len(cases) == 25 + 9 and all(c.stop for c in cases)
-    rows = [studies.run_case(c, steps=studies.STOP_AFTER_STEPS) for c in (cases[0], cases[-1])]
+    at_1_2 = next(c for c in cases if c.target_speed_m_s == 1.2)
+    rows = [studies.run_case(c, steps=studies.STOP_AFTER_STEPS) for c in (cases[0], at_1_2)]  # 50 kg / 1.5 m; 1.2 m/s
     for r in rows:
         assert {"at_rest", "at_rest_s", "stop_distance_m", "feet_apart_m", "clean"} <= set(r)
-    result = studies.summary("stops", rows)
-    assert 0.0 <= result["at_rest_fraction"] <= 1.0 and "at rest" in studies.format_table(result)
+        assert r["clean"] and r["at_rest"] and r["steps"] == studies.STOP_AFTER_STEPS, r
+    result = studies.summary("stops", rows + [{**rows[0], "at_rest": False}])
+    assert result["at_rest_fraction"] == pytest.approx(2 / 3) and "at rest" in studies.format_table(result)
 
 
 def test_the_training_stops_are_not_the_studys():
@@ -108,10 +127,12 @@ def test_tune_stop_writes_a_stopping_gait_that_loads_and_the_same_seed_repeats(t
     from gaitsim.walking.trajectories import load_trajectories
 
     out = tmp_path / "stop.toml"
-    assert main(["tune-stop", "--generations", "1", "--popsize", "2", "--processes", "1", "--out", str(out)]) == 0
+    assert main(["tune-stop", "--generations", "2", "--popsize", "2", "--processes", "1", "--out", str(out)]) == 0
     traj = load_trajectories(out)
-    assert "Reproduce: gaitsim tune-stop --seed 1 --generations 1" in out.read_text()
-    assert "[stopping] ramp_s" in capsys.readouterr().out
-    again = search_stop(generations=1, popsize=2, processes=1, progress=lambda m: None)
+    assert "Reproduce: gaitsim tune-stop --seed 1 --generations 2" in out.read_text()
+    printed = capsys.readouterr().out
+    assert "[stopping] ramp_s" in printed and "score inf" not in printed and "score nan" not in printed
+    again = search_stop(generations=2, popsize=2, processes=1, progress=lambda m: None)
+    assert np.isfinite(again["score"])
     for j in ("hip", "knee", "ankle"):
         np.testing.assert_array_equal(again["trajectories"].series[j].vector(), traj.series[j].vector())

@@ -35,6 +35,11 @@ def _walk(args) -> int:
     if not summary["fell"] and summary["steps"] < args.steps:
         print(f"gaitsim walk: {summary['fall_reason']}", file=sys.stderr)
     stopped = args.stop_after is None or summary.get("stop", {}).get("at_rest", False)
+    if not stopped and summary["steps"] >= args.steps:
+        sp = summary.get("stop", {})
+        print("gaitsim walk: the stop did not come to rest on both feet: "
+              + (sp.get("fall_reason") or f"still moving at {sp.get('final_speed_m_s', float('nan')):.2f} m/s at its "
+                 "end, or on one foot"), file=sys.stderr)
     return 1 if summary["fell"] or summary["steps"] < args.steps or not stopped else 0
 
 
@@ -220,7 +225,8 @@ def add_commands(sub) -> None:
 
     p = sub.add_parser("tune-stop", help="search the stopping gait and its ramp time (how trajectories_stop.toml was found)")
     p.add_argument("--seed", type=integer(0, 2**32 - 1), default=1)
-    p.add_argument("--generations", type=integer(1, 10_000), default=40, help="generations (default 40)")
+    p.add_argument("--generations", type=integer(2, 10_000), default=40,
+                   help="generations (2 or more: a quarter on one stop, the rest on all; default 40)")
     p.add_argument("--popsize", type=integer(2, 1000), default=16, help="candidates per generation (default 16)")
     p.add_argument("--sigma", type=number(0.001, 100.0), default=3.0,
                    help="first step, in units of 0.02 rad per coefficient and 0.3 s of ramp time (default 3)")

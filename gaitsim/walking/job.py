@@ -190,6 +190,9 @@ def start_summary(walker: Walker, result: WalkResult, strides: list[dict]) -> di
 
 
 def summarize(walker: Walker, result: WalkResult) -> dict:
+    # The walk's figures are the walking part's: a stop's rows (its own figures in `stop`) would add
+    # their work to the cost of transport and their landing to the peaks
+    stop, result = result.stop, result.walking_part()
     strikes = [t for t, _ in result.heel_strikes]
     cadence = stride = float("nan")
     if len(strikes) >= 3:
@@ -228,8 +231,8 @@ def summarize(walker: Walker, result: WalkResult) -> dict:
     }
     if result.from_standing:
         summary["start"] = start_summary(walker, result, strides)
-    if result.stop is not None:
-        summary["stop"] = result.stop
+    if stop is not None:
+        summary["stop"] = stop
     return summary
 
 
@@ -417,7 +420,8 @@ def format_summary(summary: dict, winter: dict) -> str:
         sp = summary["stop"]
         how = (f"at rest {sp['at_rest_s']:.2f} s after the last heel strike, {sp['distance_m']:.2f} m on; feet "
                f"{100 * sp['feet_apart_m']:.0f} cm apart carrying {sp['foot_loads_bw']['r']:.2f} / "
-               f"{sp['foot_loads_bw']['l']:.2f} BW (right / left)" if sp["at_rest"]
+               f"{sp['foot_loads_bw']['l']:.2f} BW (right / left); peak vertical GRF {sp['peak_grf_y_bw']:.2f} BW"
+               if sp["at_rest"]
                else f"NOT at rest: {sp['fall_reason'] or 'still moving at %.2f m/s' % sp['final_speed_m_s']}")
         rows.insert(5, ("stop", how, "quiet standing on both feet"))
     if "start" in summary:

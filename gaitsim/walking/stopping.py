@@ -51,6 +51,7 @@ class StopResult:
     foot_loads_bw: dict      # the last row's vertical load on each foot, body weights
     feet_apart_m: float      # the ankles' fore-aft distance at the end
     hip_speed_m_s: np.ndarray  # the hip's forward speed along time_s
+    peak_grf_y_bw: float = float("nan")  # the largest vertical ground reaction of the stop, both feet, body weights
 
     @property
     def at_rest(self) -> bool:
@@ -60,7 +61,7 @@ class StopResult:
     def summary(self) -> dict:
         return {"at_rest": self.at_rest, "fell": self.fell, "fall_reason": self.fall_reason,
                 "at_rest_s": self.at_rest_s, "distance_m": self.distance_m, "final_speed_m_s": self.final_speed_m_s,
-                "foot_loads_bw": self.foot_loads_bw, "feet_apart_m": self.feet_apart_m}
+                "foot_loads_bw": self.foot_loads_bw, "feet_apart_m": self.feet_apart_m, "peak_grf_y_bw": self.peak_grf_y_bw}
 
 
 MIN_FOOT_LOAD_BW = 0.1  # quiet standing is on both feet: each carries a tenth of the weight at least
@@ -86,9 +87,11 @@ def stop_walker(walker, stop_traj: Trajectories | None = None, ramp_s: float | N
 
 
 def stop_from(walker, t0: float, y0: np.ndarray, stop_traj: Trajectories | None = None, ramp_s: float | None = None,
-              dt_out: float = 0.005) -> StopResult:
-    """Integrate the stop from the heel strike at (t0, y0) for `[stopping] duration_s`."""
-    ws = stop_walker(walker, stop_traj, ramp_s)
+              dt_out: float = 0.005, stopper=None, push=None) -> StopResult:
+    """Integrate the stop from (t0, y0), the walk's row at its last heel strike (within an output
+    step of it), for `[stopping] duration_s`. stopper: stop_walker(walker, ...) when built already;
+    push: the walk's push pulse (onset, duration, peak fx, peak fy), which may reach into the stop."""
+    ws = stopper or stop_walker(walker, stop_traj, ramp_s)
     st, ig = walker.settings["stopping"], walker.settings["integration"]
     t_out = t0 + np.arange(0.0, st["duration_s"] + 1e-12, dt_out)
     nc = len(walker.model.contact_names)
@@ -96,7 +99,7 @@ def stop_from(walker, t0: float, y0: np.ndarray, stop_traj: Trajectories | None 
     terminal[:nc] = 0  # contacts are logged, falls end the run
     Y, stats, _ = ws.kernel.integrate(t0, y0, t_out, rtol=ig["rtol"], atol=ig["atol"], h_max=ig["h_max"],
                                       terminal=terminal, jacobian_max_age=ig["jacobian_max_age"],
-                                      h_event=ig["h_event"], phase_stop=1e300, ramp_goal=0.0,
+                                      h_event=ig["h_event"], phase_stop=1e300, ramp_goal=0.0, push=push,
                                       max_wall_s=ig["max_wall_s"] or 10.0,
                                       analytic_jacobian=ig["jacobian"] == "analytic")
     n = int(stats["nout_filled"])
@@ -115,15 +118,16 @@ def stop_from(walker, t0: float, y0: np.ndarray, stop_traj: Trajectories | None 
     first = 0 if len(moving) == 0 else int(moving[-1]) + 1
     held = first < n and t[-1] - t[first] >= REST_HOLD_S * math.sqrt(walker.size_ratio)
     at_rest_s = float(t[first] - t0) if held and not fell else None
-    out = walker.system.contact_outputs(Y[-1:, :walker.system.ny])
+    out = walker.system.contact_outputs(Y[:, :walker.system.ny])
     weight = walker.model.body_mass(walker.params) * 9.81
     contacts = list(walker.model.contact_names)
-    loads = {side: float(sum(out["fy"][0, i] for i, c in enumerate(contacts) if c.endswith(f"_{side}")) / weight)
+    loads = {side: float(sum(out["fy"][-1, i] for i, c in enumerate(contacts) if c.endswith(f"_{side}")) / weight)
              for side in ("r", "l")}
+    peak = float(np.max(out["fy"].sum(axis=1))) / weight if n else float("nan")
     pts = walker.model.points(Y[-1, :walker.model.nx], walker.params)
     names_p = list(walker.model.point_names)
     apart = float(abs(pts[names_p.index("ankle_r")][0] - pts[names_p.index("ankle_l")][0]))
-    return StopResult(t, Y, fell, reason, at_rest_s, float(Y[-1, 0] - y0[0]), float(vx[-1]), loads, apart, vx)
+    return StopResult(t, Y, fell, reason, at_rest_s, float(Y[-1, 0] - y0[0]), float(vx[-1]), loads, apart, vx, peak)
 
 
 # --- the search that found the stopping gait ------------------------------------------------------
@@ -146,17 +150,12 @@ def training_stops() -> list[dict]:
 
 
 def walker_for_stop(case: dict):
-    from ..core.model import load_model
-    from .studies import perturbed
-    from .walker import Walker
+    """The walking walker of a training stop (studies.walker_for, the study's own way)."""
+    from .studies import Case, walker_for
 
-    params = None
-    if "body_mass_kg" in case:
-        params = load_model("gait2d").default_parameters(case["body_mass_kg"], case["height_m"])
-    traj = None
-    if "perturbation_seed" in case:
-        traj = perturbed(load_trajectories(), case["perturbation_seed"], TRAINING_PERTURBATION_FRACTION)
-    return Walker(trajectories=traj, params=params, speed_m_s=case.get("speed_m_s"))
+    return walker_for(Case(body_mass_kg=case.get("body_mass_kg"), height_m=case.get("height_m"),
+                           target_speed_m_s=case.get("speed_m_s"), perturbation_seed=case.get("perturbation_seed"),
+                           perturbation_fraction=TRAINING_PERTURBATION_FRACTION if "perturbation_seed" in case else None))
 
 
 def stop_traj_of(x, base: Trajectories) -> tuple[Trajectories, float]:
@@ -172,17 +171,26 @@ def stop_traj_of(x, base: Trajectories) -> tuple[Trajectories, float]:
     return replace(base, series=series), float(np.clip(RAMP_START_S + RAMP_SCALE_S * x[i], 0.15, 3.0))
 
 
+# A stop that slams the feet down is no quiet stop: the search pays per body weight of the stop's peak
+# vertical ground reaction above STOP_PEAK_BW (without it the found stops peaked at 4.4-6.7 BW,
+# measured; the walk itself peaks at 2.2)
+STOP_PEAK_BW = 1.5
+STOP_PEAK_WEIGHT = 0.5
+
+
 def stop_score(result: StopResult | None) -> float:
     """Lower is better. A walk that did not reach its stop: 300; a fall during the stop: 100 to
     200 (less the later it falls); else the hip's RMS speed over the stop's last second (m/s)
-    times 10, plus 5 per body weight that the less loaded foot carries below a quarter."""
+    times 10, plus 5 per body weight that the less loaded foot carries below a quarter, plus
+    STOP_PEAK_WEIGHT per body weight of peak vertical ground reaction above STOP_PEAK_BW."""
     if result is None:
         return 300.0
     if result.fell:
         return 100.0 + 100.0 * (1.0 - (result.time_s[-1] - result.time_s[0]) / 3.0 if len(result.time_s) else 1.0)
     last = result.time_s >= result.time_s[-1] - 1.0
     rms = float(np.sqrt(np.mean(result.hip_speed_m_s[last] ** 2)))
-    return 10.0 * rms + 5.0 * max(0.0, 0.25 - min(result.foot_loads_bw.values()))
+    return (10.0 * rms + 5.0 * max(0.0, 0.25 - min(result.foot_loads_bw.values()))
+            + STOP_PEAK_WEIGHT * max(0.0, result.peak_grf_y_bw - STOP_PEAK_BW))
 
 
 def _training_score(args) -> float:
@@ -208,6 +216,8 @@ def search_stop(generations: int = 40, popsize: int = 16, sigma: float = 3.0, se
     import cma
     from multiprocessing import Pool
 
+    if generations < 2:
+        raise ValueError(f"generations must be 2 or more (a quarter on one stop, the rest on all), got {generations}")
     first = max(1, generations // 4)
     stages = (([{"steps": 6}], first, sigma), (training_stops(), generations - first, sigma / 3.0))
     best_f, best_x, t0, done = math.inf, np.zeros(34), time.perf_counter(), 0

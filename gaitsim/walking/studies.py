@@ -114,9 +114,10 @@ def run_case(case: Case, settings=None, trajectories=None, steps: int = 10, keep
         st = start_summary(walker, r, strides)
         row.update({k: st[k] for k in ("cop_shift_back_mm", "first_heel_strike_s", "steps_to_target")})
     if case.stop:
-        sp = r.stop or {"at_rest": False, "at_rest_s": None, "distance_m": float("nan"), "feet_apart_m": float("nan")}
+        sp = r.stop or {"at_rest": False, "at_rest_s": None, "distance_m": float("nan"), "feet_apart_m": float("nan"),
+                        "peak_grf_y_bw": float("nan")}
         row.update({"at_rest": bool(sp["at_rest"]), "at_rest_s": sp["at_rest_s"], "stop_distance_m": sp["distance_m"],
-                    "feet_apart_m": sp["feet_apart_m"]})
+                    "feet_apart_m": sp["feet_apart_m"], "stop_peak_grf_y_bw": sp["peak_grf_y_bw"]})
     if keep_series:
         names = list(r.state_names)
         row["series"] = {"time_s": r.time_s, "speed_m_s": r.states[:, names.index("hip_x_rate")],

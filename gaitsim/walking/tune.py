@@ -88,11 +88,14 @@ def human_likeness_penalty(row: dict) -> float:
 
 def _walk(args) -> float:
     from .studies import run_case
+    from .trajectories import load_trajectories
     from .walker import load_walk_settings
 
     x, case = args
     try:
-        row = run_case(case, load_walk_settings(overrides=overrides(x)))
+        # the committed gait passed in: walked alone at every speed, as when walk.toml was found (None
+        # would blend the fast gait into the faster training walks)
+        row = run_case(case, load_walk_settings(overrides=overrides(x)), load_trajectories())
     except (ValueError, ArithmeticError):
         return -2.0
     return walk_score(row)

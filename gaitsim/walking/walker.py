@@ -177,6 +177,17 @@ class WalkResult:
     def not_clean_because(self) -> list[str]:
         return is_clean(self.gait, self.fell, self.steps_requested)[1]
 
+    def walking_part(self) -> "WalkResult":
+        """The walk without its stop's rows (itself when it has no stop): what the walk's own figures
+        (speed, cost of transport, peaks, strides) are taken over."""
+        if self.stop is None:
+            return self
+        n = self._walking_rows()
+        return replace(self, time_s=self.time_s[:n], states=self.states[:n], torques_Nm=self.torques_Nm[:n],
+                       phase_rate=self.phase_rate[:n], pitch_set=self.pitch_set[:n],
+                       grf={side: {k: v[:n] for k, v in g.items()} for side, g in self.grf.items()},
+                       compression_mm={k: v[:n] for k, v in self.compression_mm.items()}, stop=None)
+
     def _walking_rows(self) -> int:
         """Rows of the walk itself: a stop's rows after the last heel strike are not walking."""
         if self.stop is None:
@@ -543,16 +554,16 @@ class Walker:
         result.from_standing = bool(from_standing)
         result.start_s = float(quiet)
         if stop and not fell and len(gait.steps) >= steps:
-            result = self._with_stop(result, dt_out)
+            result = self._with_stop(result, dt_out, pulse)
         return result
 
-    def _with_stop(self, walk: WalkResult, dt_out: float) -> WalkResult:
+    def _with_stop(self, walk: WalkResult, dt_out: float, pulse) -> WalkResult:
         """The walk with its stop (stopping.stop_from from its last row, the last heel strike)
         appended: rows, torques and ground reactions of the stopping walker."""
         from .stopping import stop_from, stop_walker
 
-        st = stop_from(self, float(walk.time_s[-1]), walk.states[-1].copy(), dt_out=dt_out)
         ws = stop_walker(self)
+        st = stop_from(self, float(walk.time_s[-1]), walk.states[-1].copy(), dt_out=dt_out, stopper=ws, push=pulse)
         # a copy of the gait: _result adds clearances to it, and the walk's own are already there
         after = ws._result(st.time_s[1:], st.states[1:], copy.deepcopy(walk.gait), st.fell, st.fall_reason, walk.stats,
                            0.0, None)
