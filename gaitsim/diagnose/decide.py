@@ -324,19 +324,20 @@ def diagnose(recordings: list[FootRecording], base: str = "foot_rigid2", catalog
             res, res_models = fit_entry(name, current_models, current, opt, say)
             k = len(BY_NAME[name].parameters)
             statistic, threshold = _criterion(current.cost - res.cost, k, variance, n_eff)
-            if first_base is not None and name not in kept and statistic > threshold:
-                # It passes from the base refitted lower; fitted from the first base too, it keeps the better
-                # fit. A lower base is no better start for every entry: measured on a SYNTHETIC toe (csu1 seed
+            if first_base is not None:
+                # Fitted from the base refitted lower, an entry keeps the better of that fit and its fit from
+                # the first base: the one of the round before the refit (kept), or, when it passes, one made
+                # now. A lower base is no better start for every entry: measured on a SYNTHETIC toe (csu1 seed
                 # 1), the base refitted from the damping asymmetry's solution went 541 -> 516, and the toe
                 # fitted from it converged at 240.4 in another valley of friction, where from the first base it
                 # reaches 143.8; fitted from the lower base only, it failed the held-out test and a mid-foot
                 # was named in its place. (Only a passing entry is fitted twice: the others decide nothing.)
-                say(f"round {round_}: {name} passes; fitted from the base before its refit too ...")
-                alt, alt_models = fit_entry(name, current_models, first_base, opt, say)
-                if alt.cost < res.cost:
-                    res, res_models = alt, alt_models
-            if name in kept and kept[name][1].cost < res.cost:  # fitted from the first base, it ended lower
-                res, res_models = kept[name][1], kept[name][2]
+                first = kept[name][1:3] if name in kept else None
+                if first is None and statistic > threshold:
+                    say(f"round {round_}: {name} passes; fitted from the base before its refit too ...")
+                    first = fit_entry(name, current_models, first_base, opt, say)
+                if first is not None and first[0].cost < res.cost:
+                    res, res_models = first
             # An entry's gain counts against the best model without it that we know: the current model
             # refitted from the entry's own solution with the entry taken out. A fit that found a lower
             # valley of the corrections through an entry is the optimizer's gain, not the entry's
