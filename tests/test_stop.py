@@ -115,9 +115,9 @@ def test_the_training_stops_are_not_the_studys():
     from gaitsim.walking import stopping, studies
 
     study = {(c.body_mass_kg, c.height_m, c.target_speed_m_s) for c in studies.stop_cases()}
-    for c in stopping.training_stops():
-        key = (c.get("body_mass_kg"), c.get("height_m"), c.get("speed_m_s"))
-        assert key not in study or c["steps"] != studies.STOP_AFTER_STEPS or "perturbation_seed" in c
+    for steps, c in stopping.training_stops():
+        key = (c.body_mass_kg, c.height_m, c.target_speed_m_s)
+        assert key not in study or steps != studies.STOP_AFTER_STEPS or c.perturbation_seed is not None
 
 
 def test_tune_stop_writes_a_stopping_gait_that_loads_and_the_same_seed_repeats(tmp_path, capsys):

@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from .trajectories import DEFAULT_FILE, JOINTS, Trajectories, load_trajectories
+from .walker import fall_of
 
 STOP_FILE = DEFAULT_FILE.with_name("trajectories_stop.toml")
 # The search's unit of a coefficient's change (rad) and of the ramp time's (s), from the walking
@@ -103,12 +104,7 @@ def stop_from(walker, t0: float, y0: np.ndarray, stop_traj: Trajectories | None 
                                       max_wall_s=ig["max_wall_s"] or 10.0,
                                       analytic_jacobian=ig["jacobian"] == "analytic")
     n = int(stats["nout_filled"])
-    names = walker.event_names()
-    fell, reason = False, ""
-    if stats["status"] == 8:
-        fell, reason = True, f"{names[stats['stop_event']]} at t = {stats['t_reached']:.3f} s"
-    elif stats["status"] != 0:
-        fell, reason = True, f"integration failed: {stats['message']}"
+    fell, reason = fall_of(stats, walker.event_names())  # no phase stop here: every terminal event is a fall
     t, Y = t_out[:n], Y[:n]
     vx = Y[:, walker.state_names.index("hip_x_rate")]
     slow = np.abs(vx) < st["rest_speed_m_s"]
@@ -141,21 +137,16 @@ TRAINING_PERTURBATIONS = (2000, 2001)
 TRAINING_PERTURBATION_FRACTION = 0.05
 
 
-def training_stops() -> list[dict]:
-    cases = [{"steps": s} for s in TRAINING_STEPS]
-    cases += [{"steps": 6, "body_mass_kg": m, "height_m": h} for m, h in TRAINING_SUBJECTS]
-    cases += [{"steps": 6, "speed_m_s": v} for v in TRAINING_SPEEDS]
-    cases += [{"steps": 6, "perturbation_seed": s} for s in TRAINING_PERTURBATIONS]
+def training_stops() -> list[tuple]:
+    """(steps before the stop, the walk's studies.Case) of every training stop."""
+    from .studies import Case
+
+    cases = [(s, Case()) for s in TRAINING_STEPS]
+    cases += [(6, Case(body_mass_kg=m, height_m=h)) for m, h in TRAINING_SUBJECTS]
+    cases += [(6, Case(target_speed_m_s=v)) for v in TRAINING_SPEEDS]
+    cases += [(6, Case(perturbation_seed=s, perturbation_fraction=TRAINING_PERTURBATION_FRACTION))
+              for s in TRAINING_PERTURBATIONS]
     return cases
-
-
-def walker_for_stop(case: dict):
-    """The walking walker of a training stop (studies.walker_for, the study's own way)."""
-    from .studies import Case, walker_for
-
-    return walker_for(Case(body_mass_kg=case.get("body_mass_kg"), height_m=case.get("height_m"),
-                           target_speed_m_s=case.get("speed_m_s"), perturbation_seed=case.get("perturbation_seed"),
-                           perturbation_fraction=TRAINING_PERTURBATION_FRACTION if "perturbation_seed" in case else None))
 
 
 def stop_traj_of(x, base: Trajectories) -> tuple[Trajectories, float]:
@@ -194,11 +185,13 @@ def stop_score(result: StopResult | None) -> float:
 
 
 def _training_score(args) -> float:
-    x, case = args
+    from .studies import walker_for
+
+    x, (steps, case) = args
     traj, ramp_s = stop_traj_of(x, load_trajectories())
-    walker = walker_for_stop(case)
-    walk = walker.simulate(steps=case["steps"])
-    if walk.fell or len(walk.gait.steps) < case["steps"]:
+    walker = walker_for(case)
+    walk = walker.simulate(steps=steps)
+    if walk.fell or len(walk.gait.steps) < steps:
         return stop_score(None)
     try:
         return stop_score(stop_from(walker, float(walk.time_s[-1]), walk.states[-1].copy(), traj, ramp_s))
@@ -219,7 +212,9 @@ def search_stop(generations: int = 40, popsize: int = 16, sigma: float = 3.0, se
     if generations < 2:
         raise ValueError(f"generations must be 2 or more (a quarter on one stop, the rest on all), got {generations}")
     first = max(1, generations // 4)
-    stages = (([{"steps": 6}], first, sigma), (training_stops(), generations - first, sigma / 3.0))
+    from .studies import Case
+
+    stages = (([(6, Case())], first, sigma), (training_stops(), generations - first, sigma / 3.0))
     best_f, best_x, t0, done = math.inf, np.zeros(34), time.perf_counter(), 0
     with Pool(processes) as pool:
         for k, (cases, gens, step) in enumerate(stages):

@@ -188,21 +188,24 @@ def footslap_cases(dampings=(0.5, 1.0, 2.0, 4.0), stiffness_scales=(1.0, 0.5, 0.
             for a in dampings]
 
 
+def _grid_and_speeds(**how) -> list[Case]:
+    """Every subject of the grid at the preferred speed, and the default subject at each target
+    speed of the speeds study, each walked `how` (Case fields)."""
+    return ([Case(body_mass_kg=c.body_mass_kg, height_m=c.height_m, **how) for c in subject_cases()]
+            + [Case(target_speed_m_s=c.target_speed_m_s, **how) for c in speed_cases()])
+
+
 def start_cases() -> list[Case]:
-    """From standing: every subject of the grid at the preferred speed, and the default subject at
-    each target speed of the speeds study."""
-    return ([Case(body_mass_kg=c.body_mass_kg, height_m=c.height_m, from_standing=True) for c in subject_cases()]
-            + [Case(target_speed_m_s=c.target_speed_m_s, from_standing=True) for c in speed_cases()])
+    """From standing: the subjects' grid and the speeds (_grid_and_speeds)."""
+    return _grid_and_speeds(from_standing=True)
 
 
 STOP_AFTER_STEPS = 6  # the stops study: six steps, then the stop (the stopping gait was searched on 5 and 7 too)
 
 
 def stop_cases() -> list[Case]:
-    """Stops after STOP_AFTER_STEPS steps from a heel strike: every subject of the grid at the
-    preferred speed, and the default subject at each target speed of the speeds study."""
-    return ([Case(body_mass_kg=c.body_mass_kg, height_m=c.height_m, stop=True) for c in subject_cases()]
-            + [Case(target_speed_m_s=c.target_speed_m_s, stop=True) for c in speed_cases()])
+    """Stops after STOP_AFTER_STEPS steps from a heel strike: the subjects' grid and the speeds."""
+    return _grid_and_speeds(stop=True)
 
 
 def summary(study: str, rows: list[dict]) -> dict:

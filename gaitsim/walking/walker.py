@@ -177,16 +177,23 @@ class WalkResult:
     def not_clean_because(self) -> list[str]:
         return is_clean(self.gait, self.fell, self.steps_requested)[1]
 
+    def rows_mapped(self, f, *others: "WalkResult") -> dict:
+        """Every row-wise field (time, states, torques, phase rate, set lean, ground reactions,
+        compressions) as f(this walk's array, the other walks' arrays...): the fields to replace."""
+        out = {k: f(getattr(self, k), *(getattr(o, k) for o in others))
+               for k in ("time_s", "states", "torques_Nm", "phase_rate", "pitch_set")}
+        out["grf"] = {side: {k: f(v, *(o.grf[side][k] for o in others)) for k, v in g.items()}
+                      for side, g in self.grf.items()}
+        out["compression_mm"] = {k: f(v, *(o.compression_mm[k] for o in others)) for k, v in self.compression_mm.items()}
+        return out
+
     def walking_part(self) -> "WalkResult":
         """The walk without its stop's rows (itself when it has no stop): what the walk's own figures
         (speed, cost of transport, peaks, strides) are taken over."""
         if self.stop is None:
             return self
         n = self._walking_rows()
-        return replace(self, time_s=self.time_s[:n], states=self.states[:n], torques_Nm=self.torques_Nm[:n],
-                       phase_rate=self.phase_rate[:n], pitch_set=self.pitch_set[:n],
-                       grf={side: {k: v[:n] for k, v in g.items()} for side, g in self.grf.items()},
-                       compression_mm={k: v[:n] for k, v in self.compression_mm.items()}, stop=None)
+        return replace(self, **self.rows_mapped(lambda v: v[:n]), stop=None)
 
     def _walking_rows(self) -> int:
         """Rows of the walk itself: a stop's rows after the last heel strike are not walking."""
@@ -534,13 +541,7 @@ class Walker:
             phase_stop += 0.5
         stats.update(totals)
         wall = time.perf_counter() - t0_wall
-        fell, reason = False, ""
-        if stats["status"] == 8 and stats["stop_event"] != phase_event:
-            fell = True
-            reason = f"{names[stats['stop_event']]} at t = {stats['t_reached']:.3f} s"
-        elif stats["status"] not in (0, 8):
-            fell = True
-            reason = f"integration failed: {stats['message']}"
+        fell, reason = fall_of(stats, names, phase_event)
         t = np.concatenate(times)
         Y = np.concatenate(rows)
         t_cut = t[-1] if len(t) else 0.0
@@ -567,12 +568,7 @@ class Walker:
         # a copy of the gait: _result adds clearances to it, and the walk's own are already there
         after = ws._result(st.time_s[1:], st.states[1:], copy.deepcopy(walk.gait), st.fell, st.fall_reason, walk.stats,
                            0.0, None)
-        join = lambda a, b: np.concatenate([a, b])  # noqa: E731
-        grf = {side: {k: join(walk.grf[side][k], after.grf[side][k]) for k in walk.grf[side]} for side in walk.grf}
-        comp = {k: join(v, after.compression_mm[k]) for k, v in walk.compression_mm.items()}
-        out = replace(walk, time_s=join(walk.time_s, after.time_s), states=join(walk.states, after.states),
-                      torques_Nm=join(walk.torques_Nm, after.torques_Nm), phase_rate=join(walk.phase_rate, after.phase_rate),
-                      pitch_set=join(walk.pitch_set, after.pitch_set), grf=grf, compression_mm=comp,
+        out = replace(walk, **walk.rows_mapped(lambda a, b: np.concatenate([a, b]), after),
                       fell=st.fell, fall_reason=st.fall_reason)
         out.stop = {"t_start_s": float(walk.time_s[-1]), **st.summary()}
         return out
@@ -597,6 +593,16 @@ class Walker:
         add_clearances(gait, t, foot_clearance, self.step_rules)
         return WalkResult(t, Y, self.state_names, tau, rate, pset, grf, comp, gait, fell, reason,
                           stats, m.body_mass(self.params), steps_requested, wall)
+
+
+def fall_of(stats: dict, event_names: list, phase_event: int = -1) -> tuple[bool, str]:
+    """(fell, why) of a walk's run from its integrator statistics: a terminal event other than the
+    phase stop (a fall event), or a failed integration."""
+    if stats["status"] == 8 and stats["stop_event"] != phase_event:
+        return True, f"{event_names[stats['stop_event']]} at t = {stats['t_reached']:.3f} s"
+    if stats["status"] not in (0, 8):
+        return True, f"integration failed: {stats['message']}"
+    return False, ""
 
 
 def _with_period(traj: Trajectories, period_s: float) -> Trajectories:
