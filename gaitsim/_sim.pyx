@@ -88,6 +88,8 @@ cdef extern from "gaitsim_walk.h" nogil:
     ctypedef struct gs_walk:
         gs_system system
         double fourier[3][11]
+        double start_delta[3][11]
+        double start_hold, start_fade
         double period
         int joint_q[6]
         int joint_input[6]
@@ -861,7 +863,8 @@ cdef class Walk:
     cdef readonly tuple state_names
 
     def __cinit__(self, System system not None, fourier, joint_q, joint_input, int pitch_q, int speed_u,
-                  int hip_y_q, watch_points, contact_side, dict c not None, int push_input=-1):
+                  int hip_y_q, watch_points, contact_side, dict c not None, int push_input=-1,
+                  start_delta=None, double start_hold=0.0, double start_fade=0.0):
         memset(&self.w, 0, sizeof(gs_walk))
         self._system = system  # owns the parameter and input arrays the C points at
         self.w.system = system.s
@@ -872,6 +875,17 @@ cdef class Walk:
         for i in range(3):
             for k in range(11):
                 self.w.fourier[i][k] = f[i, k]
+        # The start gait's change (gaitsim_walk.h): weight 1 to phase start_hold, 0 from start_fade
+        if start_delta is not None:
+            d = real_array("start_delta", start_delta)
+            if d.shape != (3, 11) or not np.all(np.isfinite(d)):
+                raise ValueError(f"start_delta must be 3 x 11 finite coefficients (hip, knee, ankle), got shape {d.shape}")
+            if not (np.isfinite(start_hold) and np.isfinite(start_fade) and start_fade > start_hold):
+                raise ValueError(f"start_fade ({start_fade}) must be a finite phase after start_hold ({start_hold})")
+            for i in range(3):
+                for k in range(11):
+                    self.w.start_delta[i][k] = d[i, k]
+            self.w.start_hold, self.w.start_fade = start_hold, start_fade
         jq, ji, wp = (np.asarray(v, dtype=int) for v in (joint_q, joint_input, watch_points))
         if jq.shape != (6,) or np.any(jq < 0) or np.any(jq >= m.nq):
             raise ValueError(f"joint_q must hold 6 coordinate indices in [0, {m.nq})")

@@ -1,6 +1,7 @@
 """Gait initiation: quiet standing that stays quiet, and a walk that starts from it (the walk ramp and
 the standing balance of gaitsim_walk.h)."""
 import json
+import re
 
 import numpy as np
 import pytest
@@ -111,7 +112,7 @@ def test_gaitsim_walk_from_standing_writes_how_it_started(tmp_path, capsys):
     assert main(["walk", "--from-standing", "--steps", "4", "--no-animation", "--out", str(tmp_path / "w")]) == 0
     data = json.loads((tmp_path / "w" / "walk_summary.json").read_text())
     assert {"cop_shift_back_mm", "first_toe_off_s", "first_heel_strike_s", "steps_to_target",
-            "step_speeds_m_s"} <= set(data["start"])
+            "step_speeds_m_s"} <= set(data["start"]) and data["start"]["start_gait"] is True
     assert data["steps"] == 4 and "start from standing" in capsys.readouterr().out
 
 
@@ -126,3 +127,90 @@ def test_the_starts_study_walks_the_grid_and_the_speeds_from_standing():
     result = studies.summary("starts", rows)
     assert 0.0 <= result["target_within_3_steps_fraction"] <= 1.0
     assert "from_standing" in studies.format_table(result)
+
+
+# --- the start gait (starting.py): a change from the walking gait that fades out by the third step ---
+
+def test_the_start_gait_reaches_the_target_speed_by_the_third_step(walker, start):
+    from gaitsim.walking.job import start_summary, stride_table
+    from gaitsim.walking.trajectories import START_FILE
+
+    assert START_FILE.exists() and walker.start_delta is not None and np.any(walker.start_delta != 0.0)
+    st = start_summary(walker, start, stride_table(walker, start))
+    assert st["steps_to_target"] is not None and st["steps_to_target"] <= 3, st["step_speeds_m_s"]
+    # and on cases the search never walked: a heavy short subject (it scuffed on the walking gait
+    # alone) and the fast end of the speeds
+    from gaitsim.walking import studies
+
+    for case in (studies.Case(body_mass_kg=95.0, height_m=1.625, from_standing=True),
+                 studies.Case(target_speed_m_s=1.6, from_standing=True)):
+        row = studies.run_case(case)
+        assert row["clean"] and row["steps_to_target"] <= 3, row
+
+
+def test_the_start_gait_acts_only_from_standing_and_only_until_its_fade(walker, start):
+    from gaitsim.walking.trajectories import load_trajectories
+
+    plain = Walker(trajectories=load_trajectories())  # the same gait given by the caller: no start gait
+    assert plain.start_delta is None
+    # a walk from a heel strike never sees the start gait
+    np.testing.assert_array_equal(walker.simulate(steps=3).states, plain.simulate(steps=3).states)
+    # from standing: the joint torques differ before the change's hold phase and not after its fade
+    phase = start.states[:, walker.phase_index]
+    st = walker.settings["standing"]
+    tau_start, _, _ = walker.start_kernel.control(start.states)
+    tau_plain, _, _ = walker.kernel.control(start.states)
+    after = phase >= st["start_gait_fade"]
+    moving = (phase < st["start_gait_hold"]) & (start.states[:, walker.state_names.index("walk_ramp")] > 0.2)
+    assert after.any() and moving.any()
+    np.testing.assert_array_equal(tau_start[after], tau_plain[after])
+    assert np.max(np.abs(tau_start[moving] - tau_plain[moving])) > 1.0  # N m
+
+
+@pytest.mark.parametrize("phase", [0.9, 1.6, 1.75, 1.95])  # held, then fading
+def test_the_phase_slopes_of_the_analytic_jacobian_hold_with_the_start_gait(walker, start, phase):
+    y = start.states[len(start.states) // 3].copy()
+    y[walker.phase_index] = phase
+    k, i = walker.start_kernel, walker.phase_index
+    J = k.jacobian(0.0, y)
+    h = 1e-6
+    up, down = y.copy(), y.copy()
+    up[i] += h
+    down[i] -= h
+    numeric = (k.rhs(0.0, up) - k.rhs(0.0, down)) / (2 * h)
+    assert np.max(np.abs(J[:, i] - numeric)) <= 1e-6 * np.max(np.abs(numeric))
+
+
+def test_a_start_gait_fade_before_its_hold_is_refused_by_name():
+    with pytest.raises(WalkSettingsError, match="standing.start_gait_fade"):
+        load_walk_settings(overrides={"standing": {"start_gait_hold": 1.5, "start_gait_fade": 1.5}})
+
+
+def test_the_training_starts_are_no_case_of_the_starts_study():
+    from gaitsim.walking import starting, studies
+
+    study = {tuple(sorted(c.inputs().items())) for c in studies.start_cases()}
+    training = [tuple(sorted(c.inputs().items())) for c in starting.training_starts()]
+    assert all(c.from_standing for c in starting.training_starts())
+    assert len(training) == len(set(training)) and not set(training) & study
+
+
+def test_tune_start_writes_a_start_gait_that_loads_and_scores_what_it_says(tmp_path, capsys):
+    from gaitsim.cli import main
+    from gaitsim.walking import starting
+
+    out = tmp_path / "start.toml"
+    assert main(["tune-start", "--generations", "1", "--popsize", "2", "--processes", "1", "--out", str(out)]) == 0
+    assert "Reproduce: gaitsim tune-start --seed 1 --generations 1" in out.read_text()
+    said = capsys.readouterr().out
+    score = float(re.search(r"score ([0-9.]+);", said).group(1))
+    traj = starting.load_start_trajectories(out)
+    again = np.mean([starting.start_score(w, w.simulate(steps=starting.TRAINING_STEPS, from_standing=True))
+                     for w in (studies_walker(c, traj) for c in starting.training_starts())])
+    assert again == pytest.approx(score, abs=1e-4)
+
+
+def studies_walker(case, traj):
+    from gaitsim.walking.studies import walker_for
+
+    return walker_for(case, start_trajectories=traj)

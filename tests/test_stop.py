@@ -121,7 +121,7 @@ def test_the_training_stops_are_not_the_studys():
 
 
 def test_tune_stop_writes_a_stopping_gait_that_loads_and_the_same_seed_repeats(tmp_path, capsys):
-    """The search's plumbing on a budget of two candidates (the committed gait took 5440 stops)."""
+    """The search's plumbing on a budget of two candidates (the committed gait took 6880 stops)."""
     from gaitsim.cli import main
     from gaitsim.walking.stopping import search_stop
     from gaitsim.walking.trajectories import load_trajectories

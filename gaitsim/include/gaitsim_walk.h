@@ -42,6 +42,12 @@
  * when the centre of mass is ahead of its standing place over the feet, and when moving forward:
  *   theta_ref,ankle -= (1 - a) (k_x (x_com - x_feet - x_off) + k_dx v_hip), x_feet the mean x of
  *   the feet's contact points and x_off the centre of mass's place in the standing posture.
+ * A start gait (ours): from standing the joints track the walking gait plus a change Delta (Fourier
+ * series of the same harmonics), whose weight w(s) is 1 up to the phase s_hold and falls to 0 by
+ * s_fade (6 x^5 - 15 x^4 + 10 x^3 of x = (s_fade - s) / (s_fade - s_hold): smooth to the second
+ * derivative, which the Jacobian's phase slopes read), of the absolute phase s (both legs alike):
+ *   theta_ref,walk(s) -> theta_ref,walk(s) + w(s) Delta(s).
+ * Off (w = 0) when s_fade <= s_hold.
  * PD joints alone do not stand: held at the standing posture the body tips forward at the ankles
  * within 4 s.
  *
@@ -61,6 +67,8 @@
 typedef struct gs_walk {
     gs_system system;                   /* the model with contact laws (and any passive joints) */
     double fourier[3][GS_WALK_NCOEF];   /* hip, knee, ankle: radians over the phase in cycles */
+    double start_delta[3][GS_WALK_NCOEF];  /* Delta: the start gait's change, the same layout */
+    double start_hold, start_fade;      /* s_hold, s_fade: absolute phases (cycles); off unless s_fade > s_hold */
     double period;                      /* s per cycle at relative rate 1 */
     int joint_q[6];                     /* coordinates of hip_r, knee_r, ankle_r, hip_l, knee_l, ankle_l */
     int joint_input[6];                 /* their torque inputs */

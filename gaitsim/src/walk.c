@@ -77,6 +77,20 @@ static void trajectories(const gs_walk *w, double s, double *theta, double *dthe
         const int side = j < 3 ? 0 : 1;
         fourier(w->fourier[j % 3], sn[side], cs[side], &theta[j], &dtheta[j], &ddtheta[j]);
     }
+    if (w->start_fade > w->start_hold && s < w->start_fade) {  /* the start gait's change, fading out */
+        const double span = w->start_fade - w->start_hold, x = s <= w->start_hold ? 1.0 : (w->start_fade - s) / span;
+        const double wt = x * x * x * (10.0 + x * (-15.0 + 6.0 * x));
+        const double dw = s <= w->start_hold ? 0.0 : -30.0 * x * x * (1.0 - x) * (1.0 - x) / span;  /* dw/ds */
+        const double ddw = s <= w->start_hold ? 0.0 : 60.0 * x * (1.0 - x) * (1.0 - 2.0 * x) / (span * span);
+        for (int j = 0; j < 6; ++j) {
+            const int side = j < 3 ? 0 : 1;
+            double d0, d1, d2;
+            fourier(w->start_delta[j % 3], sn[side], cs[side], &d0, &d1, &d2);
+            theta[j] += wt * d0;
+            dtheta[j] += wt * d1 + dw * d0;
+            ddtheta[j] += wt * d2 + 2.0 * dw * d1 + ddw * d0;
+        }
+    }
 }
 
 /* gs_walk_control with the trajectories at y's phase given (trajectories()). */

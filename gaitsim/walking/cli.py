@@ -137,23 +137,40 @@ def _tune_walk(args) -> int:
     return 0
 
 
-def _tune_stop(args) -> int:
+def _gait_search(args, name: str, what: str, search, trailer) -> dict:
+    """Run one of the gait searches (tune-stop, tune-start) with the CLI's arguments, its progress on
+    stderr, and write the gait it found with the command that reproduces it; trailer(result): what
+    the file's header and the last line add about the result."""
     from ..core.outputs import check_file_target
-    from .stopping import search_stop
 
     check_file_target(args.out)  # before a search of minutes, not after it
 
     def say(m):
         print(m, file=sys.stderr, flush=True)
 
-    say(f"gaitsim tune-stop: CMA-ES, {args.generations} generations of {args.popsize} stopping gaits, each scored on "
-        "the training stops (minutes) ...")
-    result = search_stop(args.generations, args.popsize, args.sigma, args.seed, args.processes, progress=say)
-    command = (f"gaitsim tune-stop --seed {args.seed} --generations {args.generations} --popsize {args.popsize} "
+    say(f"gaitsim {name}: CMA-ES, {args.generations} generations of {args.popsize} {what}, each scored on "
+        "the training walks (minutes) ...")
+    result = search(args.generations, args.popsize, args.sigma, args.seed, args.processes, progress=say)
+    command = (f"gaitsim {name} --seed {args.seed} --generations {args.generations} --popsize {args.popsize} "
                f"--sigma {args.sigma:g}")
-    result["trajectories"].write(args.out, f"{command} (score {result['score']:.4f}; [stopping] ramp_s = "
-                                 f"{result['ramp_s']!r})", digits=17)
-    print(f"score {result['score']:.4f}; wrote {args.out}; its ramp time: [stopping] ramp_s = {result['ramp_s']!r}")
+    result["trajectories"].write(args.out, f"{command} ({trailer(result)})", digits=17)
+    print(f"{trailer(result)}; wrote {args.out}")
+    return result
+
+
+def _tune_stop(args) -> int:
+    from .stopping import search_stop
+
+    _gait_search(args, "tune-stop", "stopping gaits", search_stop,
+                 lambda r: f"score {r['score']:.4f}; its ramp time: [stopping] ramp_s = {r['ramp_s']!r}")
+    return 0
+
+
+def _tune_start(args) -> int:
+    from .starting import search_start
+
+    _gait_search(args, "tune-start", "start gaits", search_start,
+                 lambda r: f"score {r['score']:.4f}; the walking gait alone {r['baseline_score']:.4f}")
     return 0
 
 
@@ -233,6 +250,17 @@ def add_commands(sub) -> None:
     p.add_argument("--processes", type=integer(1, 256), help="worker processes (default: all cores)")
     p.add_argument("--out", type=path_arg, default="out/trajectories_stop.toml", help="trajectory file to write")
     p.set_defaults(func=_tune_stop)
+
+    p = sub.add_parser("tune-start", help="search the start gait of a walk from standing (how trajectories_start.toml "
+                       "was found)")
+    p.add_argument("--seed", type=integer(0, 2**32 - 1), default=1)
+    p.add_argument("--generations", type=integer(1, 10_000), default=30, help="generations (default 30)")
+    p.add_argument("--popsize", type=integer(2, 1000), default=16, help="candidates per generation (default 16)")
+    p.add_argument("--sigma", type=number(0.001, 100.0), default=3.0,
+                   help="first step, in units of 0.02 rad per coefficient (default 3)")
+    p.add_argument("--processes", type=integer(1, 256), help="worker processes (default: all cores)")
+    p.add_argument("--out", type=path_arg, default="out/trajectories_start.toml", help="trajectory file to write")
+    p.set_defaults(func=_tune_start)
 
     p = sub.add_parser("fit-trajectories", help="fit the Fourier joint trajectories to Winter's angles")
     p.add_argument("--source", default="winter-normative-gait", choices=["winter-normative-gait", "winter-appendix-a"])

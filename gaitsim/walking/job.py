@@ -163,8 +163,9 @@ def start_summary(walker: Walker, result: WalkResult, strides: list[dict]) -> di
     """How a walk from standing started: the anticipatory shift of the centre of pressure (both feet
     together) backwards from where it stood, before the first toe-off (the human pattern: Breniere,
     Do & Bouisset 1987; Crenna & Frigo 1991: 2-5 cm back before the swing heel rises); the first
-    toe-off and heel strike after the start; and the step at which the step speed first comes within
-    SPEED_TOLERANCE of the target (issue 9: within three steps). Times from the start of walking."""
+    toe-off and heel strike after the start; the step at which the step speed first comes within
+    SPEED_TOLERANCE of the target (issue 9: within three steps); and whether the walk started on the
+    start gait (starting.py). Times from the start of walking."""
     from .studies import SPEED_TOLERANCE_M_S
 
     t, onset = result.time_s, result.start_s
@@ -186,7 +187,7 @@ def start_summary(walker: Walker, result: WalkResult, strides: list[dict]) -> di
     return {"onset_s": onset, "cop_shift_back_mm": shift, "cop_shift_at_s": at,
             "first_toe_off_s": (first_off - onset) if first_off is not None else float("nan"),
             "first_heel_strike_s": strike, "target_speed_m_s": target, "steps_to_target": reached,
-            "step_speeds_m_s": speeds}
+            "step_speeds_m_s": speeds, "start_gait": walker.start_delta is not None}
 
 
 def summarize(walker: Walker, result: WalkResult) -> dict:

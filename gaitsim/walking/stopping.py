@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .trajectories import DEFAULT_FILE, JOINTS, Trajectories, load_trajectories
+from .trajectories import DEFAULT_FILE, Trajectories, load_trajectories
 from .walker import fall_of
 
 STOP_FILE = DEFAULT_FILE.with_name("trajectories_stop.toml")
@@ -135,6 +135,9 @@ TRAINING_SPEEDS = (0.95, 1.15, 1.45)  # off the speeds study's 0.1 m/s grid
 TRAINING_STEPS = (5, 7)
 TRAINING_PERTURBATIONS = (2000, 2001)
 TRAINING_PERTURBATION_FRACTION = 0.05
+# Short walks from quiet standing, on the start gait (starting.py): without them, stops after the
+# third and fourth step from standing landed on one foot (searched before the start gait existed)
+TRAINING_STEPS_FROM_STANDING = (2, 3, 4)
 
 
 def training_stops() -> list[tuple]:
@@ -146,20 +149,15 @@ def training_stops() -> list[tuple]:
     cases += [(6, Case(target_speed_m_s=v)) for v in TRAINING_SPEEDS]
     cases += [(6, Case(perturbation_seed=s, perturbation_fraction=TRAINING_PERTURBATION_FRACTION))
               for s in TRAINING_PERTURBATIONS]
+    cases += [(s, Case(from_standing=True)) for s in TRAINING_STEPS_FROM_STANDING]
     return cases
 
 
 def stop_traj_of(x, base: Trajectories) -> tuple[Trajectories, float]:
     """The search's point x (33 coefficient changes in COEFFICIENT_SCALE, then the ramp time's in
     RAMP_SCALE_S from RAMP_START_S): the stopping gait and its ramp time."""
-    series, i = {}, 0
-    for j in JOINTS:
-        s = base.series[j]
-        k = len(s.a)
-        v = s.vector() + COEFFICIENT_SCALE * np.asarray(x[i:i + 1 + 2 * k], dtype=float)
-        series[j] = replace(s, c0=float(v[0]), a=v[1::2].copy(), b=v[2::2].copy())
-        i += 1 + 2 * k
-    return replace(base, series=series), float(np.clip(RAMP_START_S + RAMP_SCALE_S * x[i], 0.15, 3.0))
+    n = sum(1 + 2 * len(s.a) for s in base.series.values())
+    return base.changed(x, COEFFICIENT_SCALE), float(np.clip(RAMP_START_S + RAMP_SCALE_S * x[n], 0.15, 3.0))
 
 
 # A stop that slams the feet down is no quiet stop: the search pays per body weight of the stop's peak
@@ -190,7 +188,7 @@ def _training_score(args) -> float:
     x, (steps, case) = args
     traj, ramp_s = stop_traj_of(x, load_trajectories())
     walker = walker_for(case)
-    walk = walker.simulate(steps=steps)
+    walk = walker.simulate(steps=steps, from_standing=bool(case.from_standing))
     if walk.fell or len(walk.gait.steps) < steps:
         return stop_score(None)
     try:
@@ -214,23 +212,17 @@ def search_stop(generations: int = 40, popsize: int = 16, sigma: float = 3.0, se
     first = max(1, generations // 4)
     from .studies import Case
 
+    from .tune import cma_over_cases
+
     stages = (([(6, Case())], first, sigma), (training_stops(), generations - first, sigma / 3.0))
     best_f, best_x, t0, done = math.inf, np.zeros(34), time.perf_counter(), 0
     with Pool(processes) as pool:
         for k, (cases, gens, step) in enumerate(stages):
             es = cma.CMAEvolutionStrategy(best_x, step, {"seed": seed + k, "popsize": popsize, "verbose": -9})
-            best_f = math.inf  # each stage's own score
-            for gen in range(gens):
-                X = es.ask()
-                scores = pool.map(_training_score, [(np.asarray(x), c) for x in X for c in cases])
-                F = [float(np.mean(scores[i * len(cases):(i + 1) * len(cases)])) for i in range(len(X))]
-                es.tell(X, F)
-                i = int(np.argmin(F))
-                if F[i] < best_f:
-                    best_f, best_x = F[i], np.asarray(X[i], dtype=float)
-                done += len(X) * len(cases)
-                progress(f"stage {k + 1} ({len(cases)} stops), generation {gen + 1}/{gens}: best {best_f:.4f} "
-                         f"(this generation {min(F):.4f}), {time.perf_counter() - t0:.0f} s")
+            # each stage's own score
+            best_f, best_x, walks = cma_over_cases(es, pool, _training_score, cases, gens, (math.inf, best_x), progress,
+                                                   f"stage {k + 1} ({len(cases)} stops), ", t0)
+            done += walks
     traj, ramp_s = stop_traj_of(best_x, load_trajectories())
     return {"score": best_f, "x": best_x.tolist(), "trajectories": traj, "ramp_s": ramp_s,
             "evaluations": done, "wall_s": time.perf_counter() - t0}

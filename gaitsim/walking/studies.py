@@ -65,7 +65,7 @@ def perturbed(traj, seed: int, fraction: float):
     return out
 
 
-def walker_for(case: Case, settings=None, trajectories=None):
+def walker_for(case: Case, settings=None, trajectories=None, start_trajectories=None):
     from ..core.model import load_model
     from .trajectories import load_trajectories
     from .walker import Walker
@@ -89,7 +89,8 @@ def walker_for(case: Case, settings=None, trajectories=None):
         # The same load on a softer sphere: volumetric force ~ k_v d^2, so the start sinks by 1/sqrt(scale).
         settings = copy.deepcopy(settings) if settings is not None else load_walk_settings()
         settings["initial"]["penetration"] /= math.sqrt(scale)
-    return Walker(settings, traj, params, contact_settings=contact, speed_m_s=case.target_speed_m_s)
+    return Walker(settings, traj, params, contact_settings=contact, speed_m_s=case.target_speed_m_s,
+                  start_trajectories=start_trajectories)
 
 
 def run_case(case: Case, settings=None, trajectories=None, steps: int = 10, keep_series: bool = False) -> dict:

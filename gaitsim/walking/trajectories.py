@@ -17,7 +17,7 @@ untouched (the bump is zero there).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -30,6 +30,7 @@ HARMONICS = 5
 DEFAULT_FILE = Path(__file__).resolve().parent.parent / "data" / "trajectories.toml"
 # The default gait's companion for walks faster than its own speed (subject.for_speed, Walker)
 FAST_FILE = DEFAULT_FILE.with_name("trajectories_fast.toml")
+START_FILE = DEFAULT_FILE.with_name("trajectories_start.toml")  # the start gait (starting.py)
 SOURCES = ("winter-normative-gait", "winter-appendix-a")
 
 
@@ -192,6 +193,18 @@ class Trajectories:
     toe_off_phase: float
     source: str
     swing_ankle_bump_deg: float = 0.0
+
+    def changed(self, x, scale: float) -> "Trajectories":
+        """These trajectories with every coefficient moved by scale x (x in the C layout, joint by
+        joint: C0, A1, B1, ...; the searches for the start and stopping gaits move them so)."""
+        series, i = {}, 0
+        for j in JOINTS:
+            s = self.series[j]
+            n = 1 + 2 * len(s.a)
+            v = s.vector() + scale * np.asarray(x[i:i + n], dtype=float)
+            series[j] = replace(s, c0=float(v[0]), a=v[1::2].copy(), b=v[2::2].copy())
+            i += n
+        return replace(self, series=series)
 
     def angles(self, phase, side: str = "right", derivative: int = 0) -> dict[str, np.ndarray]:
         shift = 0.0 if side == "right" else 0.5

@@ -137,6 +137,29 @@ def _scores(pool, X, cases) -> list[float]:
     return per_walk.mean(axis=1).tolist()
 
 
+def cma_over_cases(es, pool, score_one, cases, generations: int, best: tuple, progress, label: str = "",
+                   t0: float | None = None) -> tuple[float, np.ndarray, int]:
+    """`generations` of the CMA-ES `es` (minimizing), each candidate x scored by the mean of
+    score_one((x, case)) over `cases`, all walks of a generation in one parallel pass of `pool`
+    (order kept: same seed, same result). best: (score, x) so far; returns it improved, and the
+    walks done. The searches of the start and stopping gaits run on it."""
+    import time
+
+    best_f, best_x = best
+    t0 = time.perf_counter() if t0 is None else t0
+    for gen in range(generations):
+        X = es.ask()
+        scores = pool.map(score_one, [(np.asarray(x), c) for x in X for c in cases])
+        F = [float(np.mean(scores[i * len(cases):(i + 1) * len(cases)])) for i in range(len(X))]
+        es.tell(X, F)
+        i = int(np.argmin(F))
+        if F[i] < best_f:
+            best_f, best_x = F[i], np.asarray(X[i], dtype=float)
+        progress(f"{label}generation {gen + 1}/{generations}: best {best_f:.4f} (this generation {min(F):.4f}), "
+                 f"{time.perf_counter() - t0:.0f} s")
+    return best_f, best_x, generations * es.popsize * len(cases)
+
+
 def tune_cma(seed: int = 1, generations: int = 40, popsize: int = 12, sigma: float = 0.1,
              processes: int | None = None, progress=print) -> dict:
     """CMA-ES (Hansen's `cma` package) over the box scaled to [0, 1], from START; the best candidate

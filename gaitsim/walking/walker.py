@@ -19,7 +19,7 @@ from ..core.contact import ContactSystem, load_settings
 from ..core.model import load_model
 from ..core.tomlfiles import finite_number, overlay, read_toml
 from .steps import GaitEvents, StepRules, add_clearances, classify, contacts, is_clean
-from .trajectories import FAST_FILE, JOINTS, Trajectories, load_trajectories
+from .trajectories import FAST_FILE, JOINTS, START_FILE, Trajectories, load_trajectories
 
 DEFAULTS_FILE = Path(__file__).resolve().parent.parent / "data" / "walk.toml"
 SIDES = ("r", "l")
@@ -88,6 +88,11 @@ def _check(settings: dict, where: str) -> None:
     num("standing", "start_phase", nonneg=True)
     if not st["start_phase"] < 1:
         raise WalkSettingsError(f"{where}: field 'standing.start_phase' must be a phase below 1 (cycles)")
+    for key in ("start_gait_hold", "start_gait_fade"):
+        num("standing", key, nonneg=True)
+    if not st["start_gait_fade"] > st["start_gait_hold"]:
+        raise WalkSettingsError(f"{where}: field 'standing.start_gait_fade' must be a phase after "
+                                f"'standing.start_gait_hold' (cycles)")
     for key in ("ramp_s", "rest_speed_m_s", "duration_s"):
         num("stopping", key, positive=True)
     num("fall", "hip_min", positive=True)
@@ -249,15 +254,27 @@ class Walker:
     and each C run has its own copy of the controller (see gaitsim._sim.Walk)."""
 
     def __init__(self, settings: dict | None = None, trajectories: Trajectories | None = None, params=None,
-                 contact_settings: dict | None = None, speed_m_s: float | None = None):
+                 contact_settings: dict | None = None, speed_m_s: float | None = None,
+                 start_trajectories: Trajectories | None = None):
         """settings are those of the subject in their [subject] table (data/walk.toml: the 75 kg,
         1.8 m subject the defaults were tuned for); `params` of another subject (a different body
         mass or leg length) scale them by dynamic similarity (subject.py), so any subject walks at
-        their Froude-similar speed, or at `speed_m_s` when given (period and stride by subject.for_speed)."""
+        their Froude-similar speed, or at `speed_m_s` when given (period and stride by subject.for_speed).
+        start_trajectories: the start gait of a walk from standing (starting.py), a change from the
+        committed walking gait; by default the committed one (trajectories_start.toml) with the
+        committed gait, none with a gait of the caller's own."""
         from .subject import fast_share, for_speed, scale_settings
 
         settings = copy.deepcopy(settings) if settings is not None else load_walk_settings()
         traj = trajectories or load_trajectories()
+        if start_trajectories is None and trajectories is None and START_FILE.exists():
+            start_trajectories = load_trajectories(START_FILE)
+        # The start gait acts as its change from the committed walking gait, both at the reference
+        # subject and speed: any subject at any speed adds that change to its own gait
+        committed = load_trajectories() if start_trajectories is not None else None
+        self.start_delta = (None if start_trajectories is None else
+                            np.array([start_trajectories.series[j].vector() - committed.series[j].vector()
+                                      for j in JOINTS]))
         # The committed gait walks faster than its own speed by blending into the fast gait searched for
         # these settings (subject.py); a gait of the caller's own is scaled alone.
         faster = load_trajectories(FAST_FILE) if trajectories is None and speed_m_s is not None else None
@@ -309,10 +326,14 @@ class Walker:
                 "feet_points": [point_names.index(c) for c in m.contact_names]}
         ctrl["stand_com_offset"] = self._standing_com_offset(ctrl)
         contact_side = [0 if c.endswith("_r") else 1 for c in m.contact_names]
-        self.kernel = _sim.Walk(self.system.kernel, fourier, joint_q, joint_input,
-                                m.coordinate_names.index("trunk_pitch"), m.nq + m.coordinate_names.index("hip_x"),
-                                m.coordinate_names.index("hip_y"), watch, contact_side, ctrl,
-                                m.input_names.index("ext_hat_fx"))
+        kernel_args = (self.system.kernel, fourier, joint_q, joint_input, m.coordinate_names.index("trunk_pitch"),
+                       m.nq + m.coordinate_names.index("hip_x"), m.coordinate_names.index("hip_y"), watch,
+                       contact_side, ctrl, m.input_names.index("ext_hat_fx"))
+        self.kernel = _sim.Walk(*kernel_args)
+        # A walk from standing runs on a kernel with the start gait's change in it (off after its fade)
+        self.start_kernel = (self.kernel if self.start_delta is None else
+                             _sim.Walk(*kernel_args, start_delta=self.start_delta, start_hold=st["start_gait_hold"],
+                                       start_fade=st["start_gait_fade"]))
         self.joint_names = tuple(names)
         self.watch = tuple(self.settings["fall"]["watch"])
         self.state_names = self.system.state_names + ("phase", "speed_estimate", "speed_error_integral", "walk_ramp")
@@ -462,6 +483,7 @@ class Walker:
         else:
             y = self.initial_state() if y0 is None else _sim.state_vector("y0", y0, self.state_names)
         y_start = y.copy()
+        kernel = self.start_kernel if from_standing else self.kernel
         nc = len(m.contact_names)
         names = self.event_names()
         phase_event = self.kernel.nevents - 1
@@ -492,7 +514,7 @@ class Walker:
             t_out = t_from + np.arange(0.0, t_to - t_from + 1e-12, dt_out)
             # One budget for the whole walk: each stretch gets what the earlier ones left.
             wall_left = wall_budget - (time.perf_counter() - t0_wall)
-            Y, stats, (ev_t, ev_i, ev_d) = self.kernel.integrate(
+            Y, stats, (ev_t, ev_i, ev_d) = kernel.integrate(
                 t_from, y_from, t_out, rtol=ig["rtol"], atol=ig["atol"], h_max=ig["h_max"],
                 max_wall_s=max(wall_left, 1e-9), terminal=terminal, jacobian_max_age=ig["jacobian_max_age"],
                 h_event=ig["h_event"], phase_stop=stop_at, push=pulse, ramp_goal=goal,
@@ -550,7 +572,7 @@ class Walker:
             t_cut = gait.steps[steps - 1][0]
         keep = t <= t_cut + 1e-12
         result = self._result(t[keep], Y[keep], gait.cut(t_cut), fell, reason, stats, wall,
-                              None if duration_s is not None else steps)
+                              None if duration_s is not None else steps, kernel)
         result.push = push
         result.from_standing = bool(from_standing)
         result.start_s = float(quiet)
@@ -580,9 +602,9 @@ class Walker:
         # The default start is the right heel strike at phase 0, so the first step is the left foot's.
         return classify(stays, t_end, self.step_rules, "r" if from_heel_strike else None)
 
-    def _result(self, t, Y, gait, fell, reason, stats, wall, steps_requested) -> WalkResult:
+    def _result(self, t, Y, gait, fell, reason, stats, wall, steps_requested, kernel=None) -> WalkResult:
         m = self.model
-        tau, rate, pset = self.kernel.control(Y)
+        tau, rate, pset = (kernel or self.kernel).control(Y)
         system_states = Y[:, :self.system.ny]
         out = self.system.contact_outputs(system_states)
         grf = {s: self.system.ground_reaction(system_states, out, [c for c in m.contact_names if c.endswith(f"_{s}")],
