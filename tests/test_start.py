@@ -214,3 +214,28 @@ def studies_walker(case, traj):
     from gaitsim.walking.studies import walker_for
 
     return walker_for(case, start_trajectories=traj)
+
+
+def test_a_gait_of_ones_own_gets_its_own_start_gait(tmp_path, capsys):
+    """tune-start --trajectories searches a start gait for that walking gait (its change from it), and
+    gaitsim walk --trajectories --start-gait walks it; a bad combination is refused by name."""
+    from gaitsim.cli import main
+    from gaitsim.walking.starting import load_start_trajectories
+    from gaitsim.walking.trajectories import DEFAULT_FILE, load_trajectories
+
+    own = DEFAULT_FILE.with_name("trajectories_robust_search.toml")
+    out = tmp_path / "start.toml"
+    assert main(["tune-start", "--trajectories", str(own), "--generations", "1", "--popsize", "2",
+                 "--processes", "1", "--out", str(out)]) == 0
+    assert f"--trajectories {own}" in out.read_text()
+    start = load_start_trajectories(out)
+    w = Walker(trajectories=load_trajectories(own), start_trajectories=start)
+    base = load_trajectories(own)
+    np.testing.assert_allclose(w.start_delta[0], start.series["hip"].vector() - base.series["hip"].vector())
+    assert main(["walk", "--trajectories", str(own), "--start-gait", str(out), "--from-standing", "--steps", "2",
+                 "--no-animation", "--out", str(tmp_path / "w")]) == 0
+    data = json.loads((tmp_path / "w" / "walk_summary.json").read_text())
+    assert data["start"]["start_gait"] is True
+    capsys.readouterr()
+    assert main(["walk", "--start-gait", str(out), "--steps", "2", "--no-animation", "--out", str(tmp_path / "x")]) == 2
+    assert "--from-standing" in capsys.readouterr().err

@@ -15,6 +15,8 @@ def _walk(args) -> int:
     check_target(args.out)
     if args.params and (args.mass or args.height):
         raise ValueError("give either --params or --mass/--height: a parameter file names its own subject")
+    if args.start_gait and not args.from_standing:
+        raise ValueError("--start-gait is the start of a walk from standing: give --from-standing too")
     push = None
     if args.push:
         from .walker import Push
@@ -31,7 +33,8 @@ def _walk(args) -> int:
           + (", then a stop" if args.stop_after is not None else "") + " ...", file=sys.stderr, flush=True)
     summary = run_walk(args.out, args.settings, args.trajectories, steps=args.steps, animate=not args.no_animation,
                        params_path=args.params, body_mass_kg=args.mass, height_m=args.height, speed_m_s=args.speed,
-                       push=push, from_standing=args.from_standing, stop=args.stop_after is not None)
+                       push=push, from_standing=args.from_standing, stop=args.stop_after is not None,
+                       start_gait_path=args.start_gait)
     if not summary["fell"] and summary["steps"] < args.steps:
         print(f"gaitsim walk: {summary['fall_reason']}", file=sys.stderr)
     stopped = args.stop_after is None or summary.get("stop", {}).get("at_rest", False)
@@ -137,10 +140,10 @@ def _tune_walk(args) -> int:
     return 0
 
 
-def _gait_search(args, name: str, what: str, search, trailer) -> dict:
+def _gait_search(args, name: str, what: str, search, trailer, options: str = "") -> dict:
     """Run one of the gait searches (tune-stop, tune-start) with the CLI's arguments, its progress on
     stderr, and write the gait it found with the command that reproduces it; trailer(result): what
-    the file's header and the last line add about the result."""
+    the file's header and the last line add about the result; options: the command's further options."""
     from ..core.outputs import check_file_target
 
     check_file_target(args.out)  # before a search of minutes, not after it
@@ -152,7 +155,7 @@ def _gait_search(args, name: str, what: str, search, trailer) -> dict:
         "the training walks (minutes) ...")
     result = search(args.generations, args.popsize, args.sigma, args.seed, args.processes, progress=say)
     command = (f"gaitsim {name} --seed {args.seed} --generations {args.generations} --popsize {args.popsize} "
-               f"--sigma {args.sigma:g}")
+               f"--sigma {args.sigma:g}{options}")
     result["trajectories"].write(args.out, f"{command} ({trailer(result)})", digits=17)
     print(f"{trailer(result)}; wrote {args.out}")
     return result
@@ -167,10 +170,15 @@ def _tune_stop(args) -> int:
 
 
 def _tune_start(args) -> int:
-    from .starting import search_start
+    from functools import partial
 
-    _gait_search(args, "tune-start", "start gaits", search_start,
-                 lambda r: f"score {r['score']:.4f}; the walking gait alone {r['baseline_score']:.4f}")
+    from .starting import search_start
+    from .trajectories import load_trajectories
+
+    gait = load_trajectories(args.trajectories) if args.trajectories else None  # a bad file fails before the search
+    _gait_search(args, "tune-start", "start gaits", partial(search_start, trajectories=gait),
+                 lambda r: f"score {r['score']:.4f}; the walking gait alone {r['baseline_score']:.4f}",
+                 f" --trajectories {args.trajectories}" if args.trajectories else "")
     return 0
 
 
@@ -206,6 +214,9 @@ def add_commands(sub) -> None:
     p.add_argument("--from-standing", action="store_true",
                    help="start from quiet standing (both feet down, at rest; walk.toml [standing]) instead of a heel strike "
                         "at walking speed; the summary's 'start' says how the walk began")
+    p.add_argument("--start-gait", type=path_arg, metavar="FILE",
+                   help="with --from-standing: the start gait (a trajectory file from gaitsim tune-start) searched for "
+                        "the walking gait (--trajectories, or the committed one, whose start gait is the default)")
     p.add_argument("--stop-after", type=integer(1, 500), metavar="N",
                    help="walk N steps, then come back to quiet standing (walk.toml [stopping], the stopping gait "
                         "trajectories_stop.toml); the summary's 'stop' says when the body came to rest")
@@ -259,6 +270,8 @@ def add_commands(sub) -> None:
     p.add_argument("--sigma", type=number(0.001, 100.0), default=3.0,
                    help="first step, in units of 0.02 rad per coefficient (default 3)")
     p.add_argument("--processes", type=integer(1, 256), help="worker processes (default: all cores)")
+    p.add_argument("--trajectories", type=path_arg, help="the walking gait to search a start gait for (default: the "
+                   "committed one); walk with the result by gaitsim walk --trajectories FILE --start-gait OUT")
     p.add_argument("--out", type=path_arg, default="out/trajectories_start.toml", help="trajectory file to write")
     p.set_defaults(func=_tune_start)
 

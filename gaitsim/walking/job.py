@@ -472,13 +472,15 @@ def _finite(v):
 
 def run_walk(out_dir: str | Path = "out/walk", settings_path=None, trajectories_path=None, steps: int = 10,
              animate: bool = True, params_path=None, body_mass_kg: float | None = None, height_m: float | None = None,
-             speed_m_s: float | None = None, push=None, from_standing: bool = False, stop: bool = False) -> dict:
+             speed_m_s: float | None = None, push=None, from_standing: bool = False, stop: bool = False,
+             start_gait_path=None) -> dict:
     """Walk and write the run into `out_dir` whole (core/outputs.py: a reader sees this run or the
     previous one, and no file of the previous one survives beside this one's). A subject other than
     the settings' (params_path, or a Winter-proportioned body_mass_kg / height_m) gets the settings
     scaled by dynamic similarity (subject.py); speed_m_s replaces the preferred speed; from_standing
-    starts from quiet standing (Walker.simulate), and the summary's `start` says how; stop comes back
-    to quiet standing after the last step, and the summary's `stop` says how."""
+    starts from quiet standing (Walker.simulate), and the summary's `start` says how, on the start
+    gait in start_gait_path when given (searched for this walking gait: gaitsim tune-start); stop comes
+    back to quiet standing after the last step, and the summary's `stop` says how."""
     from ..core.model import load_model
     from ..core.outputs import check_target, in_target, output_folder
     from .trajectories import DEFAULT_FILE, load_trajectories
@@ -493,7 +495,8 @@ def run_walk(out_dir: str | Path = "out/walk", settings_path=None, trajectories_
         params = model.default_parameters(body_mass_kg, height_m)
     # the committed gait (None) walks faster than its own speed with its fast companion (subject.py)
     walker = Walker(load_walk_settings(settings_path), load_trajectories(trajectories_path) if trajectories_path else None,
-                    params, speed_m_s=speed_m_s)
+                    params, speed_m_s=speed_m_s,
+                    start_trajectories=load_trajectories(start_gait_path) if start_gait_path else None)
     result = walker.simulate(steps=steps, push=push, from_standing=from_standing, stop=stop)
     summary = summarize(walker, result)
     summary["steps_requested"] = steps
@@ -513,7 +516,7 @@ def run_walk(out_dir: str | Path = "out/walk", settings_path=None, trajectories_
         print("note: winter-normative-gait not found (set GAITSIM_DATA): figures and summary without Winter's values")
     winter = winter_reference_values() if reference else {}
     inputs = [DEFAULTS_FILE, *([settings_path] if settings_path else []), trajectories_path or DEFAULT_FILE,
-              *([params_path] if params_path else [])]
+              *([params_path] if params_path else []), *([start_gait_path] if start_gait_path else [])]
     with output_folder(target, inputs, job="gaitsim.walking.job.run_walk") as out:
         files = list(write_timeseries(result, out))
         (out / "walk_summary.json").write_text(json.dumps(_finite({**summary, "winter": winter}), indent=2,

@@ -15,7 +15,11 @@ Fourier coefficient, at full weight up to the phase `[standing] start_gait_hold`
 strike) and fading out by `start_gait_fade` (the third), in the C right-hand side (gaitsim_walk.h).
 Delta is the committed start gait (`gaitsim/data/trajectories_start.toml`) less the committed
 walking gait; a subject of any size at any speed adds the same change to its own gait (joint angles
-are dimensionless). Delta is searched, not prescribed: `gaitsim tune-start`, CMA-ES over its 33
+are dimensionless). A start gait belongs to its walking gait: the committed change added to the
+three committed search results (README) got 0, 3 and 19 of the 34 starts to the target within three
+steps, so a gait of one's own gets its own with `gaitsim tune-start --trajectories FILE` and walks
+with it by `gaitsim walk --trajectories FILE --start-gait START`. Delta is searched, not prescribed:
+`gaitsim tune-start`, CMA-ES over its 33
 coefficients from zero, scores each candidate on training starts that no study makes (other
 subjects, speeds off the study grid) by how far steps 3 to 8 fall short of the target speed, so
 `gaitsim study starts` measures how it generalizes.
@@ -85,8 +89,8 @@ def start_score(walker, walk) -> float:
 def _training_score(args) -> float:
     from .studies import walker_for
 
-    x, case = args
-    walker = walker_for(case, start_trajectories=start_traj_of(x, load_trajectories()))
+    x, (case, gait) = args  # gait: the walking gait searched for, None the committed one
+    walker = walker_for(case, trajectories=gait, start_trajectories=start_traj_of(x, gait or load_trajectories()))
     try:
         return start_score(walker, walker.simulate(steps=TRAINING_STEPS, from_standing=True))
     except (ValueError, ArithmeticError):
@@ -94,17 +98,18 @@ def _training_score(args) -> float:
 
 
 def search_start(generations: int = 30, popsize: int = 16, sigma: float = 3.0, seed: int = 1,
-                 processes: int | None = None, progress=print) -> dict:
-    """CMA-ES (the `cma` package) over the start gait's change from the committed walking gait,
-    from no change, each candidate scored by the mean of start_score over training_starts().
-    Same seed, same result."""
+                 processes: int | None = None, progress=print, trajectories: Trajectories | None = None) -> dict:
+    """CMA-ES (the `cma` package) over the start gait's change from the walking gait
+    (`trajectories`, None: the committed one), from no change, each candidate scored by the mean of
+    start_score over training_starts(). Same seed, same result."""
     import cma
     from multiprocessing import Pool
 
     from .tune import cma_over_cases
 
-    cases = training_starts()
-    n = sum(1 + 2 * len(load_trajectories().series[j].a) for j in JOINTS)
+    gait = trajectories
+    cases = [(c, gait) for c in training_starts()]
+    n = sum(1 + 2 * len((gait or load_trajectories()).series[j].a) for j in JOINTS)
     t0 = time.perf_counter()
     es = cma.CMAEvolutionStrategy(np.zeros(n), sigma, {"seed": seed, "popsize": popsize, "verbose": -9})
     with Pool(processes) as pool:
@@ -113,7 +118,7 @@ def search_start(generations: int = 30, popsize: int = 16, sigma: float = 3.0, s
         best_f, best_x, done = cma_over_cases(es, pool, _training_score, cases, generations, (baseline, np.zeros(n)),
                                               progress, t0=t0)
     return {"score": best_f, "baseline_score": baseline, "x": best_x.tolist(),
-            "trajectories": start_traj_of(best_x, load_trajectories()), "evaluations": done,
+            "trajectories": start_traj_of(best_x, gait or load_trajectories()), "evaluations": done,
             "wall_s": time.perf_counter() - t0}
 
 

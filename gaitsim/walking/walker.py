@@ -260,20 +260,21 @@ class Walker:
         1.8 m subject the defaults were tuned for); `params` of another subject (a different body
         mass or leg length) scale them by dynamic similarity (subject.py), so any subject walks at
         their Froude-similar speed, or at `speed_m_s` when given (period and stride by subject.for_speed).
-        start_trajectories: the start gait of a walk from standing (starting.py), a change from the
-        committed walking gait; by default the committed one (trajectories_start.toml) with the
-        committed gait, none with a gait of the caller's own."""
+        start_trajectories: the start gait of a walk from standing (starting.py), searched for the
+        walking gait given (or the committed one): it acts as its change from that gait. By default
+        the committed start gait (trajectories_start.toml) with the committed gait, none with a gait
+        of the caller's own (the committed one's change did not carry over to other gaits: measured,
+        starting.py)."""
         from .subject import fast_share, for_speed, scale_settings
 
         settings = copy.deepcopy(settings) if settings is not None else load_walk_settings()
         traj = trajectories or load_trajectories()
         if start_trajectories is None and trajectories is None and START_FILE.exists():
             start_trajectories = load_trajectories(START_FILE)
-        # The start gait acts as its change from the committed walking gait, both at the reference
-        # subject and speed: any subject at any speed adds that change to its own gait
-        committed = load_trajectories() if start_trajectories is not None else None
+        # The start gait acts as its change from the walking gait it was searched for, both at the
+        # reference subject and speed: any subject at any speed adds that change to its own gait
         self.start_delta = (None if start_trajectories is None else
-                            np.array([start_trajectories.series[j].vector() - committed.series[j].vector()
+                            np.array([start_trajectories.series[j].vector() - traj.series[j].vector()
                                       for j in JOINTS]))
         # The committed gait walks faster than its own speed by blending into the fast gait searched for
         # these settings (subject.py); a gait of the caller's own is scaled alone.
