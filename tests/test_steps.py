@@ -280,6 +280,24 @@ def test_study_json_has_the_issue_keys(tmp_path, capsys):
     assert (tmp_path / "s" / "study_perturb.png").is_file() and (tmp_path / "s" / "run.json").is_file()
 
 
+def test_the_speeds_study_says_where_a_walk_settles_beside_its_mean():
+    """A ten-step mean holds the start's transient; the last four steps are where the walk settles.
+    The study reports both, and counts each against the tolerance."""
+    from gaitsim.walking import studies
+    from gaitsim.walking.job import stride_table
+
+    case = studies.Case(target_speed_m_s=0.8)
+    row = studies.run_case(case)
+    walker = studies.walker_for(case)
+    speeds = [s["speed_m_s"] for s in stride_table(walker, walker.simulate(steps=10))]
+    assert row["steady_speed_m_s"] == pytest.approx(np.mean(speeds[-4:]), abs=1e-12)
+    off = {**row, "steady_speed_m_s": row["target_speed_m_s"] + 0.06}
+    on = {**row, "steady_speed_m_s": row["target_speed_m_s"] - 0.04}
+    result = studies.summary("speeds", [off, on])
+    assert [r["steady_tracked"] for r in result["cases"]] == [False, row["clean"]]
+    assert result["steady_tracked_fraction"] == pytest.approx(0.5 if row["clean"] else 0.0)
+
+
 @pytest.mark.parametrize("argv, says", [
     (["walk", "--push", "15"], "give IMPULSE@ONSET"),
     (["walk", "--push", "15@nan"], "must be finite"),

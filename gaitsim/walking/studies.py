@@ -30,6 +30,9 @@ import numpy as np
 from .steps import FAULTS
 
 SPEED_TOLERANCE_M_S = 0.05  # issue 9: tracked when the mean speed is within this of the target
+# The speed a walk settles at: its last four steps' (a ten-step mean still holds the start's transient:
+# at 0.8 m/s the mean is 0.84 and the last steps 0.92, measured)
+STEADY_STEPS = 4
 PUSH_AFTER_STEP = 4         # pushes land in the stride that begins at this step's heel strike
 
 
@@ -107,8 +110,10 @@ def run_case(case: Case, settings=None, trajectories=None, steps: int = 10, keep
     from .job import start_summary, stride_means, stride_table
 
     strides = stride_table(walker, r)
+    step_speeds = [s["speed_m_s"] for s in strides]
+    steady = float(np.mean(step_speeds[-STEADY_STEPS:])) if len(step_speeds) >= STEADY_STEPS else float("nan")
     row = {**case_inputs, "clean": bool(r.clean),
-           "fell": bool(r.fell), "steps": r.steps, **faults, "speed_m_s": r.speed_m_s(),
+           "fell": bool(r.fell), "steps": r.steps, **faults, "speed_m_s": r.speed_m_s(), "steady_speed_m_s": steady,
            **stride_means(strides),
            "not_clean_because": r.not_clean_because(), "fall_reason": r.fall_reason}
     if case.from_standing:
@@ -222,7 +227,10 @@ def summary(study: str, rows: list[dict]) -> dict:
         for r in rows:
             r["speed_error_m_s"] = r["speed_m_s"] - r["target_speed_m_s"]
             r["tracked"] = bool(r["clean"] and abs(r["speed_error_m_s"]) <= SPEED_TOLERANCE_M_S)
+            r["steady_tracked"] = bool(r["clean"] and abs(r["steady_speed_m_s"] - r["target_speed_m_s"])
+                                       <= SPEED_TOLERANCE_M_S)
         out["tracked_fraction"] = float(np.mean([r["tracked"] for r in rows]))
+        out["steady_tracked_fraction"] = float(np.mean([r["steady_tracked"] for r in rows]))
     return out
 
 
@@ -328,18 +336,21 @@ def figure(result: dict, path, extra=None) -> None:
     elif study == "speeds":
         fig, ax = plt.subplots(figsize=(6, 5))
         tgt = np.array([r["target_speed_m_s"] for r in rows])
-        got = np.array([r["speed_m_s"] for r in rows])
+        got = np.array([r[k] for r in rows for k in ("speed_m_s", "steady_speed_m_s")])
         lo, hi = min(tgt.min(), np.nanmin(got, initial=tgt.min())) - 0.1, max(tgt.max(), np.nanmax(got, initial=0)) + 0.1
         ax.fill_between([lo, hi], [lo - SPEED_TOLERANCE_M_S, hi - SPEED_TOLERANCE_M_S],
                         [lo + SPEED_TOLERANCE_M_S, hi + SPEED_TOLERANCE_M_S], color="0.9", label="within 0.05 m/s")
         for r in rows:
             ax.plot(r["target_speed_m_s"], r["speed_m_s"], "o" if r["clean"] else "x",
                     color="tab:green" if r["clean"] else ("tab:red" if r["fell"] else "tab:orange"))
+            ax.plot(r["target_speed_m_s"], r["steady_speed_m_s"], "^", mfc="none", color="tab:blue")
+        ax.plot([], [], "^", mfc="none", color="tab:blue", label=f"last {STEADY_STEPS} steps")
         ax.plot([], [], "o", color="tab:green", label="clean")
         ax.plot([], [], "x", color="tab:orange", label="faults")
         ax.plot([], [], "x", color="tab:red", label="fell")
-        ax.set(xlabel="target speed (m/s)", ylabel="mean speed of the walk (m/s)", xlim=(lo, hi), ylim=(lo, hi),
-               title="Speed tracking over ten steps")
+        ax.set(xlabel="target speed (m/s)", ylabel="speed (m/s): the walk's mean, its last steps", xlim=(lo, hi), ylim=(lo, hi),
+               title=f"Speed tracking over ten steps: {sum(r['tracked'] for r in rows)} of {len(rows)} by the mean,\n"
+                     f"{sum(r['steady_tracked'] for r in rows)} by the last {STEADY_STEPS} steps")
         ax.legend(fontsize=8)
     elif study == "pushes":
         impulses = sorted({r["push_impulse_Ns"] for r in rows})
