@@ -38,7 +38,7 @@ COEFFICIENT_SCALE = 0.02  # rad: the search's unit of a coefficient's change (as
 # their preferred speed, its speeds 0.8-1.6 m/s by 0.1 for the default subject)
 TRAINING_SUBJECTS = ((60.0, 1.6), (95.0, 1.9), (55.0, 1.55), (105.0, 1.95))
 TRAINING_SPEEDS = (0.85, 1.05, 1.25, 1.45, 1.65)
-# Heavy subjects starting slowly scuffed (a first search without these: 7 of 80 random subjects and
+# Heavy subjects starting slowly scuffed (a first search without these: 11 of 80 random subjects and
 # speeds, all of them 74-110 kg below 1.05 m/s)
 TRAINING_SLOW_SUBJECTS = ((100.0, 1.6, 0.8), (85.0, 1.7, 0.9))
 TRAINING_STEPS = 8      # steps walked by each training start; steps 3 to 8 are scored
