@@ -198,6 +198,7 @@ def test_the_training_starts_are_no_case_of_the_starts_study():
 def test_tune_start_writes_a_start_gait_that_loads_and_scores_what_it_says(tmp_path, capsys):
     from gaitsim.cli import main
     from gaitsim.walking import starting
+    from gaitsim.walking.studies import walker_for
 
     out = tmp_path / "start.toml"
     assert main(["tune-start", "--generations", "1", "--popsize", "2", "--processes", "1", "--out", str(out)]) == 0
@@ -206,14 +207,8 @@ def test_tune_start_writes_a_start_gait_that_loads_and_scores_what_it_says(tmp_p
     score = float(re.search(r"score ([0-9.]+);", said).group(1))
     traj = starting.load_start_trajectories(out)
     again = np.mean([starting.start_score(w, w.simulate(steps=starting.TRAINING_STEPS, from_standing=True))
-                     for w in (studies_walker(c, traj) for c in starting.training_starts())])
+                     for w in (walker_for(c, start_trajectories=traj) for c in starting.training_starts())])
     assert again == pytest.approx(score, abs=1e-4)
-
-
-def studies_walker(case, traj):
-    from gaitsim.walking.studies import walker_for
-
-    return walker_for(case, start_trajectories=traj)
 
 
 def test_a_gait_of_ones_own_gets_its_own_start_gait(tmp_path, capsys):

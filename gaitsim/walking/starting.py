@@ -30,7 +30,7 @@ import time
 
 import numpy as np
 
-from .trajectories import JOINTS, START_FILE, Trajectories, load_trajectories
+from .trajectories import START_FILE, Trajectories, load_trajectories
 
 COEFFICIENT_SCALE = 0.02  # rad: the search's unit of a coefficient's change (as the stopping gait's)
 
@@ -109,7 +109,7 @@ def search_start(generations: int = 30, popsize: int = 16, sigma: float = 3.0, s
 
     gait = trajectories
     cases = [(c, gait) for c in training_starts()]
-    n = sum(1 + 2 * len((gait or load_trajectories()).series[j].a) for j in JOINTS)
+    n = (gait or load_trajectories()).coefficient_count
     t0 = time.perf_counter()
     es = cma.CMAEvolutionStrategy(np.zeros(n), sigma, {"seed": seed, "popsize": popsize, "verbose": -9})
     with Pool(processes) as pool:

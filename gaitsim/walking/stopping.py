@@ -156,7 +156,7 @@ def training_stops() -> list[tuple]:
 def stop_traj_of(x, base: Trajectories) -> tuple[Trajectories, float]:
     """The search's point x (33 coefficient changes in COEFFICIENT_SCALE, then the ramp time's in
     RAMP_SCALE_S from RAMP_START_S): the stopping gait and its ramp time."""
-    n = sum(1 + 2 * len(s.a) for s in base.series.values())
+    n = base.coefficient_count
     return base.changed(x, COEFFICIENT_SCALE), float(np.clip(RAMP_START_S + RAMP_SCALE_S * x[n], 0.15, 3.0))
 
 
@@ -211,7 +211,6 @@ def search_stop(generations: int = 40, popsize: int = 16, sigma: float = 3.0, se
         raise ValueError(f"generations must be 2 or more (a quarter on one stop, the rest on all), got {generations}")
     first = max(1, generations // 4)
     from .studies import Case
-
     from .tune import cma_over_cases
 
     stages = (([(6, Case())], first, sigma), (training_stops(), generations - first, sigma / 3.0))

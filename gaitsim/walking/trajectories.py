@@ -194,6 +194,11 @@ class Trajectories:
     source: str
     swing_ankle_bump_deg: float = 0.0
 
+    @property
+    def coefficient_count(self) -> int:
+        """How many Fourier coefficients the three joints hold together (33 for five harmonics)."""
+        return sum(1 + 2 * len(s.a) for s in self.series.values())
+
     def changed(self, x, scale: float) -> "Trajectories":
         """These trajectories with every coefficient moved by scale x (x in the C layout, joint by
         joint: C0, A1, B1, ...; the searches for the start and stopping gaits move them so)."""
