@@ -281,6 +281,38 @@ def test_the_committed_soft_landing_gait_lands_as_winter_at_its_target_speed():
     assert rec["loading_rate_bw_s"] < start["loading_rate_bw_s"] and rec["cost_J_kg_m"] < start["cost_J_kg_m"] - 0.5
 
 
+def test_the_committed_human_like_gait_meets_issue_9s_loading_targets_where_its_last_search_found_it():
+    """Its header's third command: the same robustness walks and soft terms score it feasible, and it
+    lands as issue 9 asks (peaks at most 1.3 BW, loading rates at most 30 BW/s, stance 58-64 %,
+    double support at least 15 %, joint angles within 6 deg RMS of Winter's)."""
+    from gaitsim.core.datafolder import data_dir
+    from gaitsim.search.objective import ROBUST_SETS, evaluate, reference_angles
+
+    if not (data_dir() / "winter-normative-gait").is_dir():
+        pytest.skip("winter-normative-gait absent (set GAITSIM_DATA)")
+    problem, x = _found("trajectories_human_like.toml", robust_walks=ROBUST_SETS["all"], speed_band_m_s=(1.275, 1.375),
+                        loading_limit_bw_s=25.0, loading_weight=0.2, peak_weight=40.0, stance_limit_pct=60.0,
+                        double_support_limit_pct=17.0, reference_angles=reference_angles())
+    rec = evaluate(problem, x)
+    assert rec["feasible"] and rec["robust_failed"] == [], rec["reason"]
+    assert rec["peak_grf_y_bw"] <= 1.3 and rec["peak_loading_rate_bw_s"] <= 30.0 and rec["loading_rate_bw_s"] <= 30.0
+    assert 58.0 <= rec["stride_stance_pct"] <= 64.0 and rec["double_support_pct"] >= 15.0
+    assert rec["angle_rms_deg"] <= 6.0
+    start = evaluate(problem, problem.space.start)  # the committed gait: a foot slap, short stance
+    assert start["peak_grf_y_bw"] > 2.0 and start["double_support_pct"] < 10.0
+    # short of its limits, so the timing term is part of its objective; the committed gait pays more of it
+    assert 0.0 < rec["realism_penalty"] < start["realism_penalty"]
+
+
+def test_the_timing_terms_cost_per_percentage_point_below_their_limits():
+    from gaitsim.search.objective import Problem, timing_shortfall
+
+    problem = Problem(None, None, {}, stance_limit_pct=60.0, double_support_limit_pct=17.0)
+    assert timing_shortfall(problem, {"stride_stance_pct": 58.5, "double_support_pct": 18.0}) == pytest.approx(1.5)
+    assert timing_shortfall(problem, {"stride_stance_pct": float("nan"), "double_support_pct": 10.0}) == pytest.approx(67.0)
+    assert timing_shortfall(Problem(None, None, {}), {"stride_stance_pct": 40.0, "double_support_pct": 0.0}) == 0.0
+
+
 def test_the_committed_fast_gait_is_what_its_search_command_scores_feasible():
     """gaitsim optimize --speed 1.6 --robust start-pushes: the start scaled to 1.6 m/s, the band
     1.55-1.65; the committed fast gait walks in it cleanly, from standing and through the pushes."""
@@ -292,7 +324,8 @@ def test_the_committed_fast_gait_is_what_its_search_command_scores_feasible():
     from gaitsim.walking.trajectories import FAST_FILE, load_trajectories
 
     args = argparse.Namespace(trajectories=None, settings=None, space=None, speed_band=None, speed=1.6,
-                              cost="margaria", steps=10, robust="start-pushes", loading_limit=None, peak_weight=4.0)
+                              cost="margaria", steps=10, robust="start-pushes", loading_limit=None, peak_weight=4.0,
+                              loading_weight=0.05, stance_min=None, double_support_min=None)
     problem = problem_from(args)
     assert problem.speed_band_m_s == pytest.approx((1.55, 1.65))
     assert problem.trajectories.speed_m_s == 1.6 and problem.settings["velocity"]["speed_target"] == 1.6

@@ -280,6 +280,30 @@ def test_study_json_has_the_issue_keys(tmp_path, capsys):
     assert (tmp_path / "s" / "study_perturb.png").is_file() and (tmp_path / "s" / "run.json").is_file()
 
 
+def test_a_study_walks_a_gait_of_ones_own(tmp_path, capsys):
+    """--trajectories FILE: the study walks that gait (alone, as `gaitsim walk --trajectories` does),
+    and its JSON names the file."""
+    from gaitsim.cli import main
+    from gaitsim.walking import studies
+    from gaitsim.walking.trajectories import DEFAULT_FILE, load_trajectories
+
+    own = DEFAULT_FILE.with_name("trajectories_human_like.toml")
+    assert main(["study", "perturb", "--draws", "2", "--processes", "1", "--json", "--trajectories", str(own),
+                 "--out", str(tmp_path / "s")]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["trajectories"] == str(own)
+    expected = studies.run_cases(studies.perturb_cases(2), trajectories=load_trajectories(own), processes=1)
+    committed = studies.run_cases(studies.perturb_cases(2), processes=1)
+    assert [c["speed_m_s"] for c in result["cases"]] == [r["speed_m_s"] for r in expected]
+    assert [r["speed_m_s"] for r in expected] != [r["speed_m_s"] for r in committed]
+    bad = tmp_path / "bad.toml"
+    bad.write_text("period_s = 1.0\n")
+    assert main(["study", "speeds", "--trajectories", str(bad), "--out", str(tmp_path / "b")]) == 2
+    assert main(["tune-walk", "--trajectories", str(bad), "--out", str(tmp_path / "t.toml")]) == 2
+    err = capsys.readouterr().err
+    assert err.count(str(bad)) == 2 and "Traceback" not in err and not (tmp_path / "t.toml").exists()
+
+
 def test_the_speeds_study_says_where_a_walk_settles_beside_its_mean():
     """A ten-step mean holds the start's transient; the last four steps are where the walk settles.
     The study reports both, and counts each against the tolerance."""

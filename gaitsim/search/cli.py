@@ -38,7 +38,8 @@ def problem_from(args):
               "is off", file=sys.stderr)
     return Problem(space, trajectories, settings, cost=args.cost, speed_band_m_s=(lo, hi), steps=args.steps,
                    reference_angles=reference, robust_walks=ROBUST_SETS[args.robust] if args.robust else (),
-                   loading_limit_bw_s=args.loading_limit, peak_weight=args.peak_weight)
+                   loading_limit_bw_s=args.loading_limit, loading_weight=args.loading_weight, peak_weight=args.peak_weight,
+                   stance_limit_pct=args.stance_min, double_support_limit_pct=args.double_support_min)
 
 
 def _band(text: str):
@@ -150,11 +151,20 @@ def _common(p, out_default: str) -> None:
                    help="a feasible gait must also walk cleanly at 0.95 and 1.45 m/s and through two 12 N s pushes "
                         "(five walks a candidate); 'all': also with two perturbed trajectories and from standing; "
                         "'start-pushes' (for --speed): from standing and through the two pushes")
-    p.add_argument("--loading-limit", type=number(1.0, 10_000.0), metavar="BW_PER_S",
-                   help="also hold the heel strikes' peak loading rate (steepest 10 ms rise) below this "
-                        "(0.05 J/(kg m) per BW/s above; default: not held)")
     from .objective import Problem
 
+    p.add_argument("--loading-limit", type=number(1.0, 10_000.0), metavar="BW_PER_S",
+                   help="also hold the heel strikes' peak loading rate (steepest 10 ms rise) below this "
+                        "(--loading-weight J/(kg m) per BW/s above; default: not held)")
+    load = Problem.__dataclass_fields__["loading_weight"].default
+    p.add_argument("--loading-weight", type=number(0.0, 10_000.0), default=load, metavar="J_PER_KG_M_PER_BW_PER_S",
+                   help=f"the soft term of --loading-limit, J/(kg m) per BW/s above it (default {load:g})")
+    p.add_argument("--stance-min", type=number(30.0, 90.0), metavar="PCT",
+                   help="also hold the strides' mean stance above this, % of the stride (0.2 J/(kg m) per "
+                        "percentage point below; issue 9: 58-64; default: not held)")
+    p.add_argument("--double-support-min", type=number(0.0, 50.0), metavar="PCT",
+                   help="also hold the strides' mean double support above this, % of the stride (0.2 J/(kg m) "
+                        "per percentage point below; issue 9: at least 15; default: not held)")
     peak = Problem.__dataclass_fields__["peak_weight"].default
     p.add_argument("--peak-weight", type=number(0.0, 10_000.0), default=peak, metavar="J_PER_KG_M_PER_BW",
                    help=f"the soft term of peak vertical ground reaction above 1.25 BW, J/(kg m) per BW (default {peak:g})")

@@ -9,7 +9,9 @@ vertical ground reaction above 1.25 BW (a margin below issue 10's 1.3 BW target)
 per degree of joint-angle RMS from Winter's above 8 deg, and `speed_margin_weight` per m/s closer
 than `speed_margin_m_s` to an edge of the band; when asked (`loading_limit_bw_s`, `gaitsim
 optimize --loading-limit`), `loading_weight` per BW/s of the heel strikes' mean peak loading rate
-above it (job.stride_table: the steepest 10 ms rise; issue 9's heel strike: at most 30 BW/s).
+above it (job.stride_table: the steepest 10 ms rise; issue 9's heel strike: at most 30 BW/s), and
+(`--stance-min`, `--double-support-min`) `timing_weight` per percentage point of the strides' mean
+stance and double support below theirs (issue 9: stance 58-64 %, double support at least 15 %).
 Otherwise the objective is a graded penalty, always above any feasible gait's cost, so that the
 search can climb out of what fails:
 
@@ -72,6 +74,12 @@ class Problem:
     # the first peak, where the average does not see it (6 BW/s on paper, 60 in the transient).
     loading_limit_bw_s: float | None = None
     loading_weight: float = 0.05
+    # The gait's timing (issue 9: stance 58-64 % of the stride, double support at least 15 %), held
+    # only when asked, for the same reason: J/(kg m) per percentage point of the strides' mean stance
+    # below stance_limit_pct and of their mean double support below double_support_limit_pct.
+    stance_limit_pct: float | None = None
+    double_support_limit_pct: float | None = None
+    timing_weight: float = 0.2
     # Robustness walks (`gaitsim optimize --robust`): RobustWalks that must also be clean for the
     # gait to be feasible.
     robust_walks: tuple = ()
@@ -123,7 +131,7 @@ def evaluate(problem: Problem, x) -> dict:
     record = {"params": x, "objective": math.nan, "feasible": False, "fell": True, "clean": False, "reason": "",
               "cost_J_kg_m": math.nan, "speed_m_s": math.nan, "distance_m": 0.0, "steps": 0, "faults": 0,
               "peak_grf_y_bw": math.nan, "stance_pct": math.nan, "loading_rate_bw_s": math.nan,
-              "peak_loading_rate_bw_s": math.nan,
+              "peak_loading_rate_bw_s": math.nan, "stride_stance_pct": math.nan, "double_support_pct": math.nan,
               "angle_rms_deg": math.nan, "realism_penalty": 0.0}
     try:
         walker = problem.walker(x)
@@ -191,7 +199,7 @@ def outcome(problem: Problem, walker, result, cost_of_walk) -> dict:
         loading_excess = max(0.0, rec["peak_loading_rate_bw_s"] - problem.loading_limit_bw_s)
     realism = (problem.peak_weight * max(0.0, peak - problem.peak_limit_bw)
                + problem.angle_weight * max(0.0, angle_excess) + problem.speed_margin_weight * near_edge
-               + problem.loading_weight * loading_excess)
+               + problem.loading_weight * loading_excess + problem.timing_weight * timing_shortfall(problem, rec))
     rec["realism_penalty"] = float(realism)
     if rec["feasible"]:
         rec["objective"], rec["reason"] = float(cost) + realism, "feasible"
@@ -202,6 +210,18 @@ def outcome(problem: Problem, walker, result, cost_of_walk) -> dict:
         why.append(f"speed {speed:.3f} m/s outside {lo:g}-{hi:g} m/s")
     rec["reason"] = "; ".join(why)
     return rec
+
+
+def timing_shortfall(problem: Problem, rec: dict) -> float:
+    """Percentage points of mean stance and double support below their limits (those asked for); a
+    walk without a complete stride falls short by the whole limit."""
+    short = 0.0
+    for limit, key in ((problem.stance_limit_pct, "stride_stance_pct"),
+                       (problem.double_support_limit_pct, "double_support_pct")):
+        if limit is not None:
+            value = rec.get(key, math.nan)
+            short += max(0.0, limit - (value if math.isfinite(value) else 0.0))
+    return short
 
 
 def reference_angles():
@@ -229,10 +249,14 @@ def angle_rms(result, reference) -> float:
 
 
 def loading_rates(walker, result) -> dict:
-    """The heel strikes' mean average and peak loading rates, BW/s (job.stride_table; nan without one)."""
+    """The heel strikes' mean average and peak loading rates, BW/s, and the strides' mean stance
+    (`stride_stance_pct`) and double support, % (job.stride_table; nan without one)."""
     from ..walking.job import stride_means, stride_table
 
-    return stride_means(stride_table(walker, result), ("loading_rate_bw_s", "peak_loading_rate_bw_s"))
+    means = stride_means(stride_table(walker, result), ("loading_rate_bw_s", "peak_loading_rate_bw_s",
+                                                        "stance_pct", "double_support_pct"))
+    means["stride_stance_pct"] = means.pop("stance_pct")
+    return means
 
 
 def stance_pct(result) -> float:

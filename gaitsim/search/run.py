@@ -32,7 +32,8 @@ from .objective import Problem, evaluate
 
 SEARCH_FILE, LOG_FILE, CHECKPOINT_FILE = "search.json", "evaluations.jsonl", "checkpoint.pkl"
 SOFT_TERMS = ("peak_limit_bw", "peak_weight", "angle_limit_deg", "angle_weight", "speed_margin_m_s",
-              "speed_margin_weight", "loading_limit_bw_s", "loading_weight")
+              "speed_margin_weight", "loading_limit_bw_s", "loading_weight", "stance_limit_pct",
+              "double_support_limit_pct", "timing_weight")
 
 
 class SearchRunError(ValueError):

@@ -70,12 +70,17 @@ def _study(args) -> int:
     from . import studies
 
     check_target(args.out)
+    traj = None  # the committed gait, with its fast companion, start gait and stopping gait
+    if args.trajectories is not None:
+        from .trajectories import load_trajectories
+
+        traj = load_trajectories(args.trajectories)  # walked alone: no fast companion, no start gait
     if args.study == "subjects":
         cases = studies.subject_cases()
     elif args.study == "speeds":
         cases = studies.speed_cases()
     elif args.study == "pushes":
-        cases = studies.push_cases()
+        cases = studies.push_cases(trajectories=traj)
     elif args.study == "footslap":
         cases = studies.footslap_cases()
     elif args.study == "starts":
@@ -87,9 +92,11 @@ def _study(args) -> int:
     steps = studies.STOP_AFTER_STEPS if args.study == "stops" else 10
     print(f"gaitsim study {args.study}: {len(cases)} walks of {steps} steps"
           + (", each followed by a stop" if args.study == "stops" else "") + " ...", file=sys.stderr, flush=True)
-    rows = studies.run_cases(cases, steps=steps, processes=args.processes, label=args.study)
+    rows = studies.run_cases(cases, trajectories=traj, steps=steps, processes=args.processes, label=args.study)
     result = studies.summary(args.study, rows)
-    extra = studies.push_recovery_series() if args.study == "pushes" else None
+    if args.trajectories is not None:
+        result["trajectories"] = str(args.trajectories)
+    extra = studies.push_recovery_series(trajectories=traj) if args.study == "pushes" else None
     with output_folder(args.out, job=f"gaitsim.walking.studies {args.study}") as out:
         (out / "study.json").write_text(json.dumps(_json_safe(result), indent=1, allow_nan=False))
         studies.figure(result, out / f"study_{args.study}.png", extra)
@@ -119,6 +126,10 @@ def _tune_walk(args) -> int:
     from .tune import settings_text, tune, tune_cma
 
     check_file_target(args.out)  # before a search of minutes, not after it
+    if args.trajectories is not None:
+        from .trajectories import load_trajectories
+
+        load_trajectories(args.trajectories)  # a bad gait file is refused now, not in every worker
 
     def say(m):
         print(m, file=sys.stderr, flush=True)
@@ -126,15 +137,19 @@ def _tune_walk(args) -> int:
     if args.method == "cma":
         say(f"gaitsim tune-walk: CMA-ES, {args.generations} generations of {args.popsize} candidates, each scored on "
             "the training walks (minutes) ...")
-        result = tune_cma(args.seed, args.generations, args.popsize, args.sigma, progress=say)
+        result = tune_cma(args.seed, args.generations, args.popsize, args.sigma, progress=say,
+                          trajectories_path=args.trajectories)
         command = (f"gaitsim tune-walk --method cma --seed {args.seed} --generations {args.generations} "
                    f"--popsize {args.popsize} --sigma {args.sigma:g}")
     else:
         say(f"gaitsim tune-walk: {args.samples} random walks, then {args.iterations} pattern-search sweeps "
             "(minutes) ...")
-        result = tune(args.seed, args.samples, args.iterations, progress=say, start_from_defaults=False)
+        result = tune(args.seed, args.samples, args.iterations, progress=say, start_from_defaults=False,
+                      trajectories_path=args.trajectories)
         command = f"gaitsim tune-walk --method compass --seed {args.seed} --samples {args.samples} " \
                   f"--iterations {args.iterations}"
+    if args.trajectories is not None:
+        command += f" --trajectories {args.trajectories}"
     write_file_atomically(args.out, settings_text(result, command))
     print(f"score {result['score']:.3f}; wrote {args.out} (use it with gaitsim walk --settings {args.out})")
     return 0
@@ -236,6 +251,9 @@ def add_commands(sub) -> None:
     p.add_argument("--draws", type=integer(1, 100_000), default=200, help="perturb: walks (default 200)")
     p.add_argument("--fraction", type=number(0.0, 0.5), default=0.10, help="perturb: f (default 0.10)")
     p.add_argument("--seed", type=integer(0, 2**32 - 1), default=0, help="perturb: seed (default 0)")
+    p.add_argument("--trajectories", type=path_arg,
+                   help="walk this gait instead of the committed one (alone at every speed: no fast companion, "
+                        "and from standing no start gait)")
     p.set_defaults(func=_study_defaults)
 
     p = sub.add_parser("tune-walk", help="search the walking gains and initial condition (how the defaults were found)")
@@ -248,6 +266,8 @@ def add_commands(sub) -> None:
     p.add_argument("--sigma", type=number(0.001, 1.0), default=0.1, help="cma: first step, in units of the box (0.1)")
     p.add_argument("--samples", type=integer(1, 100_000), default=600, help="compass: random walks first (default 600)")
     p.add_argument("--iterations", type=integer(0, 1000), default=10, help="compass: sweeps then (default 10)")
+    p.add_argument("--trajectories", type=path_arg,
+                   help="the gait the gains are tuned for (default: the committed gait)")
     p.add_argument("--out", type=path_arg, default="out/walk_tuned.toml", help="settings file to write")
     p.set_defaults(func=_tune_walk)
 

@@ -91,19 +91,19 @@ def _walk(args) -> float:
     from .trajectories import load_trajectories
     from .walker import load_walk_settings
 
-    x, case = args
+    x, case, gait = args
     try:
-        # the committed gait passed in: walked alone at every speed, as when walk.toml was found (None
-        # would blend the fast gait into the faster training walks)
-        row = run_case(case, load_walk_settings(overrides=overrides(x)), load_trajectories())
+        # the gait (None: the committed one) passed in: walked alone at every speed, as when walk.toml
+        # was found (None would blend the fast gait into the faster training walks)
+        row = run_case(case, load_walk_settings(overrides=overrides(x)), load_trajectories(gait))
     except (ValueError, ArithmeticError):
         return -2.0
     return walk_score(row)
 
 
-def score(pool, x, cases=None) -> float:
+def score(pool, x, cases=None, trajectories_path=None) -> float:
     cases = cases or training_cases()
-    return float(np.mean(pool.map(_walk, [(list(x), c) for c in cases])))
+    return float(np.mean(pool.map(_walk, [(list(x), c, trajectories_path) for c in cases])))
 
 
 def current_x() -> np.ndarray:
@@ -130,9 +130,9 @@ START = {"pitch_set0": -0.1, "speed_gain": 0.126725, "trunk_kp": 1243.6, "trunk_
          "pitch_per_speed": 0.0, "speed_integral_gain": 0.0}
 
 
-def _scores(pool, X, cases) -> list[float]:
+def _scores(pool, X, cases, trajectories_path=None) -> list[float]:
     """The scores of the candidates X, all their walks in one parallel pass (order kept: same seed, same result)."""
-    jobs = [(list(x), c) for x in X for c in cases]
+    jobs = [(list(x), c, trajectories_path) for x in X for c in cases]
     per_walk = np.array(pool.map(_walk, jobs, chunksize=max(1, len(jobs) // 64))).reshape(len(X), len(cases))
     return per_walk.mean(axis=1).tolist()
 
@@ -161,9 +161,9 @@ def cma_over_cases(es, pool, score_one, cases, generations: int, best: tuple, pr
 
 
 def tune_cma(seed: int = 1, generations: int = 40, popsize: int = 12, sigma: float = 0.1,
-             processes: int | None = None, progress=print) -> dict:
+             processes: int | None = None, progress=print, trajectories_path=None) -> dict:
     """CMA-ES (Hansen's `cma` package) over the box scaled to [0, 1], from START; the best candidate
-    seen. Same seed, same result."""
+    seen, for the gait of trajectories_path (None: the committed one). Same seed, same result."""
     import cma
 
     span = UPPER - LOWER
@@ -176,7 +176,7 @@ def tune_cma(seed: int = 1, generations: int = 40, popsize: int = 12, sigma: flo
         for gen in range(generations):
             Z = es.ask()
             X = [LOWER + span * np.asarray(z) for z in Z]
-            f = _scores(pool, X, cases)
+            f = _scores(pool, X, cases, trajectories_path)
             es.tell(Z, [-v for v in f])
             k = int(np.argmax(f))
             if f[k] > best_f:
@@ -187,7 +187,7 @@ def tune_cma(seed: int = 1, generations: int = 40, popsize: int = 12, sigma: flo
 
 
 def tune(seed: int = 2, samples: int = 600, iterations: int = 10, processes: int | None = None, progress=print,
-         start_from_defaults: bool = True) -> dict:
+         start_from_defaults: bool = True, trajectories_path=None) -> dict:
     """Random search (the defaults among the candidates when start_from_defaults), then a compass
     search from the best; returns the score, the point and its settings overrides."""
     rng = np.random.default_rng(seed)
@@ -197,9 +197,9 @@ def tune(seed: int = 2, samples: int = 600, iterations: int = 10, processes: int
     cases = training_cases()
     with Pool(processes) as pool:
         # A cheap first pass on the default walk alone: only candidates that walk it get the whole set.
-        first = pool.map(_walk, [(list(x), cases[0]) for x in X])
+        first = pool.map(_walk, [(list(x), cases[0], trajectories_path) for x in X])
         order = np.argsort(first)[::-1][:max(8, len(X) // 20)]
-        full = [score(pool, X[i], cases) for i in order]
+        full = [score(pool, X[i], cases, trajectories_path) for i in order]
         best = int(order[int(np.argmax(full))])
         x, f = X[best].copy(), float(max(full))
         progress(f"random search: {sum(v >= 1.5 for v in first)} of {len(X)} walked the default cleanly; "
@@ -211,7 +211,7 @@ def tune(seed: int = 2, samples: int = 600, iterations: int = 10, processes: int
                 for sign in (1, -1):
                     trial = x.copy()
                     trial[i] = np.clip(trial[i] + sign * step[i], LOWER[i], UPPER[i])
-                    ft = score(pool, trial, cases)
+                    ft = score(pool, trial, cases, trajectories_path)
                     if ft > f + 1e-9:
                         x, f, improved = trial, ft, True
                         break
