@@ -282,23 +282,32 @@ def test_the_committed_soft_landing_gait_lands_as_winter_at_its_target_speed():
 
 
 def test_the_committed_human_like_gait_meets_issue_9s_loading_targets_where_its_last_search_found_it():
-    """Its header's third command: the same robustness walks and soft terms score it feasible, and it
-    lands as issue 9 asks (peaks at most 1.3 BW, loading rates at most 30 BW/s, stance 58-64 %,
-    double support at least 15 %, joint angles within 6 deg RMS of Winter's)."""
+    """Its header's last command, with its gains (walk_human_like.toml): the same robustness walks
+    and soft terms score it feasible, and it lands as issue 9 asks (peaks at most 1.3 BW, loading
+    rates at most 30 BW/s, stance 58-64 %, double support at least 15 %, joint angles within 6 deg
+    RMS of Winter's)."""
     from gaitsim.core.datafolder import data_dir
-    from gaitsim.search.objective import ROBUST_SETS, evaluate, reference_angles
+    from gaitsim.search.objective import ROBUST_SETS, Problem, evaluate, reference_angles
+    from gaitsim.search.space import DEFAULT_FILE, base_value
+    from gaitsim.walking.trajectories import load_trajectories
+    from gaitsim.walking.walker import load_walk_settings
 
     if not (data_dir() / "winter-normative-gait").is_dir():
         pytest.skip("winter-normative-gait absent (set GAITSIM_DATA)")
-    problem, x = _found("trajectories_human_like.toml", robust_walks=ROBUST_SETS["all"], speed_band_m_s=(1.275, 1.375),
-                        loading_limit_bw_s=25.0, loading_weight=0.2, peak_weight=40.0, stance_limit_pct=60.0,
-                        double_support_limit_pct=17.0, reference_angles=reference_angles())
-    rec = evaluate(problem, x)
+    found = load_trajectories(DEFAULT_FILE.parent / "trajectories_human_like.toml")
+    soft = dict(speed_band_m_s=(1.275, 1.375), loading_limit_bw_s=25.0, loading_weight=0.2, peak_weight=40.0,
+                stance_limit_pct=60.0, double_support_limit_pct=17.0, reference_angles=reference_angles())
+    settings = load_walk_settings(DEFAULT_FILE.parent / "walk_human_like.toml")
+    problem = Problem(load_space(None, found, settings), found, settings, robust_walks=ROBUST_SETS["perturbed"], **soft)
+    rec = evaluate(problem, [base_value(n, found, settings, "") for n in problem.space.names])
     assert rec["feasible"] and rec["robust_failed"] == [], rec["reason"]
     assert rec["peak_grf_y_bw"] <= 1.3 and rec["peak_loading_rate_bw_s"] <= 30.0 and rec["loading_rate_bw_s"] <= 30.0
     assert 58.0 <= rec["stride_stance_pct"] <= 64.0 and rec["double_support_pct"] >= 15.0
     assert rec["angle_rms_deg"] <= 6.0
-    start = evaluate(problem, problem.space.start)  # the committed gait: a foot slap, short stance
+    # the committed gait with the default settings: a foot slap, short stance
+    committed, defaults = load_trajectories(), load_walk_settings()
+    start = evaluate(Problem(load_space(None, committed, defaults), committed, defaults, **soft),
+                     [base_value(n, committed, defaults, "") for n in load_space(None, committed, defaults).names])
     assert start["peak_grf_y_bw"] > 2.0 and start["double_support_pct"] < 10.0
     # short of its limits, so the timing term is part of its objective; the committed gait pays more of it
     assert 0.0 < rec["realism_penalty"] < start["realism_penalty"]

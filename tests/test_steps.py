@@ -286,6 +286,7 @@ def test_a_study_walks_a_gait_of_ones_own(tmp_path, capsys):
     from gaitsim.cli import main
     from gaitsim.walking import studies
     from gaitsim.walking.trajectories import DEFAULT_FILE, load_trajectories
+    from gaitsim.walking.walker import load_walk_settings
 
     own = DEFAULT_FILE.with_name("trajectories_human_like.toml")
     assert main(["study", "perturb", "--draws", "2", "--processes", "1", "--json", "--trajectories", str(own),
@@ -296,12 +297,23 @@ def test_a_study_walks_a_gait_of_ones_own(tmp_path, capsys):
     committed = studies.run_cases(studies.perturb_cases(2), processes=1)
     assert [c["speed_m_s"] for c in result["cases"]] == [r["speed_m_s"] for r in expected]
     assert [r["speed_m_s"] for r in expected] != [r["speed_m_s"] for r in committed]
+    gains = tmp_path / "gains.toml"
+    gains.write_text("[velocity]\ngain = 0.2\n")
+    assert main(["study", "perturb", "--draws", "2", "--processes", "1", "--json", "--settings", str(gains),
+                 "--out", str(tmp_path / "g")]) == 0
+    result = json.loads(capsys.readouterr().out)
+    tuned = studies.run_cases(studies.perturb_cases(2), settings=load_walk_settings(gains), processes=1)
+    assert result["settings"] == str(gains) and "trajectories" not in result
+    assert [c["speed_m_s"] for c in result["cases"]] == [r["speed_m_s"] for r in tuned] != [
+        r["speed_m_s"] for r in committed]
     bad = tmp_path / "bad.toml"
     bad.write_text("period_s = 1.0\n")
     assert main(["study", "speeds", "--trajectories", str(bad), "--out", str(tmp_path / "b")]) == 2
     assert main(["tune-walk", "--trajectories", str(bad), "--out", str(tmp_path / "t.toml")]) == 2
+    assert main(["tune-walk", "--method", "compass", "--training", "starts", "--out", str(tmp_path / "t.toml")]) == 2
     err = capsys.readouterr().err
     assert err.count(str(bad)) == 2 and "Traceback" not in err and not (tmp_path / "t.toml").exists()
+    assert "--training starts is for --method cma" in err
 
 
 def test_the_speeds_study_says_where_a_walk_settles_beside_its_mean():
@@ -355,10 +367,15 @@ def test_the_tuning_walks_are_not_the_studies_walks():
     from gaitsim.walking import studies, tune
 
     train = tune.training_cases()
-    study = studies.speed_cases() + studies.perturb_cases() + studies.subject_cases()
+    study = studies.speed_cases() + studies.perturb_cases() + studies.subject_cases() + studies.start_cases()
     assert not ({c for c in train if c != studies.Case()} & set(study))
     seeds = {c.perturbation_seed for c in studies.perturb_cases()}
     assert not seeds & set(tune.TRAINING_PERTURBATIONS)
+    with_starts = tune.training_cases("starts")
+    assert with_starts[:len(train)] == train and not ({c for c in with_starts if c != studies.Case()} & set(study))
+    assert sum(bool(c.from_standing) for c in with_starts) == 4 and not seeds & set(tune.TRAINING_MORE_PERTURBATIONS)
+    with pytest.raises(ValueError, match="training set 'all'"):
+        tune.training_cases("all")
 
 
 def test_a_walk_scores_its_steps_cleanliness_speed_and_loading():
@@ -368,6 +385,8 @@ def test_a_walk_scores_its_steps_cleanliness_speed_and_loading():
            "stutters": 0, "off_rhythm": 0, "shuffles": 0, "flights": 0, "first_peak_bw": 1.2, "stance_pct": 60.0,
            "double_support_pct": 20.0}
     assert walk_score(row) == pytest.approx(2.0)
+    # a start's mean speed holds the start itself: not scored against the target
+    assert walk_score({**row, "from_standing": True, "speed_m_s": 1.0}) == pytest.approx(2.0)
     assert walk_score({**row, "speed_m_s": 1.4}) == pytest.approx(1.0 - 4 * 0.07)  # outside the band: not clean
     assert walk_score({**row, "scuffs": 2, "clean": False}) == pytest.approx(0.8)
     assert walk_score({**row, "first_peak_bw": 2.3}) == pytest.approx(1.7)

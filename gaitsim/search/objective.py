@@ -120,6 +120,10 @@ ROBUST_SETS = {"speeds-pushes": SPEEDS_AND_PUSHES,
                "all": SPEEDS_AND_PUSHES + (RobustWalk("perturbed 10 % (draw 1000)", perturbation_seed=1000),
                                            RobustWalk("perturbed 10 % (draw 1001)", perturbation_seed=1001),
                                            RobustWalk("from quiet standing", from_standing=True))}
+# 'perturbed': 'all' with four more perturbed draws. A gait searched on 'all' for its loading lost
+# what its gains had bought of the perturb study (94 % -> 82 %; issue 9, stop 31's note).
+ROBUST_SETS["perturbed"] = ROBUST_SETS["all"] + tuple(
+    RobustWalk(f"perturbed 10 % (draw {s})", perturbation_seed=s) for s in range(1002, 1006))
 
 
 def evaluate(problem: Problem, x) -> dict:

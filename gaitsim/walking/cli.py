@@ -75,12 +75,17 @@ def _study(args) -> int:
         from .trajectories import load_trajectories
 
         traj = load_trajectories(args.trajectories)  # walked alone: no fast companion, no start gait
+    settings = None  # data/walk.toml
+    if args.settings is not None:
+        from .walker import load_walk_settings
+
+        settings = load_walk_settings(args.settings)
     if args.study == "subjects":
         cases = studies.subject_cases()
     elif args.study == "speeds":
         cases = studies.speed_cases()
     elif args.study == "pushes":
-        cases = studies.push_cases(trajectories=traj)
+        cases = studies.push_cases(settings, traj)
     elif args.study == "footslap":
         cases = studies.footslap_cases()
     elif args.study == "starts":
@@ -92,11 +97,12 @@ def _study(args) -> int:
     steps = studies.STOP_AFTER_STEPS if args.study == "stops" else 10
     print(f"gaitsim study {args.study}: {len(cases)} walks of {steps} steps"
           + (", each followed by a stop" if args.study == "stops" else "") + " ...", file=sys.stderr, flush=True)
-    rows = studies.run_cases(cases, trajectories=traj, steps=steps, processes=args.processes, label=args.study)
+    rows = studies.run_cases(cases, settings, traj, steps=steps, processes=args.processes, label=args.study)
     result = studies.summary(args.study, rows)
-    if args.trajectories is not None:
-        result["trajectories"] = str(args.trajectories)
-    extra = studies.push_recovery_series(trajectories=traj) if args.study == "pushes" else None
+    for key in ("trajectories", "settings"):
+        if getattr(args, key) is not None:
+            result[key] = str(getattr(args, key))
+    extra = studies.push_recovery_series(settings, traj) if args.study == "pushes" else None
     with output_folder(args.out, job=f"gaitsim.walking.studies {args.study}") as out:
         (out / "study.json").write_text(json.dumps(_json_safe(result), indent=1, allow_nan=False))
         studies.figure(result, out / f"study_{args.study}.png", extra)
@@ -126,6 +132,8 @@ def _tune_walk(args) -> int:
     from .tune import settings_text, tune, tune_cma
 
     check_file_target(args.out)  # before a search of minutes, not after it
+    if args.method != "cma" and args.training != "default":
+        raise ValueError(f"tune-walk --training {args.training} is for --method cma")
     if args.trajectories is not None:
         from .trajectories import load_trajectories
 
@@ -138,9 +146,11 @@ def _tune_walk(args) -> int:
         say(f"gaitsim tune-walk: CMA-ES, {args.generations} generations of {args.popsize} candidates, each scored on "
             "the training walks (minutes) ...")
         result = tune_cma(args.seed, args.generations, args.popsize, args.sigma, progress=say,
-                          trajectories_path=args.trajectories)
+                          trajectories_path=args.trajectories, training=args.training)
         command = (f"gaitsim tune-walk --method cma --seed {args.seed} --generations {args.generations} "
                    f"--popsize {args.popsize} --sigma {args.sigma:g}")
+        if args.training != "default":
+            command += f" --training {args.training}"
     else:
         say(f"gaitsim tune-walk: {args.samples} random walks, then {args.iterations} pattern-search sweeps "
             "(minutes) ...")
@@ -254,6 +264,7 @@ def add_commands(sub) -> None:
     p.add_argument("--trajectories", type=path_arg,
                    help="walk this gait instead of the committed one (alone at every speed: no fast companion, "
                         "and from standing no start gait)")
+    p.add_argument("--settings", type=path_arg, help="walk settings overriding gaitsim/data/walk.toml")
     p.set_defaults(func=_study_defaults)
 
     p = sub.add_parser("tune-walk", help="search the walking gains and initial condition (how the defaults were found)")
@@ -268,6 +279,9 @@ def add_commands(sub) -> None:
     p.add_argument("--iterations", type=integer(0, 1000), default=10, help="compass: sweeps then (default 10)")
     p.add_argument("--trajectories", type=path_arg,
                    help="the gait the gains are tuned for (default: the committed gait)")
+    p.add_argument("--training", choices=["default", "starts"], default="default",
+                   help="cma: the training walks; 'starts' adds four starts from quiet standing and eight more "
+                        "perturbed draws (default: as walk.toml was found)")
     p.add_argument("--out", type=path_arg, default="out/walk_tuned.toml", help="settings file to write")
     p.set_defaults(func=_tune_walk)
 

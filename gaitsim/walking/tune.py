@@ -15,7 +15,8 @@ also pays for loading unlike a human's (human_likeness_penalty: issue 9's target
 support and stance), so the search cannot buy robustness with a hopping gait. The candidate's score is the mean; the default
 walk counts three times. The training cases are deliberately *not* those of `gaitsim study`
 (speeds 0.75-1.65 m/s off the study's 0.8-1.6 grid points, eight perturbation draws from another
-seed stream, pushes of 12 N s at three times), so the studies measure how the
+seed stream, pushes of 12 N s at three times; with `--training starts` also eight more draws and
+starts of the default subject at 1.325, 0.95 and 1.45 m/s), so the studies measure how the
 tuned controller generalizes rather than what it was fitted to.
 """
 from __future__ import annotations
@@ -37,6 +38,12 @@ TRAINING_SPEEDS = (0.75, 0.95, 1.15, 1.45, 1.65)
 TRAINING_PERTURBATIONS = tuple(range(1000, 1008))  # seeds
 TRAINING_PERTURBATION_FRACTION = 0.10
 TRAINING_PUSHES = ((12.0, 2.1), (-12.0, 2.4), (12.0, 2.6))  # (N s, onset s)
+# `--training starts` adds starts from quiet standing (target speeds; None: the default, twice) and
+# eight more perturbed draws: gains searched without them for the human-like gait made every start
+# of it fall and walked 80 % of the perturb study cleanly (issue 9, stop 31's note).
+TRAINING_STARTS = (None, None, 0.95, 1.45)
+TRAINING_MORE_PERTURBATIONS = tuple(range(1008, 1016))  # seeds
+TRAINING_SETS = ("default", "starts")
 SPEED_BAND_M_S = 0.05
 
 
@@ -51,22 +58,29 @@ def overrides(x) -> dict:
             "speed_scaling": {"stride_exponent": d["stride_exponent"], "pitch_per_speed": d["pitch_per_speed"]}}
 
 
-def training_cases() -> list:
+def training_cases(training: str = "default") -> list:
     from .studies import Case
 
+    if training not in TRAINING_SETS:
+        raise ValueError(f"training set {training!r}: expected one of {', '.join(TRAINING_SETS)}")
     cases = [Case()] * 3
     cases += [Case(target_speed_m_s=v) for v in TRAINING_SPEEDS]
     cases += [Case(perturbation_seed=s, perturbation_fraction=TRAINING_PERTURBATION_FRACTION)
               for s in TRAINING_PERTURBATIONS]
     cases += [Case(push_impulse_Ns=j, push_onset_s=t) for j, t in TRAINING_PUSHES]
+    if training == "starts":
+        cases += [Case(perturbation_seed=s, perturbation_fraction=TRAINING_PERTURBATION_FRACTION)
+                  for s in TRAINING_MORE_PERTURBATIONS]
+        cases += [Case(from_standing=True, target_speed_m_s=v) for v in TRAINING_STARTS]
     return cases
 
 
 def walk_score(row: dict) -> float:
     """One walk's score (module docstring). Speed counts where it was asked for: the default walk
-    and the speed cases (a perturbed or pushed gait may go at its own speed)."""
+    and the speed cases (a perturbed or pushed gait may go at its own speed; a start's mean holds
+    the start)."""
     error = abs(row["speed_m_s"] - row["target_speed_m_s"]) if np.isfinite(row["speed_m_s"]) else 1.0
-    if "perturbation_seed" in row or "push_impulse_Ns" in row:
+    if "perturbation_seed" in row or "push_impulse_Ns" in row or row.get("from_standing"):
         error = 0.0
     faults = sum(row[k] for k in FAULTS)
     clean = row["clean"] and error <= SPEED_BAND_M_S
@@ -161,16 +175,17 @@ def cma_over_cases(es, pool, score_one, cases, generations: int, best: tuple, pr
 
 
 def tune_cma(seed: int = 1, generations: int = 40, popsize: int = 12, sigma: float = 0.1,
-             processes: int | None = None, progress=print, trajectories_path=None) -> dict:
+             processes: int | None = None, progress=print, trajectories_path=None, training: str = "default") -> dict:
     """CMA-ES (Hansen's `cma` package) over the box scaled to [0, 1], from START; the best candidate
-    seen, for the gait of trajectories_path (None: the committed one). Same seed, same result."""
+    seen, for the gait of trajectories_path (None: the committed one), scored on the training set
+    `training` (training_cases). Same seed, same result."""
     import cma
 
     span = UPPER - LOWER
     z0 = np.clip((np.array([START[n] for n in NAMES]) - LOWER) / span, 0.0, 1.0)
     es = cma.CMAEvolutionStrategy(z0, sigma, {"bounds": [0.0, 1.0], "popsize": popsize, "seed": seed + 1,
                                               "verbose": -9})  # cma's seed 0 would mean "random"
-    cases = training_cases()
+    cases = training_cases(training)
     best_x, best_f = None, -np.inf
     with Pool(processes) as pool:
         for gen in range(generations):
