@@ -211,6 +211,51 @@ def test_tune_start_writes_a_start_gait_that_loads_and_scores_what_it_says(tmp_p
     assert again == pytest.approx(score, abs=1e-4)
 
 
+def test_a_start_gait_is_searched_with_the_walking_gaits_own_settings(tmp_path, capsys):
+    """tune-start --trajectories FILE --settings FILE: the human-like gait walked with its own gains
+    (walk_human_like.toml); the score it prints is that of its starts with those settings."""
+    from gaitsim.cli import main
+    from gaitsim.walking import starting
+    from gaitsim.walking.studies import walker_for
+    from gaitsim.walking.trajectories import DEFAULT_FILE, load_trajectories
+    from gaitsim.walking.walker import load_walk_settings
+
+    own, gains = DEFAULT_FILE.with_name("trajectories_human_like.toml"), DEFAULT_FILE.with_name("walk_human_like.toml")
+    out = tmp_path / "start.toml"
+    assert main(["tune-start", "--trajectories", str(own), "--settings", str(gains), "--generations", "1",
+                 "--popsize", "2", "--processes", "1", "--out", str(out)]) == 0
+    assert f"--trajectories {own} --settings {gains}" in out.read_text()
+    score = float(re.search(r"score ([0-9.]+);", capsys.readouterr().out).group(1))
+    start, gait, settings = starting.load_start_trajectories(out), load_trajectories(own), load_walk_settings(gains)
+    walkers = [walker_for(c, settings, gait, start_trajectories=start) for c in starting.training_starts()]
+    again = np.mean([starting.start_score(w, w.simulate(steps=starting.TRAINING_STEPS, from_standing=True))
+                     for w in walkers])
+    assert again == pytest.approx(score, abs=1e-4)
+    default_gains = [walker_for(c, None, gait, start_trajectories=start) for c in starting.training_starts()]
+    assert [w.settings["joints"]["kp"] for w in walkers] != [w.settings["joints"]["kp"] for w in default_gains]
+
+
+def test_the_human_like_gait_reaches_its_speed_within_three_steps_on_its_own_start_gait(tmp_path, capsys):
+    """trajectories_human_like_start.toml, through the starts study's plumbing (gaitsim study starts
+    --trajectories --settings --start-gait): the default subject at the target by step 3, which
+    the gait alone is not; --start-gait without --trajectories is refused by name."""
+    from gaitsim.cli import main
+    from gaitsim.walking import studies
+    from gaitsim.walking.trajectories import DEFAULT_FILE, load_trajectories
+
+    data = DEFAULT_FILE.parent
+    gait, gains = load_trajectories(data / "trajectories_human_like.toml"), load_walk_settings(data / "walk_human_like.toml")
+    start = load_trajectories(data / "trajectories_human_like_start.toml")
+    case = studies.Case(from_standing=True)
+    with_start = studies.run_case(case, gains, gait, start_trajectories=start)
+    alone = studies.run_case(case, gains, gait)
+    assert with_start["clean"] and with_start["steps_to_target"] <= 3
+    assert alone["steps_to_target"] is None or alone["steps_to_target"] > 3
+    assert main(["study", "starts", "--start-gait", str(data / "trajectories_human_like_start.toml"),
+                 "--out", str(tmp_path / "s")]) == 2
+    assert "give --trajectories too" in capsys.readouterr().err
+
+
 def test_a_gait_of_ones_own_gets_its_own_start_gait(tmp_path, capsys):
     """tune-start --trajectories searches a start gait for that walking gait (its change from it), and
     gaitsim walk --trajectories --start-gait walks it; a bad combination is refused by name."""

@@ -186,7 +186,7 @@ def outcome(problem: Problem, walker, result, cost_of_walk) -> dict:
     cost = cost_of_walk(result, problem.cost, **problem.cost_options)["cost_of_transport_J_kg_m"] if distance > 0 else math.nan
     rec = {"fell": bool(result.fell), "clean": bool(result.clean), "steps": int(result.steps), "faults": faults,
            "distance_m": distance, "speed_m_s": speed, "cost_J_kg_m": float(cost), "peak_grf_y_bw": peak,
-           "stance_pct": stance_pct(result), **loading_rates(walker, result)}
+           "stance_pct": stance_pct(result), **stride_figures(walker, result)}
     target = walker.settings["velocity"]["speed_target"]
     asked = problem.steps * target * walker.traj.period_s / 2
     if result.fell or not math.isfinite(cost):
@@ -252,7 +252,7 @@ def angle_rms(result, reference) -> float:
     return float(np.degrees(np.sqrt(np.mean(np.square(d)))))
 
 
-def loading_rates(walker, result) -> dict:
+def stride_figures(walker, result) -> dict:
     """The heel strikes' mean average and peak loading rates, BW/s, and the strides' mean stance
     (`stride_stance_pct`) and double support, % (job.stride_table; nan without one)."""
     from ..walking.job import stride_means, stride_table

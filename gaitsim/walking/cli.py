@@ -80,6 +80,14 @@ def _study(args) -> int:
         from .walker import load_walk_settings
 
         settings = load_walk_settings(args.settings)
+    start = None
+    if args.start_gait is not None:
+        if args.trajectories is None:
+            raise ValueError("--start-gait is the start gait of a gait of one's own: give --trajectories too "
+                             "(the committed gait has its own)")
+        from .trajectories import load_trajectories
+
+        start = load_trajectories(args.start_gait)
     if args.study == "subjects":
         cases = studies.subject_cases()
     elif args.study == "speeds":
@@ -97,9 +105,10 @@ def _study(args) -> int:
     steps = studies.STOP_AFTER_STEPS if args.study == "stops" else 10
     print(f"gaitsim study {args.study}: {len(cases)} walks of {steps} steps"
           + (", each followed by a stop" if args.study == "stops" else "") + " ...", file=sys.stderr, flush=True)
-    rows = studies.run_cases(cases, settings, traj, steps=steps, processes=args.processes, label=args.study)
+    rows = studies.run_cases(cases, settings, traj, steps=steps, processes=args.processes, label=args.study,
+                             start_trajectories=start)
     result = studies.summary(args.study, rows)
-    for key in ("trajectories", "settings"):
+    for key in ("trajectories", "settings", "start_gait"):
         if getattr(args, key) is not None:
             result[key] = str(getattr(args, key))
     extra = studies.push_recovery_series(settings, traj) if args.study == "pushes" else None
@@ -200,10 +209,15 @@ def _tune_start(args) -> int:
     from .starting import search_start
     from .trajectories import load_trajectories
 
-    gait = load_trajectories(args.trajectories) if args.trajectories else None  # a bad file fails before the search
-    _gait_search(args, "tune-start", "start gaits", partial(search_start, trajectories=gait),
+    from .walker import load_walk_settings
+
+    # bad files fail before the search
+    gait = load_trajectories(args.trajectories) if args.trajectories else None
+    settings = load_walk_settings(args.settings) if args.settings else None
+    _gait_search(args, "tune-start", "start gaits", partial(search_start, trajectories=gait, settings=settings),
                  lambda r: f"score {r['score']:.4f}; the walking gait alone {r['baseline_score']:.4f}",
-                 f" --trajectories {args.trajectories}" if args.trajectories else "")
+                 (f" --trajectories {args.trajectories}" if args.trajectories else "")
+                 + (f" --settings {args.settings}" if args.settings else ""))
     return 0
 
 
@@ -265,6 +279,8 @@ def add_commands(sub) -> None:
                    help="walk this gait instead of the committed one (alone at every speed: no fast companion, "
                         "and from standing no start gait)")
     p.add_argument("--settings", type=path_arg, help="walk settings overriding gaitsim/data/walk.toml")
+    p.add_argument("--start-gait", type=path_arg, metavar="FILE",
+                   help="with --trajectories: its start gait (gaitsim tune-start --trajectories), for walks from standing")
     p.set_defaults(func=_study_defaults)
 
     p = sub.add_parser("tune-walk", help="search the walking gains and initial condition (how the defaults were found)")
@@ -306,6 +322,8 @@ def add_commands(sub) -> None:
     p.add_argument("--processes", type=integer(1, 256), help="worker processes (default: all cores)")
     p.add_argument("--trajectories", type=path_arg, help="the walking gait to search a start gait for (default: the "
                    "committed one); walk with the result by gaitsim walk --trajectories FILE --start-gait OUT")
+    p.add_argument("--settings", type=path_arg, help="the walking gait's settings, overriding gaitsim/data/walk.toml "
+                   "(walk with the result by adding --settings FILE)")
     p.add_argument("--out", type=path_arg, default="out/trajectories_start.toml", help="trajectory file to write")
     p.set_defaults(func=_tune_start)
 

@@ -89,8 +89,8 @@ def start_score(walker, walk) -> float:
 def _training_score(args) -> float:
     from .studies import walker_for
 
-    x, (case, gait) = args  # gait: the walking gait searched for, None the committed one
-    walker = walker_for(case, trajectories=gait, start_trajectories=start_traj_of(x, gait or load_trajectories()))
+    x, (case, gait, settings) = args  # the walking gait searched for and its settings; None: the committed ones
+    walker = walker_for(case, settings, trajectories=gait, start_trajectories=start_traj_of(x, gait or load_trajectories()))
     try:
         return start_score(walker, walker.simulate(steps=TRAINING_STEPS, from_standing=True))
     except (ValueError, ArithmeticError):
@@ -98,17 +98,19 @@ def _training_score(args) -> float:
 
 
 def search_start(generations: int = 30, popsize: int = 16, sigma: float = 3.0, seed: int = 1,
-                 processes: int | None = None, progress=print, trajectories: Trajectories | None = None) -> dict:
+                 processes: int | None = None, progress=print, trajectories: Trajectories | None = None,
+                 settings: dict | None = None) -> dict:
     """CMA-ES (the `cma` package) over the start gait's change from the walking gait
-    (`trajectories`, None: the committed one), from no change, each candidate scored by the mean of
-    start_score over training_starts(). Same seed, same result."""
+    (`trajectories`, None: the committed one) walked with `settings` (None: walk.toml's), from no
+    change, each candidate scored by the mean of start_score over training_starts(). Same seed,
+    same result."""
     import cma
     from multiprocessing import Pool
 
     from .tune import cma_over_cases
 
     gait = trajectories
-    cases = [(c, gait) for c in training_starts()]
+    cases = [(c, gait, settings) for c in training_starts()]
     n = (gait or load_trajectories()).coefficient_count
     t0 = time.perf_counter()
     es = cma.CMAEvolutionStrategy(np.zeros(n), sigma, {"seed": seed, "popsize": popsize, "verbose": -9})

@@ -96,11 +96,13 @@ def walker_for(case: Case, settings=None, trajectories=None, start_trajectories=
                   start_trajectories=start_trajectories)
 
 
-def run_case(case: Case, settings=None, trajectories=None, steps: int = 10, keep_series: bool = False) -> dict:
-    """Walk one case; the row of the study (and, with keep_series, time, speed and pitch)."""
+def run_case(case: Case, settings=None, trajectories=None, steps: int = 10, keep_series: bool = False,
+             start_trajectories=None) -> dict:
+    """Walk one case; the row of the study (and, with keep_series, time, speed and pitch). A walk from
+    standing starts on start_trajectories when given (a gait of one's own has no start gait else)."""
     from .walker import Push
 
-    walker = walker_for(case, settings, trajectories)
+    walker = walker_for(case, settings, trajectories, start_trajectories)
     push = None
     if case.push_impulse_Ns is not None:
         push = Push(case.push_impulse_Ns, case.push_onset_s)
@@ -132,9 +134,9 @@ def run_case(case: Case, settings=None, trajectories=None, steps: int = 10, keep
 
 
 def _run(args):
-    case, settings, trajectories, steps = args
+    case, settings, trajectories, steps, start_trajectories = args
     try:
-        return run_case(case, settings, trajectories, steps)
+        return run_case(case, settings, trajectories, steps, start_trajectories=start_trajectories)
     except (ValueError, ArithmeticError) as e:  # a case the walker refuses is a row, not the end of the study
         from .job import STRIDE_MEANS
 
@@ -144,12 +146,12 @@ def _run(args):
 
 
 def run_cases(cases, settings=None, trajectories=None, steps: int = 10, processes: int | None = None,
-              label: str = "walks") -> list[dict]:
+              label: str = "walks", start_trajectories=None) -> list[dict]:
     """The rows of all cases, in order, walked on `processes` processes (default: all cores), with a
     progress bar on stderr."""
     from tqdm import tqdm
 
-    jobs = [(c, settings, trajectories, steps) for c in cases]
+    jobs = [(c, settings, trajectories, steps, start_trajectories) for c in cases]
     processes = processes or None
     rows = []
     with Pool(processes) as pool, tqdm(total=len(jobs), desc=label, unit="walk", file=sys.stderr,
