@@ -69,11 +69,11 @@ def _study(args) -> int:
     from ..core.outputs import check_target, in_target, output_folder
     from . import studies
 
+    from .trajectories import load_trajectories
+
     check_target(args.out)
     traj = None  # the committed gait, with its fast companion, start gait and stopping gait
     if args.trajectories is not None:
-        from .trajectories import load_trajectories
-
         traj = load_trajectories(args.trajectories)  # walked alone: no fast companion, no start gait
     settings = None  # data/walk.toml
     if args.settings is not None:
@@ -85,8 +85,6 @@ def _study(args) -> int:
         if args.trajectories is None:
             raise ValueError("--start-gait is the start gait of a gait of one's own: give --trajectories too "
                              "(the committed gait has its own)")
-        from .trajectories import load_trajectories
-
         start = load_trajectories(args.start_gait)
     if args.study == "subjects":
         cases = studies.subject_cases()
@@ -208,7 +206,6 @@ def _tune_start(args) -> int:
 
     from .starting import search_start
     from .trajectories import load_trajectories
-
     from .walker import load_walk_settings
 
     # bad files fail before the search
@@ -238,6 +235,8 @@ def _fit_trajectories(args) -> int:
 
 
 def add_commands(sub) -> None:
+    from .tune import TRAINING_SETS
+
     p = sub.add_parser("walk", help="the main job: walk ten steps with the default gait (make run)")
     p.add_argument("--out", type=path_arg, default="out/walk", help="output folder (default: out/walk)")
     p.add_argument("--steps", type=integer(1, 500), default=None, help="heel strikes to walk (1..500; default 10)")
@@ -295,7 +294,7 @@ def add_commands(sub) -> None:
     p.add_argument("--iterations", type=integer(0, 1000), default=10, help="compass: sweeps then (default 10)")
     p.add_argument("--trajectories", type=path_arg,
                    help="the gait the gains are tuned for (default: the committed gait)")
-    p.add_argument("--training", choices=["default", "starts"], default="default",
+    p.add_argument("--training", choices=TRAINING_SETS, default="default",
                    help="cma: the training walks; 'starts' adds four starts from quiet standing and eight more "
                         "perturbed draws (default: as walk.toml was found)")
     p.add_argument("--out", type=path_arg, default="out/walk_tuned.toml", help="settings file to write")
