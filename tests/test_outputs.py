@@ -10,6 +10,7 @@ import subprocess
 import sys
 import textwrap
 import time
+from pathlib import Path
 
 import pytest
 
@@ -133,6 +134,22 @@ def test_kill_9_mid_run_leaves_the_previous_run_and_the_next_run_clears_the_debr
     assert list(tmp_path.glob(".run.partial-*"))  # the killed run's staging folder, outside the target
     _run(target, {"b.csv": "new"})
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
+
+
+def test_a_run_that_finds_the_folder_taken_after_its_check_swaps_with_it(tmp_path, monkeypatch):
+    """The race behind a rare failure of the test below (CI, 2 cores loaded): both runs saw no
+    folder, the first renamed its staging into place, the second's rename met a folder not empty."""
+    from gaitsim.core import outputs
+
+    staging, target = tmp_path / ".run.partial-1", tmp_path / "run"
+    staging.mkdir()
+    (staging / "mine.csv").write_text("mine")
+    target.mkdir()
+    (target / "theirs.csv").write_text("theirs")
+    real_exists = Path.exists
+    monkeypatch.setattr(Path, "exists", lambda p: False if p == target else real_exists(p))
+    outputs._swap_into_place(staging, target)
+    assert sorted(p.name for p in target.iterdir()) == ["mine.csv"]
 
 
 def test_two_runs_into_one_folder_leave_one_whole_run(tmp_path):

@@ -217,8 +217,14 @@ def _exchange(a: Path, b: Path) -> bool:
 
 def _swap_into_place(staging: Path, target: Path) -> None:
     if not target.exists():
-        os.rename(staging, target)
-        return
+        try:
+            os.rename(staging, target)
+            return
+        except OSError as exc:
+            # another run put its folder there since the check (two runs into one folder, finishing
+            # together): swap with it as with any earlier run
+            if exc.errno not in (errno.ENOTEMPTY, errno.EEXIST):
+                raise
     if _exchange(staging, target):  # staging now holds the old run
         shutil.rmtree(staging, ignore_errors=True)
         return
