@@ -18,7 +18,8 @@ from gaitsim.core.contact import ContactSettingsError, load_settings
 from gaitsim.core.datafolder import RecordingError, data_dir
 from gaitsim.core.parameters import ParameterFileError, load_parameter_file
 from gaitsim.foot.recording import FootRecording, read_recording
-from gaitsim.walking.trajectories import DEFAULT_FILE as TRAJECTORIES_DEFAULTS
+# The fit to Winter's angles: a gait file of round numbers (period_s = 1.1396) to edit
+from gaitsim.walking.trajectories import WINTER_FIT_FILE as TRAJECTORIES_DEFAULTS
 from gaitsim.walking.trajectories import TrajectoryFileError, load_reference, load_trajectories
 from gaitsim.walking.walker import DEFAULTS_FILE as WALK_DEFAULTS
 from gaitsim.walking.walker import WalkSettingsError, load_walk_settings
@@ -131,12 +132,17 @@ def test_toml_readers_accept_a_bom_and_name_a_file_that_is_not_utf8(tmp_path, me
         load(path)
 
 
+_FIT_LINES = TRAJECTORIES_DEFAULTS.read_text().split("\n")
+PERIOD_LINE, HIP_LINE = _FIT_LINES.index("period_s = 1.1396") + 1, _FIT_LINES.index("[hip]") + 1
+
+
 @pytest.mark.parametrize("edit, message", [
     (lambda s: s.replace("period_s = 1.1396", "period_s = 1e-9"),
-     r"line 7: field 'period_s' = 1e-09 s is not a gait cycle: a stride lasts 0.3 to 3 s"),
+     rf"line {PERIOD_LINE}: field 'period_s' = 1e-09 s is not a gait cycle: a stride lasts 0.3 to 3 s"),
     (lambda s: s.replace("period_s = 1.1396", "period_s = 1139.6"), "field 'period_s' = 1139.6 s is not a gait cycle"),
     (lambda s: s.replace("speed_m_s = 1.325", "speed_m_s = 1325"), "field 'speed_m_s' = 1325 m/s exceeds"),
-    (lambda s: s.replace("[hip]\nC0 = ", "[hip]\nC0 = 10"), r"line 12: \[hip\]: the series reaches .* coefficients in degrees"),
+    (lambda s: s.replace("[hip]\nC0 = ", "[hip]\nC0 = 10"),
+     rf"line {HIP_LINE}: \[hip\]: the series reaches .* coefficients in degrees"),
     (lambda s: "hip = 3\n" + s.split("\n[hip]")[0], r"line 1: \[hip\] must be a table, got 3"),
     (lambda s: s.replace('source = "winter-normative-gait"', "source = 3"), "field 'source' must be a string"),
     (lambda s: s.replace("swing_ankle_bump_deg = 3.5", "swing_ankle_bump_deg = -3.5"),

@@ -237,15 +237,17 @@ def test_robustness_walks_make_a_gait_that_fails_them_infeasible_and_name_the_wa
 
 
 def _found(name, **problem):
-    """The problem of the default space (options `problem`) and the point of a committed search result in it."""
+    """The problem of the default space (options `problem`) and the point of a committed search result
+    in it, found from the Winter fit with its gains (walk_winter_fit.toml), as its header's command says."""
     from gaitsim.search.objective import Problem
     from gaitsim.search.space import DEFAULT_FILE, base_value
-    from gaitsim.walking.trajectories import DEFAULT_FILE as COMMITTED, load_trajectories
+    from gaitsim.walking.trajectories import WINTER_FIT_FILE, load_trajectories
     from gaitsim.walking.walker import load_walk_settings
 
     found = load_trajectories(DEFAULT_FILE.parent / name)
-    base = load_trajectories(COMMITTED)
-    problem = Problem(load_space(None, base, load_walk_settings()), base, load_walk_settings(), **problem)
+    base = load_trajectories(WINTER_FIT_FILE)
+    gains = load_walk_settings(DEFAULT_FILE.parent / "walk_winter_fit.toml")
+    problem = Problem(load_space(None, base, gains), base, gains, **problem)
     return problem, [base_value(n, found, problem.settings, "") for n in problem.space.names]
 
 
@@ -256,7 +258,7 @@ def test_the_committed_least_cost_gait_walks_cheaper_than_winter_and_lands_softe
     rec = evaluate(problem, x)
     assert rec["feasible"] and rec["clean"]
     assert rec["cost_J_kg_m"] < 4.48 and rec["peak_grf_y_bw"] <= 1.3  # Winter's own gait: 4.48 (report.winter_cost)
-    assert evaluate(problem, problem.space.start)["cost_J_kg_m"] > 7.0  # the committed gait's
+    assert evaluate(problem, problem.space.start)["cost_J_kg_m"] > 7.0  # the Winter fit's
 
 
 def test_the_committed_robust_search_gait_is_cheaper_softer_and_walks_its_robustness_walks():
@@ -265,7 +267,7 @@ def test_the_committed_robust_search_gait_is_cheaper_softer_and_walks_its_robust
     problem, x = _found("trajectories_robust_search.toml", robust_walks=ROBUST_SETS["all"])
     rec = evaluate(problem, x)
     assert rec["feasible"] and rec["robust_failed"] == []
-    assert rec["cost_J_kg_m"] < 6.5 and rec["peak_grf_y_bw"] <= 1.3  # the committed gait: 7.66 and 2.27 BW
+    assert rec["cost_J_kg_m"] < 6.5 and rec["peak_grf_y_bw"] <= 1.3  # the Winter fit: 7.66 and 2.27 BW
 
 
 def test_the_committed_soft_landing_gait_lands_as_winter_at_its_target_speed():
@@ -276,40 +278,41 @@ def test_the_committed_soft_landing_gait_lands_as_winter_at_its_target_speed():
     rec = evaluate(problem, x)
     assert rec["feasible"] and rec["robust_failed"] == []
     assert abs(rec["speed_m_s"] - 1.325) < 0.05 and rec["peak_grf_y_bw"] <= 1.3
-    start = evaluate(problem, problem.space.start)  # the committed gait
+    start = evaluate(problem, problem.space.start)  # the Winter fit
     assert rec["peak_loading_rate_bw_s"] < 0.5 * start["peak_loading_rate_bw_s"]
     assert rec["loading_rate_bw_s"] < start["loading_rate_bw_s"] and rec["cost_J_kg_m"] < start["cost_J_kg_m"] - 0.5
 
 
-def test_the_committed_human_like_gait_meets_issue_9s_loading_targets_where_its_last_search_found_it():
-    """Its header's last command, with its gains (walk_human_like.toml): the same robustness walks
+def test_the_committed_gait_meets_issue_9s_loading_targets_where_its_last_search_found_it():
+    """The human-like gait, the default one: its header's last command, with its gains (walk.toml's
+    since it is the default; they override every field that walk_winter_fit.toml does): the same robustness walks
     and soft terms score it feasible, and it lands as issue 9 asks (peaks at most 1.3 BW, loading
     rates at most 30 BW/s, stance 58-64 %, double support at least 15 %, joint angles within 6 deg
     RMS of Winter's)."""
     from gaitsim.core.datafolder import data_dir
     from gaitsim.search.objective import ROBUST_SETS, Problem, evaluate, reference_angles
     from gaitsim.search.space import DEFAULT_FILE, base_value
-    from gaitsim.walking.trajectories import load_trajectories
+    from gaitsim.walking.trajectories import WINTER_FIT_FILE, load_trajectories
     from gaitsim.walking.walker import load_walk_settings
 
     if not (data_dir() / "winter-normative-gait").is_dir():
         pytest.skip("winter-normative-gait absent (set GAITSIM_DATA)")
-    found = load_trajectories(DEFAULT_FILE.parent / "trajectories_human_like.toml")
+    found = load_trajectories()
     soft = dict(speed_band_m_s=(1.275, 1.375), loading_limit_bw_s=25.0, loading_weight=0.2, peak_weight=40.0,
                 stance_limit_pct=60.0, double_support_limit_pct=17.0, reference_angles=reference_angles())
-    settings = load_walk_settings(DEFAULT_FILE.parent / "walk_human_like.toml")
+    settings = load_walk_settings()
     problem = Problem(load_space(None, found, settings), found, settings, robust_walks=ROBUST_SETS["perturbed"], **soft)
     rec = evaluate(problem, [base_value(n, found, settings, "") for n in problem.space.names])
     assert rec["feasible"] and rec["robust_failed"] == [], rec["reason"]
     assert rec["peak_grf_y_bw"] <= 1.3 and rec["peak_loading_rate_bw_s"] <= 30.0 and rec["loading_rate_bw_s"] <= 30.0
     assert 58.0 <= rec["stride_stance_pct"] <= 64.0 and rec["double_support_pct"] >= 15.0
     assert rec["angle_rms_deg"] <= 6.0
-    # the committed gait with the default settings: a foot slap, short stance
-    committed, defaults = load_trajectories(), load_walk_settings()
+    # the Winter fit with its gains (the default before): a foot slap, short stance
+    committed, defaults = load_trajectories(WINTER_FIT_FILE), load_walk_settings(DEFAULT_FILE.parent / "walk_winter_fit.toml")
     start = evaluate(Problem(load_space(None, committed, defaults), committed, defaults, **soft),
                      [base_value(n, committed, defaults, "") for n in load_space(None, committed, defaults).names])
     assert start["peak_grf_y_bw"] > 2.0 and start["double_support_pct"] < 10.0
-    # short of its limits, so the timing term is part of its objective; the committed gait pays more of it
+    # short of its limits, so the timing term is part of its objective; the Winter fit pays more of it
     assert 0.0 < rec["realism_penalty"] < start["realism_penalty"]
 
 
@@ -322,29 +325,38 @@ def test_the_timing_terms_cost_per_percentage_point_below_their_limits():
     assert timing_shortfall(Problem(None, None, {}), {"stride_stance_pct": 40.0, "double_support_pct": 0.0}) == 0.0
 
 
-def test_the_committed_fast_gait_is_what_its_search_command_scores_feasible():
-    """gaitsim optimize --speed 1.6 --robust start-pushes: the start scaled to 1.6 m/s, the band
-    1.55-1.65; the committed fast gait walks in it cleanly, from standing and through the pushes."""
+@pytest.mark.parametrize("name, speed, peak_weight", [("trajectories_slow.toml", 0.8, 20.0),
+                                                      ("trajectories_fast.toml", 1.6, 40.0)])
+def test_the_committed_gaits_companions_are_what_their_search_commands_score_feasible(name, speed, peak_weight):
+    """gaitsim optimize --speed V --robust pushes-perturbed with the human-like limits (their
+    headers' last command): the start scaled to V, the band V -/+ 0.05; the companion walks in it
+    cleanly, through the pushes and perturbed, and lands as issue 9 asks of the default walk, where
+    the committed gait scaled to V alone does not."""
     import argparse
 
+    from gaitsim.core.datafolder import data_dir
     from gaitsim.search.cli import problem_from
     from gaitsim.search.objective import evaluate
     from gaitsim.search.space import base_value
-    from gaitsim.walking.trajectories import FAST_FILE, load_trajectories
+    from gaitsim.walking.trajectories import DEFAULT_FILE, load_trajectories
 
-    args = argparse.Namespace(trajectories=None, settings=None, space=None, speed_band=None, speed=1.6,
-                              cost="margaria", steps=10, robust="start-pushes", loading_limit=None, peak_weight=4.0,
-                              loading_weight=0.05, stance_min=None, double_support_min=None)
+    if not (data_dir() / "winter-normative-gait").is_dir():
+        pytest.skip("winter-normative-gait absent (set GAITSIM_DATA)")
+    args = argparse.Namespace(trajectories=None, settings=None, space=None, speed_band=None, speed=speed,
+                              cost="margaria", steps=10, robust="pushes-perturbed", loading_limit=25.0,
+                              peak_weight=peak_weight, loading_weight=0.2, stance_min=60.0, double_support_min=17.0)
     problem = problem_from(args)
-    assert problem.speed_band_m_s == pytest.approx((1.55, 1.65))
-    assert problem.trajectories.speed_m_s == 1.6 and problem.settings["velocity"]["speed_target"] == 1.6
-    found = load_trajectories(FAST_FILE)
+    assert problem.speed_band_m_s == pytest.approx((speed - 0.05, speed + 0.05))
+    assert problem.trajectories.speed_m_s == speed and problem.settings["velocity"]["speed_target"] == speed
+    found = load_trajectories(DEFAULT_FILE.with_name(name))
     assert problem.trajectories.period_s == found.period_s  # the search keeps the scaled period
     rec = evaluate(problem, [base_value(n, found, problem.settings, "") for n in problem.space.names])
     assert rec["feasible"] and rec["robust_failed"] == [], rec["reason"]
-    assert abs(rec["speed_m_s"] - 1.6) < 0.05
-    start = evaluate(problem, problem.space.start)  # the committed gait scaled to 1.6 m/s alone
-    assert not start["feasible"] and "outside" in start["reason"]
+    assert abs(rec["speed_m_s"] - speed) < 0.05
+    assert rec["peak_loading_rate_bw_s"] <= 31.0 and rec["double_support_pct"] >= 15.0
+    assert 58.0 <= rec["stride_stance_pct"] <= 64.0 and rec["peak_grf_y_bw"] <= 1.35
+    start = evaluate(problem, problem.space.start)  # the committed gait scaled to V alone
+    assert not start["feasible"]
 
 
 def test_winters_own_gait_costs_about_4_5_J_per_kg_m_under_margaria_and_basal():

@@ -171,6 +171,8 @@ def test_the_start_gait_acts_only_from_standing_and_only_until_its_fade(walker, 
 def test_the_phase_slopes_of_the_analytic_jacobian_hold_with_the_start_gait(walker, start, phase):
     y = start.states[len(start.states) // 3].copy()
     y[walker.phase_index] = phase
+    e = walker.state_names.index("speed_error_integral")
+    y[walker.state_names.index("speed_estimate")] = 0.5  # slow of the target: the speed integral's rate is not 0
     k, i = walker.start_kernel, walker.phase_index
     J = k.jacobian(0.0, y)
     h = 1e-6
@@ -179,6 +181,11 @@ def test_the_phase_slopes_of_the_analytic_jacobian_hold_with_the_start_gait(walk
     down[i] -= h
     numeric = (k.rhs(0.0, up) - k.rhs(0.0, down)) / (2 * h)
     assert np.max(np.abs(J[:, i] - numeric)) <= 1e-6 * np.max(np.abs(numeric))
+    # the speed integral waits for the start gait (its rate x (1 - weight)): its own slope by the phase
+    assert J[e, i] == pytest.approx(numeric[e], rel=1e-6, abs=1e-9)
+    assert (abs(J[e, i]) > 0.1) == (1.5 < phase < 2.0)
+    share = k.rhs(0.0, y)[e] / walker.kernel.rhs(0.0, y)[e]  # of the rate without a start gait
+    assert share == 0.0 if phase <= 1.5 else 0.0 < share < 1.0
 
 
 def test_a_start_gait_fade_before_its_hold_is_refused_by_name():
@@ -212,15 +219,15 @@ def test_tune_start_writes_a_start_gait_that_loads_and_scores_what_it_says(tmp_p
 
 
 def test_a_start_gait_is_searched_with_the_walking_gaits_own_settings(tmp_path, capsys):
-    """tune-start --trajectories FILE --settings FILE: the human-like gait walked with its own gains
-    (walk_human_like.toml); the score it prints is that of its starts with those settings."""
+    """tune-start --trajectories FILE --settings FILE: the Winter fit walked with its own gains
+    (walk_winter_fit.toml); the score it prints is that of its starts with those settings."""
     from gaitsim.cli import main
     from gaitsim.walking import starting
     from gaitsim.walking.studies import walker_for
     from gaitsim.walking.trajectories import DEFAULT_FILE, load_trajectories
     from gaitsim.walking.walker import load_walk_settings
 
-    own, gains = DEFAULT_FILE.with_name("trajectories_human_like.toml"), DEFAULT_FILE.with_name("walk_human_like.toml")
+    own, gains = DEFAULT_FILE.with_name("trajectories_winter_fit.toml"), DEFAULT_FILE.with_name("walk_winter_fit.toml")
     out = tmp_path / "start.toml"
     assert main(["tune-start", "--trajectories", str(own), "--settings", str(gains), "--generations", "1",
                  "--popsize", "2", "--processes", "1", "--out", str(out)]) == 0
@@ -235,8 +242,9 @@ def test_a_start_gait_is_searched_with_the_walking_gaits_own_settings(tmp_path, 
     assert [w.settings["joints"]["kp"] for w in walkers] != [w.settings["joints"]["kp"] for w in default_gains]
 
 
-def test_the_human_like_gait_reaches_its_speed_within_three_steps_on_its_own_start_gait(tmp_path, capsys):
-    """trajectories_human_like_start.toml, through the starts study's plumbing (gaitsim study starts
+def test_the_winter_fit_reaches_its_speed_within_three_steps_on_its_own_start_gait(tmp_path, capsys):
+    """trajectories_winter_fit_start.toml (the default start gait before the human-like gait became
+    the default), through the starts study's plumbing (gaitsim study starts
     --trajectories --settings --start-gait): the default subject at the target by step 3, which
     the gait alone is not; --start-gait without --trajectories is refused by name."""
     from gaitsim.cli import main
@@ -244,14 +252,14 @@ def test_the_human_like_gait_reaches_its_speed_within_three_steps_on_its_own_sta
     from gaitsim.walking.trajectories import DEFAULT_FILE, load_trajectories
 
     data = DEFAULT_FILE.parent
-    gait, gains = load_trajectories(data / "trajectories_human_like.toml"), load_walk_settings(data / "walk_human_like.toml")
-    start = load_trajectories(data / "trajectories_human_like_start.toml")
+    gait, gains = load_trajectories(data / "trajectories_winter_fit.toml"), load_walk_settings(data / "walk_winter_fit.toml")
+    start = load_trajectories(data / "trajectories_winter_fit_start.toml")
     case = studies.Case(from_standing=True)
     with_start = studies.run_case(case, gains, gait, start_trajectories=start)
     alone = studies.run_case(case, gains, gait)
     assert with_start["clean"] and with_start["steps_to_target"] <= 3
     assert alone["steps_to_target"] is None or alone["steps_to_target"] > 3
-    assert main(["study", "starts", "--start-gait", str(data / "trajectories_human_like_start.toml"),
+    assert main(["study", "starts", "--start-gait", str(data / "trajectories_winter_fit_start.toml"),
                  "--out", str(tmp_path / "s")]) == 2
     assert "give --trajectories too" in capsys.readouterr().err
 

@@ -176,43 +176,59 @@ def test_a_speed_changes_the_period_and_the_hip_excursion_as_documented(walker):
         Walker(speed_m_s=7.0)
 
 
-def test_the_committed_gait_blends_into_its_fast_companion_above_its_speed(walker):
-    """Between the reference speed and the fast gait's, the committed gait's coefficients and period
-    go over into the fast gait's in proportion; at the fast gait's speed it is that gait; below the
-    reference speed the blend is not used at all."""
+@pytest.mark.parametrize("which", ["fast", "slow"])
+def test_the_committed_gait_blends_into_its_companions_beyond_its_speed(walker, which):
+    """Between the reference speed and a companion's (the fast one above, the slow one below), the
+    committed gait's coefficients and period go over into the companion's in proportion; at the
+    companion's speed it is that gait; on the other side of the reference speed that companion is
+    not used at all, and at the reference speed neither is."""
     from gaitsim.walking.subject import blend, for_speed
-    from gaitsim.walking.trajectories import FAST_FILE, load_trajectories
+    from gaitsim.walking.trajectories import FAST_FILE, SLOW_FILE, load_trajectories
 
-    base, fast = load_trajectories(), load_trajectories(FAST_FILE)
+    base, companion = load_trajectories(), load_trajectories(FAST_FILE if which == "fast" else SLOW_FILE)
+    share = f"{which}_gait_share"
     v_ref = walker.preferred_speed_m_s
-    assert fast.speed_m_s > base.speed_m_s == pytest.approx(v_ref)
-    at_fast = Walker(speed_m_s=fast.speed_m_s).traj
+    assert (companion.speed_m_s > base.speed_m_s) == (which == "fast") and base.speed_m_s == pytest.approx(v_ref)
+    at_companion = Walker(speed_m_s=companion.speed_m_s)
+    assert getattr(at_companion, share) == 1.0
     for j in ("hip", "knee", "ankle"):
-        np.testing.assert_allclose(at_fast.series[j].vector(), fast.series[j].vector(), rtol=0, atol=1e-15)
-    assert at_fast.period_s == pytest.approx(fast.period_s, rel=1e-14)
-    v = 0.5 * (v_ref + fast.speed_m_s)
+        np.testing.assert_allclose(at_companion.traj.series[j].vector(), companion.series[j].vector(), rtol=0, atol=1e-15)
+    assert at_companion.traj.period_s == pytest.approx(companion.period_s, rel=1e-14)
+    v = 0.5 * (v_ref + companion.speed_m_s)
     mid_walker = Walker(speed_m_s=v)
     mid = mid_walker.traj
-    assert mid_walker.fast_gait_share == pytest.approx(0.5) and walker.fast_gait_share == 0.0
+    assert getattr(mid_walker, share) == pytest.approx(0.5) and getattr(walker, share) == 0.0
     s = walker.settings
     _, alone = for_speed(s, base, v, v_ref)
-    _, fast_there = for_speed(s, fast, v, fast.speed_m_s)
-    expected = blend(alone, fast_there, 0.5)
+    _, there = for_speed(s, companion, v, companion.speed_m_s)
+    expected = blend(alone, there, 0.5)
     for j in ("hip", "knee", "ankle"):
         np.testing.assert_allclose(mid.series[j].vector(), expected.series[j].vector(), rtol=1e-12)
         assert not np.allclose(mid.series[j].vector(), alone.series[j].vector())
-    slow_walker = Walker(speed_m_s=1.0)
-    slow = slow_walker.traj
-    assert slow_walker.fast_gait_share == 0.0
-    _, scaled = for_speed(s, base, 1.0, v_ref)
+    other_side = Walker(speed_m_s=v_ref - 0.2 if which == "fast" else v_ref + 0.2)
+    assert getattr(other_side, share) == 0.0
+    at_reference = Walker(speed_m_s=v_ref)
+    assert at_reference.fast_gait_share == at_reference.slow_gait_share == 0.0
     for j in ("hip", "knee", "ankle"):
-        assert np.array_equal(slow.series[j].vector(), scaled.series[j].vector())
+        assert np.array_equal(at_reference.traj.series[j].vector(), base.series[j].vector())
 
 
-@pytest.mark.parametrize("speed", [1.45, 1.6])
-def test_fast_walks_are_clean_and_keep_their_target_speed(speed):
-    """Issue 9's speed tracking at its fast end (the committed gait alone, scaled, walked 1.39 and
-    1.44 m/s at 1.5 and 1.6): 1.45 m/s lies between the two gaits, off the speeds study's grid."""
+def test_a_companion_on_the_wrong_side_of_the_reference_speed_is_refused_by_name():
+    from gaitsim.walking.subject import for_speed
+    from gaitsim.walking.trajectories import FAST_FILE, SLOW_FILE, load_trajectories
+
+    base, s = load_trajectories(), Walker().settings
+    with pytest.raises(ValueError, match="faster gait .* not above"):
+        for_speed(s, base, 1.5, base.speed_m_s, faster=load_trajectories(SLOW_FILE))
+    with pytest.raises(ValueError, match="slower gait .* not below"):
+        for_speed(s, base, 1.0, base.speed_m_s, slower=load_trajectories(FAST_FILE))
+
+
+@pytest.mark.parametrize("speed", [0.85, 1.45, 1.6])
+def test_slow_and_fast_walks_are_clean_and_keep_their_target_speed(speed):
+    """Issue 9's speed tracking at its ends (the committed gait alone, scaled, walked 0.67 m/s with
+    a scuff at 0.8 and 1.49 m/s at 1.6): 0.85 and 1.45 m/s lie between the gait and a companion,
+    off the speeds study's grid."""
     r = Walker(speed_m_s=speed).simulate(steps=10)
     assert r.clean, r.not_clean_because()
     assert abs(r.speed_m_s() - speed) <= 0.05
@@ -288,7 +304,7 @@ def test_a_study_walks_a_gait_of_ones_own(tmp_path, capsys):
     from gaitsim.walking.trajectories import DEFAULT_FILE, load_trajectories
     from gaitsim.walking.walker import load_walk_settings
 
-    own = DEFAULT_FILE.with_name("trajectories_human_like.toml")
+    own = DEFAULT_FILE.with_name("trajectories_winter_fit.toml")
     assert main(["study", "perturb", "--draws", "2", "--processes", "1", "--json", "--trajectories", str(own),
                  "--out", str(tmp_path / "s")]) == 0
     result = json.loads(capsys.readouterr().out)

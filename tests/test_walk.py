@@ -49,7 +49,9 @@ def test_trajectories_fit_winter_in_our_signs(source):
 
 @needs_data
 def test_committed_trajectories_are_the_fit():
-    committed = load_trajectories()
+    from gaitsim.walking.trajectories import WINTER_FIT_FILE
+
+    committed = load_trajectories(WINTER_FIT_FILE)
     fresh, _ = fit_trajectories(committed.source, clearance_m=0.015)
     for j in ("hip", "knee", "ankle"):
         np.testing.assert_allclose(committed.series[j].vector(), fresh.series[j].vector(), atol=1e-8)

@@ -11,7 +11,8 @@
  *   Velocity: v_est' = (v_hip - v_est) / tau_v, and the set angle leans further forward when slow:
  *     p_set = clamp(p_set0 + k_v (v_target - v_est) + k_vi E, p_set_min, p_set_max),
  *   E' = v_target - v_est (ours, beyond the seed: the integral removes the lasting speed error; E is
- *   held while p_set is at the limit the error pushes it past).
+ *   held while p_set is at the limit the error pushes it past, and waits for a start gait:
+ *   E' x (1 - w(s)) with the start gait's weight w below).
  *   Joint torques (right leg at s, left at s + 1/2):
  *     tau = clamp(K_p (theta_ref(s) - theta) + K_d (dtheta_ref/ds s' - theta'), -tau_max, tau_max).
  *

@@ -147,11 +147,12 @@ def _common(p, out_default: str) -> None:
     p.add_argument("--speed-band", type=_band, metavar="LOW-HIGH",
                    help="the mean speed a feasible gait keeps, m/s (default 1.2-1.45; with --speed V, V -/+ 0.05)")
     p.add_argument("--steps", type=integer(2, 100), default=10, help="steps of each walk (default 10)")
-    p.add_argument("--robust", nargs="?", const="speeds-pushes", choices=["speeds-pushes", "start-pushes", "all", "perturbed"],
+    p.add_argument("--robust", nargs="?", const="speeds-pushes", choices=["speeds-pushes", "start-pushes", "all", "perturbed", "pushes-perturbed"],
                    help="a feasible gait must also walk cleanly at 0.95 and 1.45 m/s and through two 12 N s pushes "
                         "(five walks a candidate); 'all': also with two perturbed trajectories and from standing; "
                         "'start-pushes' (for --speed): from standing and through the two pushes; 'perturbed': 'all' and "
-                        "four more perturbed draws")
+                        "four more perturbed draws; 'pushes-perturbed' (for --speed): the two pushes and two "
+                        "perturbed draws")
     from .objective import Problem
 
     p.add_argument("--loading-limit", type=number(1.0, 10_000.0), metavar="BW_PER_S",

@@ -124,6 +124,11 @@ ROBUST_SETS = {"speeds-pushes": SPEEDS_AND_PUSHES,
 # what its gains had bought of the perturb study (94 % -> 82 %; issue 9, stop 31's note).
 ROBUST_SETS["perturbed"] = ROBUST_SETS["all"] + tuple(
     RobustWalk(f"perturbed 10 % (draw {s})", perturbation_seed=s) for s in range(1002, 1006))
+# 'pushes-perturbed' (for --speed, a companion of a gait that starts on a start gait of its own):
+# the two pushes and two perturbed draws. Not from standing: a gait file walks from standing without
+# a start gait, and the human-like gait alone falls from standing (0 of 3000 candidates feasible
+# with 'start-pushes'); its starts are studied with its start gait afterwards.
+ROBUST_SETS["pushes-perturbed"] = PUSHES + ROBUST_SETS["all"][4:6]
 
 
 def evaluate(problem: Problem, x) -> dict:

@@ -66,6 +66,21 @@ static double amplitude(const gs_walk *w, double c, double *a_rate)
     return cc * cc * (3.0 - 2.0 * cc);
 }
 
+/* The start gait's weight at the phase s (1 up to s_hold, 6 x^5 - 15 x^4 + 10 x^3 down to 0 by
+ * s_fade), with its first and second derivatives by s; 0 without a start gait. */
+static double start_weight(const gs_walk *w, double s, double *dw, double *ddw)
+{
+    *dw = *ddw = 0.0;
+    if (!(w->start_fade > w->start_hold && s < w->start_fade))
+        return 0.0;
+    if (s <= w->start_hold)
+        return 1.0;
+    const double span = w->start_fade - w->start_hold, x = (w->start_fade - s) / span;
+    *dw = -30.0 * x * x * (1.0 - x) * (1.0 - x) / span;
+    *ddw = 60.0 * x * (1.0 - x) * (1.0 - 2.0 * x) / (span * span);
+    return x * x * x * (10.0 + x * (-15.0 + 6.0 * x));
+}
+
 /* Each joint's Fourier target theta, d theta / ds and d2 theta / ds2 at its leg's phase (the right
  * leg at s, the left half a cycle on): all that the controller and its slopes need of the phase. */
 static void trajectories(const gs_walk *w, double s, double *theta, double *dtheta, double *ddtheta)
@@ -77,11 +92,9 @@ static void trajectories(const gs_walk *w, double s, double *theta, double *dthe
         const int side = j < 3 ? 0 : 1;
         fourier(w->fourier[j % 3], sn[side], cs[side], &theta[j], &dtheta[j], &ddtheta[j]);
     }
-    if (w->start_fade > w->start_hold && s < w->start_fade) {  /* the start gait's change, fading out */
-        const double span = w->start_fade - w->start_hold, x = s <= w->start_hold ? 1.0 : (w->start_fade - s) / span;
-        const double wt = x * x * x * (10.0 + x * (-15.0 + 6.0 * x));
-        const double dw = s <= w->start_hold ? 0.0 : -30.0 * x * x * (1.0 - x) * (1.0 - x) / span;  /* dw/ds */
-        const double ddw = s <= w->start_hold ? 0.0 : 60.0 * x * (1.0 - x) * (1.0 - 2.0 * x) / (span * span);
+    double dw, ddw;
+    const double wt = start_weight(w, s, &dw, &ddw);
+    if (wt > 0.0) {  /* the start gait's change, fading out */
         for (int j = 0; j < 6; ++j) {
             const int side = j < 3 ? 0 : 1;
             double d0, d1, d2;
@@ -213,7 +226,11 @@ static void controller(const gs_walk *w, const double *y, const double *inputs, 
     const double lean = set_lean(w, a, y[iz + 1], y[iz + 2]);
     const int held = (lean >= w->pitch_set_max && err * w->speed_igain > 0.0)
                      || (lean <= w->pitch_set_min && err * w->speed_igain < 0.0);
-    rates[2] = held ? 0.0 : a * err;  /* standing, nothing to integrate */
+    /* Standing, nothing to integrate; and the integral waits for a start gait to fade: it removes a
+     * lasting speed error, and the start's own rise to speed is none (integrated, its 1 m of error
+     * left the human-like gait's walks from standing 0.06 m/s slow of their target, and falling). */
+    double dw, ddw;
+    rates[2] = held ? 0.0 : a * (1.0 - start_weight(w, y[iz], &dw, &ddw)) * err;
     rates[3] = ramp_rate(w, y[iz + 3]);
 }
 
@@ -402,8 +419,11 @@ static void controller_slopes(const gs_walk *w, const double *y, const double *i
     out[7][w->speed_u] += 1.0 / w->speed_tau;
     out[7][iv] -= 1.0 / w->speed_tau;
     if (!held) {
-        out[8][iv] = -a;
-        out[8][ic] = da * err + a * w->speed_target * da;
+        double dw, ddw;
+        const double open = 1.0 - start_weight(w, s, &dw, &ddw);  /* the integral's share after the start gait */
+        out[8][iv] = -a * open;
+        out[8][ic] = open * (da * err + a * w->speed_target * da);
+        out[8][is] = -dw * a * err;
     }
     out[9][ic] = ramp_slope(w, c);
 }

@@ -29,7 +29,9 @@ def _walk(args) -> int:
         args.steps = args.stop_after
     elif args.steps is None:
         args.steps = 10
-    print(f"gaitsim walk: {args.steps} steps of the default gait (trajectories fitted to Winter, controllers in C)"
+    gait = (f"the gait of {args.trajectories}" if args.trajectories else
+            "the default gait (the human-like gait searched from the fit to Winter's angles")
+    print(f"gaitsim walk: {args.steps} steps of {gait}{')' if not args.trajectories else ''}, controllers in C"
           + (", then a stop" if args.stop_after is not None else "") + " ...", file=sys.stderr, flush=True)
     summary = run_walk(args.out, args.settings, args.trajectories, steps=args.steps, animate=not args.no_animation,
                        params_path=args.params, body_mass_kg=args.mass, height_m=args.height, speed_m_s=args.speed,
@@ -220,11 +222,11 @@ def _tune_start(args) -> int:
 
 def _fit_trajectories(args) -> int:
     from ..core.outputs import check_file_target
-    from .trajectories import DEFAULT_FILE, fit_trajectories
+    from .trajectories import WINTER_FIT_FILE, fit_trajectories
 
-    check_file_target(args.out or DEFAULT_FILE)
+    check_file_target(args.out or WINTER_FIT_FILE)
     traj, report = fit_trajectories(args.source, clearance_m=args.clearance_mm / 1000.0)
-    out = args.out or DEFAULT_FILE
+    out = args.out or WINTER_FIT_FILE
     command = f"gaitsim fit-trajectories --source {args.source} --clearance-mm {args.clearance_mm:g}"
     traj.write(out, command)
     print(f"fitted {report['samples']} samples of {args.source}: RMS error hip {report['fit_rms_deg']['hip']:.2f}, "
@@ -329,5 +331,5 @@ def add_commands(sub) -> None:
     p = sub.add_parser("fit-trajectories", help="fit the Fourier joint trajectories to Winter's angles")
     p.add_argument("--source", default="winter-normative-gait", choices=["winter-normative-gait", "winter-appendix-a"])
     p.add_argument("--clearance-mm", type=number(0.0, 200.0), default=15.0, help="swing-foot clearance the ankle rule must reach")
-    p.add_argument("--out", type=path_arg, help="file to write (default: the committed gaitsim/data/trajectories.toml)")
+    p.add_argument("--out", type=path_arg, help="file to write (default: the committed gaitsim/data/trajectories_winter_fit.toml)")
     p.set_defaults(func=_fit_trajectories)

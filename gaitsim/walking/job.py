@@ -401,7 +401,8 @@ def format_summary(summary: dict, winter: dict) -> str:
             ("distance", f"{summary['distance_m']:.2f} m", ""),
             ("speed", f"{summary['speed_m_s']:.3f} m/s" + (f" (target {summary['target_speed_m_s']:.3f})"
                                                             if "target_speed_m_s" in summary else "")
-             + (f", {100 * summary['fast_gait_share']:.0f} % fast gait" if summary.get("fast_gait_share") else ""),
+             + (f", {100 * summary['fast_gait_share']:.0f} % fast gait" if summary.get("fast_gait_share") else "")
+             + (f", {100 * summary['slow_gait_share']:.0f} % slow gait" if summary.get("slow_gait_share") else ""),
              _ref(winter, "speed_m_s", "{:.3f} m/s")),
             ("cadence", _defined(summary["cadence_steps_min"], "{:.1f} steps/min"),
              _ref(winter, "cadence_steps_min", "{:.1f} steps/min")),
@@ -505,6 +506,7 @@ def run_walk(out_dir: str | Path = "out/walk", settings_path=None, trajectories_
     summary["target_speed_m_s"] = walker.settings["velocity"]["speed_target"]
     summary["period_s"] = walker.traj.period_s
     summary["fast_gait_share"] = walker.fast_gait_share  # of trajectories_fast.toml, blended in above the reference speed
+    summary["slow_gait_share"] = walker.slow_gait_share  # of trajectories_slow.toml, below it
     if push is not None:
         summary["push"] = {"impulse_Ns": push.impulse_Ns, "onset_s": push.onset_s, "duration_s": push.duration_s,
                            "peak_force_N": push.peak_force_N}

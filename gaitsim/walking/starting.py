@@ -15,9 +15,11 @@ Fourier coefficient, at full weight up to the phase `[standing] start_gait_hold`
 strike) and fading out by `start_gait_fade` (the third), in the C right-hand side (gaitsim_walk.h).
 Delta is the committed start gait (`gaitsim/data/trajectories_start.toml`) less the committed
 walking gait; a subject of any size at any speed adds the same change to its own gait (joint angles
-are dimensionless). A start gait belongs to its walking gait: the committed change added to the
-three committed search results (README) got 0, 3 and 19 of the 34 starts to the target within three
-steps, so a gait of one's own gets its own with `gaitsim tune-start --trajectories FILE` and walks
+are dimensionless); the speed integral waits for the fade (its rate times 1 - the start gait's
+weight), since the start's rise to speed is no lasting error. A start gait belongs to its walking
+gait: the Winter fit's change (trajectories_winter_fit_start.toml) added to the three search results
+found from the Winter fit (README) got 0, 3 and 19 of the 34 starts to the target within
+three steps, so a gait of one's own gets its own with `gaitsim tune-start --trajectories FILE` and walks
 with it by `gaitsim walk --trajectories FILE --start-gait START`. Delta is searched, not prescribed:
 `gaitsim tune-start`, CMA-ES over its 33
 coefficients from zero, scores each candidate on training starts that no study makes (other

@@ -131,7 +131,10 @@ def stop_from(walker, t0: float, y0: np.ndarray, stop_traj: Trajectories | None 
 # Training stops: none is a case of `gaitsim study stops` (other subjects, speeds off its grid, a
 # step count of 5 and 7 as well as the study's 6, perturbation draws from another seed stream).
 TRAINING_SUBJECTS = ((60.0, 1.6), (95.0, 1.9), (55.0, 1.55), (105.0, 1.95))
-TRAINING_SPEEDS = (0.95, 1.15, 1.45)  # off the speeds study's 0.1 m/s grid
+# Off the speeds study's 0.1 m/s grid. 0.75 and 0.85 since the human-like gait became the default:
+# searched without them, its stopping gait fell backwards at 0.8 m/s (where the walk is its slow
+# companion) and 32 of 34 stops were at rest; with 0.85 alone, the same
+TRAINING_SPEEDS = (0.75, 0.85, 0.95, 1.15, 1.45)
 TRAINING_STEPS = (5, 7)
 TRAINING_PERTURBATIONS = (2000, 2001)
 TRAINING_PERTURBATION_FRACTION = 0.05

@@ -141,7 +141,7 @@ def _run(args):
         from .job import STRIDE_MEANS
 
         return {**case.inputs(), "clean": False, "fell": True, "steps": 0, **dict.fromkeys(FAULTS, 0),
-                "speed_m_s": float("nan"), **dict.fromkeys(STRIDE_MEANS, float("nan")),
+                "speed_m_s": float("nan"), "steady_speed_m_s": float("nan"), **dict.fromkeys(STRIDE_MEANS, float("nan")),
                 "not_clean_because": [f"error: {e}"], "fall_reason": str(e), "target_speed_m_s": case.target_speed_m_s}
 
 

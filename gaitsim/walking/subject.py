@@ -27,15 +27,19 @@ about proportional to them) times (V / V_ref)^0.6 (`[speed_scaling] stride_expon
 settings, 0.6 by default); the set lean moves by `pitch_per_speed` (V - V_ref) (ours: the lean the
 walk needs at another speed), and the velocity controller corrects the rest.
 
-**Faster than the reference gait.** Scaling alone does not reach the fast end: the committed gait
-scaled to 1.4 / 1.5 / 1.6 m/s walks 1.33 / 1.39 / 1.44 m/s, whatever the stride exponent (0 to 0.6,
-measured), because its joint patterns are those of a 1.3 m/s walk. Humans change the pattern too
-(larger knee flexion in swing and at loading, a stronger push-off; Lelas et al. 2003, Gait Posture
-17:106-112). So the default walk carries a second gait, searched for 1.6 m/s
-(`gaitsim/data/trajectories_fast.toml`, its header says how), and a walk asked for a Froude-similar
-speed between the two takes their Fourier coefficients and periods in proportion to its speed
-(`faster` of for_speed); below the reference speed nothing changes, beyond the fast gait's speed that
-gait is scaled as above.
+**Beyond the reference gait's speed.** Scaling alone reaches neither end. The Winter fit (the
+default gait before the human-like one) scaled to 1.4 / 1.5 / 1.6 m/s walked 1.33 / 1.39 / 1.44
+m/s, whatever the stride exponent (0 to 0.6, measured); the human-like gait scaled to 0.8 / 0.9 /
+1.6 m/s walks 0.67 (a scuff) / 0.88 (a bounce) / 1.49, and its slow heel strikes lose their
+softness (peak loading rate 105 BW/s at 0.9 m/s, 26 at its own speed), where humans load the foot
+more gently the slower they walk (Nilsson & Thorstensson 1989, Acta Physiol. Scand. 136:217-227).
+A gait's joint patterns are those of its own speed, and humans change them with speed (larger knee
+flexion in swing and at loading, a stronger push-off when faster; Lelas et al. 2003, Gait Posture
+17:106-112). So the default walk carries two companions, gaits searched for 0.8 and for 1.6 m/s
+with the same gains (`gaitsim/data/trajectories_slow.toml` and `trajectories_fast.toml`, their
+headers say how), and a walk asked for a Froude-similar speed between the reference gait's and a
+companion's takes their Fourier coefficients and periods in proportion to its speed (`faster` and
+`slower` of for_speed); beyond a companion's speed that gait is scaled as above.
 """
 from __future__ import annotations
 
@@ -108,12 +112,13 @@ def period_for(traj: Trajectories, settings: dict, height_m: float) -> float:
 
 
 def for_speed(settings: dict, traj: Trajectories, speed_m_s: float, similar_speed_m_s: float,
-              faster: Trajectories | None = None) -> tuple[dict, Trajectories]:
+              faster: Trajectories | None = None, slower: Trajectories | None = None) -> tuple[dict, Trajectories]:
     """Settings and trajectories for a walk at `speed_m_s`, from those of a walk that goes at
     `similar_speed_m_s` (module docstring: period times r^-0.4, hip harmonics times r^0.6, r their
     ratio). The starting speed scales with r as well. `faster`: a gait searched for a higher speed
     with these settings (its `speed_m_s` against `traj.speed_m_s` says how much higher, at the
-    reference size); a walk between the two speeds blends the two gaits, each scaled to it."""
+    reference size); a walk between the two speeds blends the two gaits, each scaled to it.
+    `slower`: the same below the reference speed, with a gait searched for a lower one."""
     exponent = settings["speed_scaling"]["stride_exponent"]
     if not (isinstance(speed_m_s, (int, float)) and math.isfinite(speed_m_s) and 0.2 <= speed_m_s <= 3.0):
         raise ValueError(f"speed must be 0.2 to 3 m/s (walking), got {speed_m_s!r}")
@@ -123,21 +128,27 @@ def for_speed(settings: dict, traj: Trajectories, speed_m_s: float, similar_spee
     out["velocity"]["pitch_set0"] += settings["speed_scaling"]["pitch_per_speed"] * (speed_m_s - similar_speed_m_s)
     out["initial"]["speed"] *= r
     scaled = _stride_scaled(traj, r, exponent)
-    w = fast_share(traj, faster, r)
+    for c, above in ((faster, True), (slower, False)):
+        if c is not None and (c.speed_m_s > traj.speed_m_s) != above or c is not None and c.speed_m_s == traj.speed_m_s:
+            raise ValueError(f"the {'faster' if above else 'slower'} gait ({c.source}) goes at {c.speed_m_s} m/s, not "
+                             f"{'above' if above else 'below'} the reference gait's {traj.speed_m_s} m/s")
+    companion = faster if r > 1.0 else slower
+    w = companion_share(traj, companion, r)
     if w > 0.0:
-        scaled = blend(scaled, _stride_scaled(faster, r / (faster.speed_m_s / traj.speed_m_s), exponent), w)
+        scaled = blend(scaled, _stride_scaled(companion, r / (companion.speed_m_s / traj.speed_m_s), exponent), w)
     return out, replace(scaled, speed_m_s=float(speed_m_s))
 
 
-def fast_share(traj: Trajectories, faster: Trajectories | None, r: float) -> float:
-    """How much of the faster gait a walk r times the reference gait's speed takes (0 to 1)."""
-    if faster is None or r <= 1.0:
+def companion_share(traj: Trajectories, companion: Trajectories | None, r: float) -> float:
+    """How much of a companion gait (one searched for another speed) a walk r times the reference
+    gait's speed takes (0 to 1): the faster companion's above the reference speed, the slower's
+    below it, in proportion to the speed, all of it at the companion's speed and beyond."""
+    if companion is None or r == 1.0:
         return 0.0
-    r_fast = faster.speed_m_s / traj.speed_m_s
-    if not r_fast > 1.0:
-        raise ValueError(f"the faster gait ({faster.source}) goes at {faster.speed_m_s} m/s, not above "
-                         f"the reference gait's {traj.speed_m_s} m/s")
-    return min(1.0, (r - 1.0) / (r_fast - 1.0))
+    r_c = companion.speed_m_s / traj.speed_m_s
+    if (r > 1.0) != (r_c > 1.0) or r_c == 1.0:
+        return 0.0  # a companion on the other side of the reference speed from the walk's
+    return min(1.0, (r - 1.0) / (r_c - 1.0))
 
 
 def _stride_scaled(traj: Trajectories, r: float, exponent: float) -> Trajectories:

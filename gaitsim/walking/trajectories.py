@@ -30,7 +30,11 @@ HARMONICS = 5
 DEFAULT_FILE = Path(__file__).resolve().parent.parent / "data" / "trajectories.toml"
 # The default gait's companion for walks faster than its own speed (subject.for_speed, Walker)
 FAST_FILE = DEFAULT_FILE.with_name("trajectories_fast.toml")
+SLOW_FILE = DEFAULT_FILE.with_name("trajectories_slow.toml")  # and slower (searched for 0.8 m/s)
 START_FILE = DEFAULT_FILE.with_name("trajectories_start.toml")  # the start gait (starting.py)
+# The Fourier fit to Winter's angles (`gaitsim fit-trajectories`): the default gait until the
+# human-like gait searched from it became the default (issue 9); walked with walk_winter_fit.toml
+WINTER_FIT_FILE = DEFAULT_FILE.with_name("trajectories_winter_fit.toml")
 SOURCES = ("winter-normative-gait", "winter-appendix-a")
 
 

@@ -19,7 +19,7 @@ from ..core.contact import ContactSystem, load_settings
 from ..core.model import load_model
 from ..core.tomlfiles import finite_number, overlay, read_toml
 from .steps import GaitEvents, StepRules, add_clearances, classify, contacts, is_clean
-from .trajectories import FAST_FILE, JOINTS, START_FILE, Trajectories, load_trajectories
+from .trajectories import FAST_FILE, JOINTS, SLOW_FILE, START_FILE, Trajectories, load_trajectories
 
 DEFAULTS_FILE = Path(__file__).resolve().parent.parent / "data" / "walk.toml"
 SIDES = ("r", "l")
@@ -265,7 +265,7 @@ class Walker:
         the committed start gait (trajectories_start.toml) with the committed gait, none with a gait
         of the caller's own (the committed one's change did not carry over to other gaits: measured,
         starting.py)."""
-        from .subject import fast_share, for_speed, scale_settings
+        from .subject import companion_share, for_speed, scale_settings
 
         settings = copy.deepcopy(settings) if settings is not None else load_walk_settings()
         traj = trajectories or load_trajectories()
@@ -276,9 +276,11 @@ class Walker:
         self.start_delta = (None if start_trajectories is None else
                             np.array([start_trajectories.series[j].vector() - traj.series[j].vector()
                                       for j in JOINTS]))
-        # The committed gait walks faster than its own speed by blending into the fast gait searched for
-        # these settings (subject.py); a gait of the caller's own is scaled alone.
-        faster = load_trajectories(FAST_FILE) if trajectories is None and speed_m_s is not None else None
+        # The committed gait walks faster or slower than its own speed by blending into the fast or
+        # slow gait searched for these settings (subject.py); a gait of the caller's own is scaled alone.
+        companions = trajectories is None and speed_m_s is not None
+        faster = load_trajectories(FAST_FILE) if companions else None
+        slower = load_trajectories(SLOW_FILE) if companions else None
         self.model = load_model("gait2d")
         m = self.model
         self.params = m.default_parameters() if params is None else params
@@ -291,13 +293,16 @@ class Walker:
             settings = scale_settings(settings, ref["body_mass_kg"] * self.mass_ratio,
                                       ref["height_m"] * self.size_ratio, exponent)
             traj = _with_period(traj, traj.period_s * math.sqrt(self.size_ratio))
-            if faster is not None:
-                faster = _with_period(faster, faster.period_s * math.sqrt(self.size_ratio))
+            faster, slower = (None if g is None else _with_period(g, g.period_s * math.sqrt(self.size_ratio))
+                              for g in (faster, slower))
         self.preferred_speed_m_s = float(settings["velocity"]["speed_target"])
-        self.fast_gait_share = 0.0  # of the committed gait's fast companion in this walk's gait (subject.py)
+        # of the committed gait's fast and slow companions in this walk's gait (subject.py)
+        self.fast_gait_share = self.slow_gait_share = 0.0
         if speed_m_s is not None:
-            self.fast_gait_share = fast_share(traj, faster, speed_m_s / self.preferred_speed_m_s)
-            settings, traj = for_speed(settings, traj, speed_m_s, self.preferred_speed_m_s, faster)
+            r = speed_m_s / self.preferred_speed_m_s
+            self.fast_gait_share = companion_share(traj, faster, r) if r > 1.0 else 0.0
+            self.slow_gait_share = companion_share(traj, slower, r) if r < 1.0 else 0.0
+            settings, traj = for_speed(settings, traj, speed_m_s, self.preferred_speed_m_s, faster, slower)
         self.settings, self.traj = settings, traj
         self.system = ContactSystem(m, self.params, c["normal"], c["friction"], contact_settings, passive_joints=False)
         fourier = np.array([self.traj.series[j].vector() for j in JOINTS])
