@@ -30,8 +30,8 @@ def _walk(args) -> int:
     elif args.steps is None:
         args.steps = 10
     gait = (f"the gait of {args.trajectories}" if args.trajectories else
-            "the default gait (the human-like gait searched from the fit to Winter's angles")
-    print(f"gaitsim walk: {args.steps} steps of {gait}{')' if not args.trajectories else ''}, controllers in C"
+            "the default gait (the human-like gait searched from the fit to Winter's angles)")
+    print(f"gaitsim walk: {args.steps} steps of {gait}, controllers in C"
           + (", then a stop" if args.stop_after is not None else "") + " ...", file=sys.stderr, flush=True)
     summary = run_walk(args.out, args.settings, args.trajectories, steps=args.steps, animate=not args.no_animation,
                        params_path=args.params, body_mass_kg=args.mass, height_m=args.height, speed_m_s=args.speed,

@@ -129,7 +129,7 @@ def for_speed(settings: dict, traj: Trajectories, speed_m_s: float, similar_spee
     out["initial"]["speed"] *= r
     scaled = _stride_scaled(traj, r, exponent)
     for c, above in ((faster, True), (slower, False)):
-        if c is not None and (c.speed_m_s > traj.speed_m_s) != above or c is not None and c.speed_m_s == traj.speed_m_s:
+        if c is not None and not (c.speed_m_s > traj.speed_m_s if above else c.speed_m_s < traj.speed_m_s):
             raise ValueError(f"the {'faster' if above else 'slower'} gait ({c.source}) goes at {c.speed_m_s} m/s, not "
                              f"{'above' if above else 'below'} the reference gait's {traj.speed_m_s} m/s")
     companion = faster if r > 1.0 else slower

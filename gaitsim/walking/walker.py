@@ -300,8 +300,7 @@ class Walker:
         self.fast_gait_share = self.slow_gait_share = 0.0
         if speed_m_s is not None:
             r = speed_m_s / self.preferred_speed_m_s
-            self.fast_gait_share = companion_share(traj, faster, r) if r > 1.0 else 0.0
-            self.slow_gait_share = companion_share(traj, slower, r) if r < 1.0 else 0.0
+            self.fast_gait_share, self.slow_gait_share = companion_share(traj, faster, r), companion_share(traj, slower, r)
             settings, traj = for_speed(settings, traj, speed_m_s, self.preferred_speed_m_s, faster, slower)
         self.settings, self.traj = settings, traj
         self.system = ContactSystem(m, self.params, c["normal"], c["friction"], contact_settings, passive_joints=False)
