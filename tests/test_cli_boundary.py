@@ -98,3 +98,16 @@ def test_bristle_deflection_that_overflows_is_refused_not_nan():
     huge = np.full(5, 1e300)
     with pytest.raises(ValueError, match="the deflection overflows"):
         _sim.bristle_along(load_settings()["bristle"], np.linspace(0, 1, 5), huge, huge)
+
+
+def test_every_command_prints_its_help():
+    """`gaitsim COMMAND --help` formats each help text with argparse's % expansion: a bare '%' in one
+    (optimize's '% of the stride') made `gaitsim optimize --help` a TypeError traceback."""
+    import argparse
+
+    from gaitsim.cli import build_parser
+
+    commands = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction)).choices
+    assert {"walk", "optimize", "study", "tune-walk", "diagnose"} <= set(commands)
+    for name, parser in commands.items():
+        assert parser.format_help().startswith("usage: "), name

@@ -147,14 +147,14 @@ def _common(p, out_default: str) -> None:
     p.add_argument("--speed-band", type=_band, metavar="LOW-HIGH",
                    help="the mean speed a feasible gait keeps, m/s (default 1.2-1.45; with --speed V, V -/+ 0.05)")
     p.add_argument("--steps", type=integer(2, 100), default=10, help="steps of each walk (default 10)")
-    p.add_argument("--robust", nargs="?", const="speeds-pushes", choices=["speeds-pushes", "start-pushes", "all", "perturbed", "pushes-perturbed"],
+    from .objective import ROBUST_SETS, Problem
+
+    p.add_argument("--robust", nargs="?", const="speeds-pushes", choices=list(ROBUST_SETS),
                    help="a feasible gait must also walk cleanly at 0.95 and 1.45 m/s and through two 12 N s pushes "
                         "(five walks a candidate); 'all': also with two perturbed trajectories and from standing; "
                         "'start-pushes' (for --speed): from standing and through the two pushes; 'perturbed': 'all' and "
                         "four more perturbed draws; 'pushes-perturbed' (for --speed): the two pushes and two "
                         "perturbed draws")
-    from .objective import Problem
-
     p.add_argument("--loading-limit", type=number(1.0, 10_000.0), metavar="BW_PER_S",
                    help="also hold the heel strikes' peak loading rate (steepest 10 ms rise) below this "
                         "(--loading-weight J/(kg m) per BW/s above; default: not held)")
@@ -162,10 +162,10 @@ def _common(p, out_default: str) -> None:
     p.add_argument("--loading-weight", type=number(0.0, 10_000.0), default=load, metavar="J_PER_KG_M_PER_BW_PER_S",
                    help=f"the soft term of --loading-limit, J/(kg m) per BW/s above it (default {load:g})")
     p.add_argument("--stance-min", type=number(30.0, 90.0), metavar="PCT",
-                   help="also hold the strides' mean stance above this, % of the stride (0.2 J/(kg m) per "
+                   help="also hold the strides' mean stance above this, %% of the stride (0.2 J/(kg m) per "
                         "percentage point below; issue 9: 58-64; default: not held)")
     p.add_argument("--double-support-min", type=number(0.0, 50.0), metavar="PCT",
-                   help="also hold the strides' mean double support above this, % of the stride (0.2 J/(kg m) "
+                   help="also hold the strides' mean double support above this, %% of the stride (0.2 J/(kg m) "
                         "per percentage point below; issue 9: at least 15; default: not held)")
     peak = Problem.__dataclass_fields__["peak_weight"].default
     p.add_argument("--peak-weight", type=number(0.0, 10_000.0), default=peak, metavar="J_PER_KG_M_PER_BW",

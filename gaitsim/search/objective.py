@@ -115,11 +115,11 @@ PUSHES = (RobustWalk("pushed forward 12 N s at 2.1 s", push_Ns=12.0, push_onset_
           RobustWalk("pushed backward 12 N s at 2.4 s", push_Ns=-12.0, push_onset_s=2.4))
 SPEEDS_AND_PUSHES = (RobustWalk("slower, 0.95 m/s", speed_m_s=0.95), RobustWalk("faster, 1.45 m/s", speed_m_s=1.45),
                      *PUSHES)
+PERTURBED_DRAWS = tuple(RobustWalk(f"perturbed 10 % (draw {s})", perturbation_seed=s) for s in (1000, 1001))
+FROM_STANDING = RobustWalk("from quiet standing", from_standing=True)
 ROBUST_SETS = {"speeds-pushes": SPEEDS_AND_PUSHES,
-               "start-pushes": (RobustWalk("from quiet standing", from_standing=True), *PUSHES),
-               "all": SPEEDS_AND_PUSHES + (RobustWalk("perturbed 10 % (draw 1000)", perturbation_seed=1000),
-                                           RobustWalk("perturbed 10 % (draw 1001)", perturbation_seed=1001),
-                                           RobustWalk("from quiet standing", from_standing=True))}
+               "start-pushes": (FROM_STANDING, *PUSHES),
+               "all": SPEEDS_AND_PUSHES + PERTURBED_DRAWS + (FROM_STANDING,)}
 # 'perturbed': 'all' with four more perturbed draws. A gait searched on 'all' for its loading lost
 # what its gains had bought of the perturb study (94 % -> 82 %; issue 9, stop 31's note).
 ROBUST_SETS["perturbed"] = ROBUST_SETS["all"] + tuple(
@@ -128,8 +128,7 @@ ROBUST_SETS["perturbed"] = ROBUST_SETS["all"] + tuple(
 # the two pushes and two perturbed draws. Not from standing: a gait file walks from standing without
 # a start gait, and the human-like gait alone falls from standing (0 of 3000 candidates feasible
 # with 'start-pushes'); its starts are studied with its start gait afterwards.
-ROBUST_SETS["pushes-perturbed"] = PUSHES + ROBUST_SETS["all"][4:6]
-
+ROBUST_SETS["pushes-perturbed"] = PUSHES + PERTURBED_DRAWS
 
 def evaluate(problem: Problem, x) -> dict:
     """One walk of the point x (a record: the objective, its reason and the gait's figures)."""
